@@ -1,0 +1,1 @@
+"""Policies for crowdnav-pz agents: ORCA (and, later, CADRL and training)."""

@@ -1,0 +1,51 @@
+"""crowdnav_pz: the CrowdNav world as a PettingZoo environment (numpy only, no torch).
+
+Importing the package registers ``crowdnav/CrowdNav-v0`` with PettingZoo's registry::
+
+    import crowdnav_pz, pettingzoo
+    env = pettingzoo.make("parallel", "crowdnav/CrowdNav-v0")
+
+The mechanics live in pure modules: :mod:`crowdnav_pz.dynamics` (kinematics),
+:mod:`crowdnav_pz.geometry` (closest approach, goal arrival), :mod:`crowdnav_pz.rewards`
+(reward presets), :mod:`crowdnav_pz.observation` (layout), :mod:`crowdnav_pz.scenarios`
+(starts and goals); :mod:`crowdnav_pz.crowdnav_v0` composes them into the env.
+"""
+
+from __future__ import annotations
+
+from importlib.metadata import PackageNotFoundError, version
+
+from pettingzoo import aec_registry, parallel_registry, register
+
+from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
+from crowdnav_pz.crowdnav_v0 import OUTCOMES, CrowdNavEnv, env, parallel_env, raw_env
+from crowdnav_pz.rewards import REWARD_PRESETS, RewardConfig
+from crowdnav_pz.scenarios import SCENARIOS
+
+ENV_ID = "crowdnav/CrowdNav-v0"
+"""The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``)."""
+
+try:
+    __version__ = version("crowdnav-pz")
+except PackageNotFoundError:  # running from a source tree that was not installed
+    __version__ = "0.0.0+unknown"
+
+if ENV_ID not in parallel_registry:
+    register("parallel", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:parallel_env")
+if ENV_ID not in aec_registry:
+    register("aec", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:env")
+
+__all__ = [
+    "ENV_ID",
+    "OUTCOMES",
+    "REWARD_PRESETS",
+    "ROBOT",
+    "SCENARIOS",
+    "CrowdNavConfig",
+    "CrowdNavEnv",
+    "RewardConfig",
+    "env",
+    "human_name",
+    "parallel_env",
+    "raw_env",
+]

@@ -1,0 +1,138 @@
+"""The world's configuration: one frozen dataclass, validated at construction.
+
+Defaults are the paper's experiment (see ``SPEC.md``, "The world"). Every bad value raises a
+``ValueError`` that names the field, the value and the accepted range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+from crowdnav_pz.dynamics import KINEMATICS
+from crowdnav_pz.rewards import RewardConfig
+from crowdnav_pz.scenarios import SCENARIOS, scenario_extent
+
+ROBOT = "robot_0"
+"""Name of the robot agent."""
+
+
+def human_name(index: int) -> str:
+    """Name of the human with the given index (``human_0`` ...)."""
+    return f"human_{index}"
+
+
+def _positive(name: str, value: float, unit: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"{name}={value!r} must be a finite number > 0 ({unit})")
+    if value <= 0:
+        raise ValueError(f"{name}={value!r} must be > 0 ({unit})")
+
+
+@dataclass(frozen=True)
+class CrowdNavConfig:
+    """Everything that defines a CrowdNav world; the defaults are the paper's experiment."""
+
+    time_step: float = 0.25
+    """Duration of one step ``dt`` (s), > 0."""
+    time_limit: float = 25.0
+    """Episode length before truncation (s), a positive multiple of ``time_step``."""
+    num_humans: int = 1
+    """Number of humans, >= 1 (exactly 1 for the ``paper`` scenario)."""
+    scenario: str = "paper"
+    """Start and goal layout, one of ``paper``, ``circle_crossing``, ``square_crossing``."""
+    robot_radius: float = 0.3
+    """Robot disc radius (m), > 0."""
+    robot_v_pref: float = 1.0
+    """Robot preferred (and maximum) speed (m/s), > 0."""
+    robot_kinematics: str = "holonomic"
+    """Robot action form: ``holonomic`` ``(vx, vy)`` or ``unicycle`` ``(v, rotation)``."""
+    human_radius: float = 0.3
+    """Human disc radius (m), > 0."""
+    human_v_pref: float = 1.0
+    """Human preferred (and maximum) speed (m/s), > 0; humans are holonomic."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward parameters; a preset name (``paper``, ``crowdnav``, ``scr``) is accepted too."""
+    circle_radius: float = 4.0
+    """``circle_crossing``: radius of the circle the humans start on (m), > 0."""
+    start_noise: float = 0.5
+    """``circle_crossing``: uniform noise on each start coordinate, +- this (m), >= 0."""
+    square_width: float = 10.0
+    """``square_crossing``: side of the square (m), > 0."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.reward, str):
+            object.__setattr__(self, "reward", RewardConfig(preset=self.reward))
+        elif not isinstance(self.reward, RewardConfig):
+            raise ValueError(
+                f"reward={self.reward!r} must be a RewardConfig or a preset name "
+                "(paper, crowdnav, scr)"
+            )
+        _positive("time_step", self.time_step, "s")
+        _positive("time_limit", self.time_limit, "s")
+        steps = self.time_limit / self.time_step
+        if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
+            raise ValueError(
+                f"time_limit={self.time_limit!r} must be a positive multiple of "
+                f"time_step={self.time_step!r} (s)"
+            )
+        if isinstance(self.num_humans, bool) or not isinstance(self.num_humans, int):
+            raise ValueError(f"num_humans={self.num_humans!r} must be an integer >= 1")
+        if self.num_humans < 1:
+            raise ValueError(f"num_humans={self.num_humans!r} must be >= 1")
+        if self.scenario not in SCENARIOS:
+            raise ValueError(
+                f"scenario {self.scenario!r} is unknown; accepted: {', '.join(SCENARIOS)}"
+            )
+        if self.scenario == "paper" and self.num_humans != 1:
+            raise ValueError(
+                f"num_humans={self.num_humans!r}: the paper scenario has exactly 1 human; "
+                "use circle_crossing or square_crossing for more"
+            )
+        if self.robot_kinematics not in KINEMATICS:
+            raise ValueError(
+                f"robot_kinematics {self.robot_kinematics!r} is unknown; "
+                f"accepted: {', '.join(KINEMATICS)}"
+            )
+        for name in ("robot_radius", "human_radius", "circle_radius", "square_width"):
+            _positive(name, getattr(self, name), "m")
+        for name in ("robot_v_pref", "human_v_pref"):
+            _positive(name, getattr(self, name), "m/s")
+        noise = self.start_noise
+        if isinstance(noise, bool) or not isinstance(noise, int | float) or not noise >= 0:
+            raise ValueError(f"start_noise={noise!r} must be a finite number >= 0 (m)")
+        if not math.isfinite(noise):
+            raise ValueError(f"start_noise={noise!r} must be a finite number >= 0 (m)")
+
+    @property
+    def max_steps(self) -> int:
+        """Steps before truncation: ``time_limit / time_step`` (100 by default)."""
+        return round(self.time_limit / self.time_step)
+
+    @property
+    def num_agents(self) -> int:
+        """Robot plus humans."""
+        return 1 + self.num_humans
+
+    @property
+    def agent_names(self) -> tuple[str, ...]:
+        """``robot_0`` then ``human_0`` .. ``human_{n-1}``: the order of every per-agent array."""
+        return (ROBOT, *(human_name(i) for i in range(self.num_humans)))
+
+    @property
+    def max_v_pref(self) -> float:
+        """The largest speed any agent can have (m/s)."""
+        return max(self.robot_v_pref, self.human_v_pref)
+
+    @property
+    def position_bound(self) -> float:
+        """A bound on every coordinate an agent can reach in an episode (m).
+
+        Scenario extent plus the farthest an agent can travel in ``time_limit``, plus 1 m.
+        """
+        return scenario_extent(self) + self.max_v_pref * self.time_limit + 1.0
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """Names of the fields, for building a config from keyword arguments."""
+        return tuple(f.name for f in fields(cls))

@@ -1,0 +1,522 @@
+"""CrowdNav: a robot and humans crossing paths, every one of them an explicit agent.
+
+| Import               | ``from crowdnav_pz import crowdnav_v0``                             |
+|----------------------|---------------------------------------------------------------------|
+| Registered ids       | ``pettingzoo.make("parallel" or "aec", "crowdnav/CrowdNav-v0")``    |
+| Actions              | Continuous                                                          |
+| Parallel API         | Yes (native)                                                        |
+| Manual control       | No                                                                  |
+| Agents               | ``agents = ['robot_0', 'human_0', ..., 'human_{n-1}']``             |
+| Agent count          | ``1 + num_humans`` (2 by default)                                   |
+| Action shape         | ``(2,)``                                                            |
+| Action values        | ``Box(-v_pref, v_pref, (2,), float32)``; unicycle robot:            |
+|                      | ``Box([-v_pref, -pi], [v_pref, pi])``                               |
+| Observation shape    | ``(9 + 5 num_humans,)`` (14 by default)                             |
+| Observation values   | ``Box(low, high, float32)``, bounds below                           |
+| State shape          | ``(9 (1 + num_humans),)``: every agent's full state, robot first    |
+
+Description
+-----------
+The world of Okudo & Yamada, "Reward Shaping with Subgoals for Social Navigation" (after
+CrowdNav, Chen et al. 2019): discs on an open plane, each with a start, a goal and a preferred
+speed. By default one robot crosses from (0, -4) to (0, 4) while one human crosses its path.
+The robot and every human are agents of the parallel env and receive actions every step; the
+humans are usually driven by ORCA (``agents.orca.ORCAPolicy``), but a learned human is driven the
+same way. The mechanics are pure functions (``dynamics``, ``geometry``, ``rewards``,
+``observation``) that ``step()`` only composes; a planner calls the same functions, batched.
+
+Action space
+------------
+Holonomic agents (humans always; the robot by default) command a velocity ``(vx, vy)`` in m/s.
+A speed above ``v_pref`` is scaled down to ``v_pref`` with its direction kept, so any finite
+2-vector is accepted (the Box only bounds what ``sample()`` draws). A unicycle robot commands
+``(v, rotation)``: signed speed (m/s) and heading change for the step (rad), clipped to
+``[-v_pref, v_pref]`` and ``[-pi, pi]``. A non-finite or wrongly shaped action is an error.
+
+Observation space
+-----------------
+float32, own full state then the observable state of every other agent, robot first then
+humans in index order (itself left out):
+
+| Index        | Observation                    | Min            | Max            |
+|--------------|--------------------------------|----------------|----------------|
+| 0, 1         | own position ``px, py`` (m)    | ``-bound``     | ``bound``      |
+| 2, 3         | own velocity ``vx, vy`` (m/s)  | ``-max v_pref``| ``max v_pref`` |
+| 4            | own radius (m)                 | 0              | ``max radius`` |
+| 5, 6         | own goal ``gx, gy`` (m)        | ``-bound``     | ``bound``      |
+| 7            | own ``v_pref`` (m/s)           | 0              | ``max v_pref`` |
+| 8            | own heading ``theta`` (rad)    | ``-pi``        | ``pi``         |
+| 9+5k, 10+5k  | agent k position (m)           | ``-bound``     | ``bound``      |
+| 11+5k, 12+5k | agent k velocity (m/s)         | ``-max v_pref``| ``max v_pref`` |
+| 13+5k        | agent k radius (m)             | 0              | ``max radius`` |
+
+``bound`` is ``CrowdNavConfig.position_bound`` (scenario extent + ``max v_pref * time_limit``
++ 1 m: no agent can leave it within an episode). The velocity shown is the one held during
+the last step. Every agent's observation space is the same object, as is every holonomic
+agent's action space.
+
+Rewards
+-------
+Every agent gets the same function of its own step (``rewards.reward_terms``): ``collision``
+-0.25 when its closest separation ``d_min`` during the step is < 0; else ``goal`` +1 when its
+centre ends the step within its radius of its goal; else ``discomfort`` when ``d_min < 0.2 m``:
+``-0.1 - d_min / 2`` (preset ``paper``, default), ``(d_min - 0.2) * 0.5 * dt`` (``crowdnav``) or
+that times ``(1 - speed / v_pref)`` (``scr``); else 0. ``d_min`` is exact over the step with both
+discs at constant velocity (closest point of the relative segment, not only its ends). The
+terms are published by name in ``infos[agent]["reward_terms"]``; no shaping is ever added here.
+
+Starting state
+--------------
+``scenario="paper"`` (default): robot (0, -4) heading to (0, 4); the human at
+(-3.598145756365556, -1.1049101069911202) heading to minus that point. ``circle_crossing`` and
+``square_crossing`` (CrowdNav's) place ``num_humans`` humans at random, drawn from the
+generator seeded by ``reset(seed=)``. Everyone starts at rest facing its goal.
+
+Episode end
+-----------
+The episode ends for every agent when the robot's does. Termination: the robot collides with
+a human (outcome ``collision``) or reaches its goal (``success``). Truncation: the
+``max_steps``-th step (``time_limit / dt``, 100 steps = 25 s by default) ends without either
+(``timeout``). A human that reaches its goal earlier is terminated on that step, stops there and
+stays in the world as a standing disc. Human-human collisions are penalised in that human's
+reward and reported in ``infos[agent]["collisions"]``, but end nothing.
+
+``infos[agent]`` holds ``outcome`` (the robot's: ``"success"``, ``"collision"``, ``"timeout"`` or
+``None`` while it goes on), ``d_min`` (m, this agent's closest separation during the step;
+``inf`` without neighbours), ``reached_goal``, ``collisions`` (names it overlapped) and
+``reward_terms`` (``goal``, ``collision``, ``discomfort``).
+
+Arguments
+---------
+``parallel_env(config=None, *, render_mode=None, max_cycles=None, **overrides)``
+
+* ``config``: a ``CrowdNavConfig``; the defaults are the paper's world.
+* ``overrides``: any ``CrowdNavConfig`` field by name, e.g. ``num_humans=5,
+  scenario="circle_crossing", reward="crowdnav", robot_kinematics="unicycle"``.
+* ``max_cycles``: steps before truncation; sets ``time_limit = max_cycles * time_step``.
+* ``render_mode``: ``None`` (rendering arrives with the recording issue).
+
+Version history
+---------------
+* v0: first release.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import EzPickle, seeding
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils import parallel_to_aec, wrappers
+
+from crowdnav_pz.config import ROBOT, CrowdNavConfig
+from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
+from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
+from crowdnav_pz.observation import SELF_SIZE, build_observations
+from crowdnav_pz.rewards import reward_terms
+from crowdnav_pz.scenarios import sample_scenario
+
+OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
+"""The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
+
+_HUGE = 1e6
+"""Commands beyond this (m/s) are tamed before clipping (see ``CrowdNavEnv._tame``)."""
+
+# columns of the full state (the observation's own-state layout)
+_PX, _PY, _VX, _VY, _R, _GX, _GY, _VPREF, _THETA = range(SELF_SIZE)
+
+
+class CrowdNavEnv(ParallelEnv, EzPickle):
+    """The CrowdNav world as a PettingZoo ``ParallelEnv``; the module docstring is its manual."""
+
+    metadata = {  # noqa: RUF012 - PettingZoo reads metadata as a class attribute
+        "name": "crowdnav_v0",
+        "render_modes": [],
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+
+    def __init__(
+        self,
+        config: CrowdNavConfig | None = None,
+        *,
+        render_mode: str | None = None,
+        max_cycles: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        EzPickle.__init__(
+            self, config=config, render_mode=render_mode, max_cycles=max_cycles, **overrides
+        )
+        self.config = _build_config(config, max_cycles, overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            accepted = ", ".join(map(repr, [None, *self.metadata["render_modes"]]))
+            raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: {accepted}")
+        self.render_mode = render_mode
+        config = self.config
+
+        self.possible_agents = list(config.agent_names)
+        self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        self._num_agents = len(self.possible_agents)
+        self.agents: list[str] = []
+        self._observation_space = _observation_space(config)
+        holonomic = {
+            v_pref: _holonomic_action_space(v_pref)
+            for v_pref in {config.robot_v_pref, config.human_v_pref}
+        }
+        self._action_spaces = {
+            name: holonomic[config.human_v_pref] for name in self.possible_agents[1:]
+        }
+        self._action_spaces[ROBOT] = (
+            holonomic[config.robot_v_pref]
+            if config.robot_kinematics == "holonomic"
+            else _unicycle_action_space(config.robot_v_pref)
+        )
+        self.state_space = gymnasium.spaces.Box(
+            np.tile(self._observation_space.low[:SELF_SIZE], self._num_agents),
+            np.tile(self._observation_space.high[:SELF_SIZE], self._num_agents),
+            dtype=np.float32,
+        )
+
+        radius = np.full(self._num_agents, config.human_radius)
+        radius[0] = config.robot_radius
+        v_pref = np.full(self._num_agents, config.human_v_pref)
+        v_pref[0] = config.robot_v_pref
+        self._radius = radius
+        self._v_pref = v_pref
+        radius_sum = radius[:, None] + radius[None, :]
+        np.fill_diagonal(radius_sum, -np.inf)  # an agent is not its own neighbour
+        self._radius_sum = radius_sum
+        self._state = np.zeros((self._num_agents, SELF_SIZE))
+        # complex views (x + 1j y) into the state: position, velocity, goal
+        self._position = as_complex(self._state[:, _PX : _PY + 1])
+        self._velocity = as_complex(self._state[:, _VX : _VY + 1])
+        self._goal = as_complex(self._state[:, _GX : _GY + 1])
+        self._finished = np.ones(self._num_agents, dtype=bool)
+        self._steps = 0
+        self._outcome: str | None = None
+        self._has_reset = False
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation space of ``agent`` (the same object for every agent and call)."""
+        self._agent_index(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The action space of ``agent`` (the same object on every call)."""
+        self._agent_index(agent)
+        return self._action_spaces[agent]
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode; ``seed`` reseeds the only random generator. ``options`` is unused."""
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        starts, goals = sample_scenario(self.config, self.np_random)
+        state = self._state
+        state[:, [_PX, _PY]] = starts
+        state[:, [_VX, _VY]] = 0.0
+        state[:, _R] = self._radius
+        state[:, [_GX, _GY]] = goals
+        state[:, _VPREF] = self._v_pref
+        heading = goals - starts
+        state[:, _THETA] = np.arctan2(heading[:, 1], heading[:, 0])
+        self._finished[:] = False
+        self._steps = 0
+        self._outcome = None
+        self._has_reset = True
+        self.agents = self.possible_agents[:]
+
+        separation = closest_separation(
+            np.subtract.outer(self._position, self._position), 0j, self._radius_sum, 0.0
+        )
+        d_min = separation.min(axis=1)
+        observations = build_observations(state)
+        zero = {"goal": 0.0, "collision": 0.0, "discomfort": 0.0}
+        infos = {
+            name: {
+                "outcome": None,
+                "d_min": float(d_min[i]),
+                "reached_goal": False,
+                "collisions": (),
+                "reward_terms": dict(zero),
+            }
+            for i, name in enumerate(self.agents)
+        }
+        return {name: observations[i] for i, name in enumerate(self.agents)}, infos
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Advance the world by one step of ``dt`` with every live agent's action."""
+        if not self._has_reset:
+            raise ValueError("step() was called before reset(); call reset() first")
+        if not self.agents:
+            raise ValueError("step() was called after the episode ended; call reset() first")
+        live = self.agents
+        command = self._commands(actions, live)
+        config = self.config
+        dt = config.time_step
+        state = self._state
+
+        # velocity during the step: humans holonomic, the robot per its kinematics
+        velocity, theta = holonomic_velocity(command, state[:, _THETA], self._v_pref)
+        if config.robot_kinematics != "holonomic":
+            velocity[0], theta[0] = step_velocity(
+                command[0], state[0, _THETA], config.robot_v_pref, config.robot_kinematics
+            )
+
+        # exact closest separation of every pair during the step (the diagonal gives +inf)
+        position = self._position  # complex views into the state
+        moving = as_complex(velocity)
+        separation = closest_separation(
+            np.subtract.outer(position, position),
+            np.subtract.outer(moving, moving),
+            self._radius_sum,
+            dt,
+        )
+        d_min = separation.min(axis=1)
+        position[:] = advance(position, moving, dt)
+        arrived = reached_goal(position, self._goal, self._radius)
+        speed = np.abs(moving) if config.reward.preset == "scr" else None
+        terms = reward_terms(d_min, arrived, speed, self._v_pref, dt, config.reward)
+        self._velocity[:] = moving
+        state[:, _THETA] = theta
+        self._steps += 1
+
+        d_list = d_min.tolist()
+        arrived_list = arrived.tolist()
+        if d_list[0] < 0.0:
+            outcome: str | None = "collision"
+        elif arrived_list[0]:
+            outcome = "success"
+        elif self._steps >= config.max_steps:
+            outcome = "timeout"
+        else:
+            outcome = None
+        self._outcome = outcome
+        episode_over = outcome is not None
+        terminated_all = episode_over and outcome != "timeout"
+
+        observations = build_observations(state)
+        goal_term = terms.goal.tolist()
+        collision_term = terms.collision.tolist()
+        discomfort_term = terms.discomfort.tolist()
+        any_collision = min(d_list) < 0.0
+        obs_out: dict[str, np.ndarray] = {}
+        rewards: dict[str, float] = {}
+        terminations: dict[str, bool] = {}
+        truncations: dict[str, bool] = {}
+        infos: dict[str, dict[str, Any]] = {}
+        parked: list[int] = []
+        for name in live:
+            i = self._index[name]
+            # an agent that reaches its goal without colliding stops there and leaves
+            at_goal = arrived_list[i] and d_list[i] >= 0.0
+            if at_goal:
+                parked.append(i)
+            obs_out[name] = observations[i]
+            rewards[name] = goal_term[i] + collision_term[i] + discomfort_term[i]
+            terminations[name] = terminated_all or at_goal
+            truncations[name] = episode_over and not terminations[name]
+            infos[name] = {
+                "outcome": outcome,
+                "d_min": d_list[i],
+                "reached_goal": arrived_list[i],
+                "collisions": self._collisions(separation[i]) if any_collision else (),
+                "reward_terms": {
+                    "goal": goal_term[i],
+                    "collision": collision_term[i],
+                    "discomfort": discomfort_term[i],
+                },
+            }
+        if episode_over:
+            self._finished[:] = True
+            self.agents = []
+        elif parked:
+            self._finished[parked] = True
+            self.agents = [name for name in live if not self._finished[self._index[name]]]
+        return obs_out, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Every agent's full state ``[px, py, vx, vy, r, gx, gy, v_pref, theta]``, flat float32."""
+        return self._state.reshape(-1).astype(np.float32)
+
+    def render(self) -> None:
+        """No render mode yet (``render_mode`` must be ``None``)."""
+        return None
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def outcome(self) -> str | None:
+        """The robot's outcome so far: ``None`` while the episode goes on."""
+        return self._outcome
+
+    @property
+    def num_steps(self) -> int:
+        """Steps taken in the current episode."""
+        return self._steps
+
+    @property
+    def world_state(self) -> np.ndarray:
+        """A copy of the full state, float64 ``(num_agents, 9)``, robot first."""
+        return self._state.copy()
+
+    def _collisions(self, separation_row: np.ndarray) -> tuple[str, ...]:
+        return tuple(self.possible_agents[j] for j in np.flatnonzero(separation_row < 0.0))
+
+    def _agent_index(self, agent: str) -> int:
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
+            ) from None
+
+    def _commands(self, actions: Mapping[str, Any], live: list[str]) -> np.ndarray:
+        """The ``(num_agents, 2)`` float64 commands; finished agents get 0 (they stand still)."""
+        if not isinstance(actions, Mapping):
+            raise ValueError(
+                f"actions must be a dict from agent name to a (2,) action, got {type(actions)}"
+            )
+        try:
+            stacked = np.asarray([actions[name] for name in live], dtype=np.float64)
+            # finite and not huge (NaN fails every comparison)
+            ok = stacked.shape == (len(live), 2) and all(
+                -_HUGE < value < _HUGE for value in stacked.reshape(-1).tolist()
+            )
+        except (KeyError, TypeError, ValueError):
+            ok = False
+        if not ok or len(actions) != len(live):
+            self._check_actions(actions, live)  # raises on anything it cannot accept
+            stacked = self._tame(
+                live, np.asarray([actions[name] for name in live], dtype=np.float64)
+            )
+        if len(live) == self._num_agents:
+            return stacked
+        command = np.zeros((self._num_agents, 2))
+        command[[self._index[name] for name in live]] = stacked
+        return command
+
+    def _tame(self, live: list[str], stacked: np.ndarray) -> np.ndarray:
+        """Finite but huge commands brought to a size whose clipping cannot overflow.
+
+        A holonomic velocity is scaled down along its direction (which clipping keeps
+        anyway); a unicycle command is clipped per component (which clipping does anyway).
+        """
+        for row, name in enumerate(live):
+            largest = float(np.abs(stacked[row]).max())
+            if largest > _HUGE:
+                if name == ROBOT and self.config.robot_kinematics == "unicycle":
+                    stacked[row] = np.clip(stacked[row], -_HUGE, _HUGE)
+                else:
+                    stacked[row] *= _HUGE / largest
+        return stacked
+
+    def _check_actions(self, actions: Mapping[str, Any], live: list[str]) -> None:
+        """Raise a ValueError naming the first bad agent or action (slow path)."""
+        for name in actions:
+            self._agent_index(name)  # unknown names; finished agents' actions are ignored
+        for name in live:
+            if name not in actions:
+                raise ValueError(
+                    f"no action for live agent {name!r}; every agent in env.agents must act"
+                )
+            form = (
+                "(v, rotation) with v in m/s and rotation in rad"
+                if name == ROBOT and self.config.robot_kinematics == "unicycle"
+                else "(vx, vy) in m/s"
+            )
+            try:
+                value = np.asarray(actions[name], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"action for {name!r} is {actions[name]!r}; expected a finite {form}"
+                ) from None
+            if value.shape != (2,):
+                raise ValueError(
+                    f"action for {name!r} has shape {value.shape}; expected (2,): {form}"
+                )
+            if not np.isfinite(value).all():
+                raise ValueError(
+                    f"action for {name!r} is {value.tolist()}; expected finite values: {form}"
+                )
+
+
+def _build_config(
+    config: CrowdNavConfig | None, max_cycles: int | None, overrides: dict[str, Any]
+) -> CrowdNavConfig:
+    base = CrowdNavConfig() if config is None else config
+    if not isinstance(base, CrowdNavConfig):
+        raise ValueError(f"config must be a CrowdNavConfig, got {type(base).__name__}")
+    unknown = sorted(set(overrides) - set(CrowdNavConfig.field_names()))
+    if unknown:
+        raise ValueError(
+            f"unknown argument(s) {', '.join(unknown)}; accepted: "
+            f"{', '.join(CrowdNavConfig.field_names())}, max_cycles, render_mode"
+        )
+    if max_cycles is not None:
+        if isinstance(max_cycles, bool) or not isinstance(max_cycles, int) or max_cycles < 1:
+            raise ValueError(f"max_cycles={max_cycles!r} must be an integer >= 1 (steps)")
+        step = overrides.get("time_step", base.time_step)
+        overrides = {**overrides, "time_limit": max_cycles * step}
+    return dataclasses.replace(base, **overrides) if overrides else base
+
+
+def _observation_space(config: CrowdNavConfig) -> gymnasium.spaces.Box:
+    bound = config.position_bound
+    speed = config.max_v_pref
+    radius = max(config.robot_radius, config.human_radius)
+    own_low = [-bound, -bound, -speed, -speed, 0.0, -bound, -bound, 0.0, -np.pi]
+    own_high = [bound, bound, speed, speed, radius, bound, bound, speed, np.pi]
+    other_low = [-bound, -bound, -speed, -speed, 0.0]
+    other_high = [bound, bound, speed, speed, radius]
+    others = config.num_agents - 1
+    low = np.array(own_low + other_low * others, dtype=np.float32)
+    high = np.array(own_high + other_high * others, dtype=np.float32)
+    return gymnasium.spaces.Box(low, high, dtype=np.float32)
+
+
+def _holonomic_action_space(v_pref: float) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(-v_pref, v_pref, shape=(2,), dtype=np.float32)
+
+
+def _unicycle_action_space(v_pref: float) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(
+        np.array([-v_pref, -np.pi], dtype=np.float32),
+        np.array([v_pref, np.pi], dtype=np.float32),
+        dtype=np.float32,
+    )
+
+
+def parallel_env(config: CrowdNavConfig | None = None, **kwargs: Any) -> CrowdNavEnv:
+    """The native parallel env (see the module docstring for the arguments)."""
+    return CrowdNavEnv(config, **kwargs)
+
+
+def raw_env(config: CrowdNavConfig | None = None, **kwargs: Any) -> AECEnv:
+    """The AEC form, without wrappers: ``parallel_to_aec(parallel_env(...))``."""
+    return parallel_to_aec(parallel_env(config, **kwargs))
+
+
+def env(config: CrowdNavConfig | None = None, **kwargs: Any) -> AECEnv:
+    """The AEC form with PettingZoo's standard order-enforcing wrapper.
+
+    Actions are not clipped to the Box by a wrapper: the env scales an over-speed velocity
+    down along its own direction, which a per-component clip would not preserve.
+    """
+    return wrappers.OrderEnforcingWrapper(raw_env(config, **kwargs))

@@ -1,0 +1,75 @@
+"""Pure, batched geometry: closest approach during a step, goal arrival.
+
+All functions broadcast over leading axes and never touch an environment object. Planar
+vectors are given either as real arrays of shape ``(..., 2)`` or as complex arrays of shape
+``(...)`` (``x + 1j y``); the complex form is what the hot paths use, since it needs fewer
+numpy calls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def as_complex(vectors: np.ndarray) -> np.ndarray:
+    """Planar vectors ``(..., 2)`` as complex ``(...)``; complex input is returned as is.
+
+    A float64 array whose last axis is contiguous is viewed, not copied.
+    """
+    vectors = np.asarray(vectors)
+    if vectors.dtype.kind == "c":
+        return vectors
+    if vectors.shape[-1:] != (2,):
+        raise ValueError(f"planar vectors must have shape (..., 2), got {vectors.shape}")
+    if vectors.dtype != np.float64 or vectors.strides[-1] != 8:
+        vectors = np.ascontiguousarray(vectors, dtype=np.float64)
+    return vectors.view(np.complex128)[..., 0]
+
+
+def closest_separation(
+    relative_position: np.ndarray,
+    relative_velocity: np.ndarray,
+    radius_sum: np.ndarray | float,
+    time_step: float,
+) -> np.ndarray:
+    """Minimum separation of two discs moving at constant velocity for one step.
+
+    The other agent is at ``relative_position`` (m) from this one at the start of the step and
+    moves at ``relative_velocity`` (m/s) relative to it (the signs may be flipped together);
+    the closest point of the relative segment ``[p, p + v dt]`` to the origin is found exactly,
+    so a pass-through inside the step is caught even when both ends of the step are far apart.
+
+    Args:
+        relative_position: ``p_other - p_self`` at the step's start (m), ``(..., 2)`` real or
+            ``(...)`` complex.
+        relative_velocity: ``v_other - v_self`` during the step (m/s), same form.
+        radius_sum: sum of the two radii (m), broadcastable to ``(...)``; ``-inf`` marks a pair
+            to ignore (the result is ``+inf`` there).
+        time_step: step duration ``dt`` (s), >= 0.
+
+    Returns:
+        ``d_min`` (m), float64 of shape ``(...)``: closest centre distance minus ``radius_sum``
+        (negative when the discs overlap at some time in the step).
+    """
+    p = as_complex(relative_position)
+    v = as_complex(relative_velocity)
+    # time of closest approach t* = -Re(p conj(v)) / |v|^2 = -Re(p / v); v = 0 gives t* = 0 below
+    t = (p / (v + (v == 0))).real
+    t = np.minimum(np.maximum(-t, 0.0), time_step)
+    return np.abs(p + v * t) - radius_sum
+
+
+def reached_goal(
+    position: np.ndarray, goal: np.ndarray, radius: np.ndarray | float
+) -> np.ndarray:
+    """Whether each centre lies strictly within its radius of its goal.
+
+    Args:
+        position: agent centres (m), ``(..., 2)`` real or ``(...)`` complex.
+        goal: goal positions (m), same form.
+        radius: agent radii (m), broadcastable to ``(...)``.
+
+    Returns:
+        bool array of shape ``(...)``.
+    """
+    return np.abs(as_complex(position) - as_complex(goal)) < radius

@@ -1,0 +1,123 @@
+"""Reward presets and the pure, batched reward function.
+
+Every agent's reward is the same function of its own step outcome (robot and humans alike),
+a sum of three named terms that are mutually exclusive, in CrowdNav's order of precedence:
+
+* ``collision``: the agent's closest separation during the step ``d_min < 0`` (m):
+  ``collision_penalty`` (-0.25).
+* ``goal``: no collision and the agent's centre within its radius of its goal after the step:
+  ``success_reward`` (+1).
+* ``discomfort``: neither of the above and ``0 <= d_min < discomfort_dist`` (0.2 m); the
+  formula depends on the preset:
+
+  ==========  =====================================================  ======================
+  preset      discomfort term                                        source
+  ==========  =====================================================  ======================
+  paper       ``-0.1 - d_min / 2``                                   Chen et al. 2017 (CADRL)
+  crowdnav    ``(d_min - discomfort_dist) * factor * dt``            CrowdNav (factor 0.5)
+  scr         crowdnav's term ``* (1 - speed / v_pref)``             speed-aware variant
+  ==========  =====================================================  ======================
+
+All functions here are pure and broadcast over any leading axes, so that a policy can score
+81 candidate actions against every human in one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+REWARD_PRESETS: tuple[str, ...] = ("paper", "crowdnav", "scr")
+"""Names accepted by :attr:`RewardConfig.preset`."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward parameters; ``preset`` selects the discomfort formula."""
+
+    preset: str = "paper"
+    """Discomfort formula, one of :data:`REWARD_PRESETS`."""
+    success_reward: float = 1.0
+    """Reward on reaching the goal (unitless)."""
+    collision_penalty: float = -0.25
+    """Reward on a collision (unitless, <= 0)."""
+    discomfort_dist: float = 0.2
+    """Separation below which the discomfort term applies (m, >= 0)."""
+    discomfort_factor: float = 0.5
+    """Scale of the ``crowdnav`` and ``scr`` discomfort terms (1/s, >= 0)."""
+
+    def __post_init__(self) -> None:
+        if self.preset not in REWARD_PRESETS:
+            raise ValueError(
+                f"reward preset {self.preset!r} is unknown; accepted: {', '.join(REWARD_PRESETS)}"
+            )
+        for name in ("success_reward", "collision_penalty", "discomfort_dist", "discomfort_factor"):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ValueError(f"reward {name}={value!r} must be a finite number")
+        if self.collision_penalty > 0:
+            raise ValueError(
+                f"reward collision_penalty={self.collision_penalty!r} must be <= 0 (a penalty)"
+            )
+        if self.discomfort_dist < 0:
+            raise ValueError(f"reward discomfort_dist={self.discomfort_dist!r} must be >= 0 (m)")
+        if self.discomfort_factor < 0:
+            raise ValueError(f"reward discomfort_factor={self.discomfort_factor!r} must be >= 0")
+
+
+class RewardTerms(NamedTuple):
+    """The named, unshaped reward terms of one step; each an array of the batch shape."""
+
+    goal: np.ndarray
+    collision: np.ndarray
+    discomfort: np.ndarray
+
+    @property
+    def total(self) -> np.ndarray:
+        """Sum of the terms (the environment's reward)."""
+        return self.goal + self.collision + self.discomfort
+
+
+def reward_terms(
+    d_min: np.ndarray,
+    reached_goal: np.ndarray,
+    speed: np.ndarray | None,
+    v_pref: np.ndarray | float,
+    time_step: float,
+    config: RewardConfig,
+) -> RewardTerms:
+    """The reward terms of a step, batched over any leading shape ``S``.
+
+    Args:
+        d_min: closest separation during the step, centre distance minus radii (m), shape S;
+            ``inf`` when the agent has no neighbour.
+        reached_goal: whether the agent's centre ends the step within its radius of its goal,
+            bool, shape S.
+        speed: the agent's speed during the step (m/s), shape S; needed by ``scr`` only
+            (``None`` is accepted for the other presets).
+        v_pref: the agent's preferred speed (m/s), broadcastable to S.
+        time_step: step duration ``dt`` (s).
+        config: the reward parameters.
+
+    Returns:
+        :class:`RewardTerms` of float64 arrays of shape S.
+    """
+    d_min = np.asarray(d_min, dtype=np.float64)
+    reached_goal = np.asarray(reached_goal, dtype=bool)
+    collided = d_min < 0.0
+    blocked = collided | reached_goal  # collision, then goal, take precedence over discomfort
+    goal = (reached_goal > collided) * config.success_reward  # reached and not collided
+    collision = collided * config.collision_penalty + 0.0  # + 0.0: no -0.0
+    near = np.minimum(d_min, config.discomfort_dist)  # finite where the term applies
+    if config.preset == "paper":
+        value = -0.1 - 0.5 * near
+    else:
+        value = (near - config.discomfort_dist) * (config.discomfort_factor * time_step)
+        if config.preset == "scr":
+            if speed is None:
+                raise ValueError("the scr reward preset needs the agents' speed; got None")
+            value = value * (1.0 - np.asarray(speed) / np.asarray(v_pref))
+    discomfort = value * ((d_min < config.discomfort_dist) > blocked) + 0.0
+    return RewardTerms(goal=goal, collision=collision, discomfort=discomfort)

@@ -1,0 +1,1 @@
+"""The ``crowdnav-pz`` command line: orchestration on top of every other package."""

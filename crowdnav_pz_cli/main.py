@@ -1,0 +1,50 @@
+"""Entry point of the ``crowdnav-pz`` console script.
+
+Bad input (a ``ValueError`` from any config, file or argument check) becomes a one-line
+message on stderr and exit status 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from crowdnav_pz_cli import rollout
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    import crowdnav_pz
+
+    parser = argparse.ArgumentParser(
+        prog="crowdnav-pz",
+        description="Social navigation with PettingZoo: ORCA humans, CADRL robot, DTA shaping.",
+    )
+    parser.add_argument("--version", action="version", version=crowdnav_pz.__version__)
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    rollout.add_arguments(
+        commands.add_parser(
+            "rollout", help="play one episode with fixed policies and print its outcome"
+        )
+    )
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` (default ``sys.argv[1:]``), run the subcommand, return the exit status."""
+    parser = build_parser()
+    namespace = parser.parse_args(argv)
+    handlers = {"rollout": rollout.main}
+    try:
+        return handlers[namespace.command](namespace)
+    except ValueError as error:
+        print(f"crowdnav-pz {namespace.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"crowdnav-pz {namespace.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""``crowdnav-pz rollout``: one episode of the world with fixed policies, summarised."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.linear import LinearPolicy
+from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
+
+HUMAN_POLICIES: tuple[str, ...] = ("linear",)
+"""Policies ``--human`` accepts."""
+
+
+@dataclass(frozen=True)
+class RolloutArgs:
+    """Arguments of ``crowdnav-pz rollout``."""
+
+    seed: int = 0
+    """Seed of ``reset(seed=)`` (the random scenarios draw from it)."""
+    scenario: str = "paper"
+    """World layout: paper, circle_crossing or square_crossing."""
+    num_humans: int = 1
+    """Number of humans (1 for the paper scenario)."""
+    human: str = "linear"
+    """Policy driving every human."""
+
+
+@dataclass(frozen=True)
+class RolloutResult:
+    """Summary of one episode."""
+
+    outcome: str
+    """The robot's outcome: success, collision or timeout."""
+    steps: int
+    """Steps taken."""
+    time: float
+    """Episode length (s)."""
+    min_separation: float
+    """Smallest robot-human separation over the episode (m; centre distance minus radii)."""
+    robot_return: float
+    """Undiscounted sum of the robot's rewards."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the rollout options on ``parser``."""
+    defaults = RolloutArgs()
+    parser.add_argument("--seed", type=int, default=defaults.seed, help="reset seed (default 0)")
+    parser.add_argument(
+        "--scenario", choices=SCENARIOS, default=defaults.scenario, help="world layout"
+    )
+    parser.add_argument(
+        "--num-humans", type=int, default=defaults.num_humans, help="number of humans (>= 1)"
+    )
+    parser.add_argument(
+        "--human", choices=HUMAN_POLICIES, default=defaults.human, help="policy of every human"
+    )
+
+
+def run(args: RolloutArgs) -> RolloutResult:
+    """Play one episode: a straight-to-goal robot, humans on ``args.human``."""
+    config = CrowdNavConfig(scenario=args.scenario, num_humans=args.num_humans)
+    env = parallel_env(config)
+    robot_policy = LinearPolicy(time_step=config.time_step)
+    human_policy = LinearPolicy(time_step=config.time_step)
+    observations, infos = env.reset(seed=args.seed)
+    min_separation = infos[ROBOT]["d_min"]
+    robot_return = 0.0
+    outcome = None
+    while env.agents:
+        actions = {
+            agent: (robot_policy if agent == ROBOT else human_policy).act(observations[agent])
+            for agent in env.agents
+        }
+        observations, rewards, _, _, infos = env.step(actions)
+        min_separation = min(min_separation, infos[ROBOT]["d_min"])
+        robot_return += rewards[ROBOT]
+        outcome = infos[ROBOT]["outcome"]
+    return RolloutResult(
+        outcome=str(outcome),
+        steps=env.num_steps,
+        time=env.num_steps * config.time_step,
+        min_separation=float(min_separation),
+        robot_return=float(np.round(robot_return, 6)),
+    )
+
+
+def main(namespace: argparse.Namespace) -> int:
+    """Run the subcommand from parsed arguments; print the summary."""
+    args = RolloutArgs(
+        seed=namespace.seed,
+        scenario=namespace.scenario,
+        num_humans=namespace.num_humans,
+        human=namespace.human,
+    )
+    result = run(args)
+    print(
+        f"outcome={result.outcome} steps={result.steps} time={result.time:.2f}s "
+        f"min_separation={result.min_separation:.3f}m robot_return={result.robot_return:.4f}"
+    )
+    return 0
