@@ -104,6 +104,7 @@ Version history
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Mapping
 from typing import Any
 
@@ -216,10 +217,17 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        """Start an episode; ``seed`` reseeds the only random generator. ``options`` is unused."""
+        """Start an episode; ``seed`` reseeds the only random generator.
+
+        ``options`` may hold ``"starts"`` and ``"goals"``: ``(num_agents, 2)`` arrays (m), robot
+        first, that replace the scenario's (a custom start state; both or neither). Other keys
+        are ignored with a warning.
+        """
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
         starts, goals = sample_scenario(self.config, self.np_random)
+        if options:
+            starts, goals = self._custom_layout(options, starts, goals)
         state = self._state
         state[:, [_PX, _PY]] = starts
         state[:, [_VX, _VY]] = 0.0
@@ -375,6 +383,44 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
     def world_state(self) -> np.ndarray:
         """A copy of the full state, float64 ``(num_agents, 9)``, robot first."""
         return self._state.copy()
+
+    def _custom_layout(
+        self, options: dict[str, Any], starts: np.ndarray, goals: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        unknown = sorted(set(options) - {"starts", "goals"})
+        if unknown:
+            warnings.warn(
+                f"reset() ignores unknown option(s) {', '.join(map(repr, unknown))}; "
+                "accepted: 'starts', 'goals'",
+                stacklevel=3,
+            )
+        if ("starts" in options) != ("goals" in options):
+            raise ValueError("reset(options=...) needs both 'starts' and 'goals', or neither")
+        if "starts" not in options:
+            return starts, goals
+        layout = []
+        for key in ("starts", "goals"):
+            try:
+                value = np.array(options[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"reset option {key!r} must be a ({self._num_agents}, 2) array of positions "
+                    f"(m), got {options[key]!r}"
+                ) from None
+            if value.shape != (self._num_agents, 2) or not np.isfinite(value).all():
+                raise ValueError(
+                    f"reset option {key!r} must be a finite ({self._num_agents}, 2) array "
+                    f"(m), robot first; got shape {value.shape}"
+                )
+            limit = self.config.position_bound - self.config.max_v_pref * self.config.time_limit
+            if np.abs(value).max() > limit:
+                raise ValueError(
+                    f"reset option {key!r} has a coordinate of {np.abs(value).max():.6g} m; "
+                    f"accepted: within +-{limit:.6g} m (the scenario's extent + 1 m, so that "
+                    "observations stay in their space)"
+                )
+            layout.append(value)
+        return layout[0], layout[1]
 
     def _collisions(self, separation_row: np.ndarray) -> tuple[str, ...]:
         return tuple(self.possible_agents[j] for j in np.flatnonzero(separation_row < 0.0))
