@@ -260,7 +260,9 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         }
         return {name: observations[i] for i, name in enumerate(self.agents)}, infos
 
-    def step(self, actions: Mapping[str, Any]) -> tuple[
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
         dict[str, np.ndarray],
         dict[str, float],
         dict[str, bool],

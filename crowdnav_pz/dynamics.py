@@ -40,9 +40,7 @@ def clip_speed(velocity: np.ndarray, v_pref: np.ndarray | float) -> np.ndarray:
     return _clip_speed(np.asarray(velocity, dtype=np.float64), v_pref)[0]
 
 
-def _clip_speed(
-    velocity: np.ndarray, v_pref: np.ndarray | float
-) -> tuple[np.ndarray, np.ndarray]:
+def _clip_speed(velocity: np.ndarray, v_pref: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
     speed = np.hypot(velocity[..., 0], velocity[..., 1])
     scale = v_pref / np.maximum(speed, v_pref)  # 1 below the limit, v_pref / speed above
     return velocity * scale[..., None], speed

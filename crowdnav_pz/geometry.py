@@ -59,9 +59,7 @@ def closest_separation(
     return np.abs(p + v * t) - radius_sum
 
 
-def reached_goal(
-    position: np.ndarray, goal: np.ndarray, radius: np.ndarray | float
-) -> np.ndarray:
+def reached_goal(position: np.ndarray, goal: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
     """Whether each centre lies strictly within its radius of its goal.
 
     Args:

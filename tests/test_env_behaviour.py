@@ -52,7 +52,7 @@ def test_d_min_is_found_inside_the_step_not_at_its_ends(preset, expected):
 
 
 def test_scr_scales_crowdnav_discomfort_by_the_unused_speed():
-    _, rewards, *_ , infos = _crossing("scr", robot_speed=0.5)
+    _, rewards, *_, infos = _crossing("scr", robot_speed=0.5)
     crowdnav = (0.08 - 0.2) * 0.5 * 0.25
     assert infos["robot_0"]["d_min"] == pytest.approx(0.08, abs=1e-12)
     assert rewards["robot_0"] == pytest.approx(crowdnav * (1 - 0.5), abs=1e-12)

@@ -1,0 +1,177 @@
+"""The pure, batched mechanics: against brute force, the env's step, and hypothesis."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz.dynamics import clip_speed, holonomic_velocity, unicycle_velocity, wrap_angle
+from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
+from crowdnav_pz.observation import build_observations, split_observation
+from crowdnav_pz.rewards import reward_terms
+from crowdnav_pz.transition import step_outcome
+
+
+def _brute_force_separation(p, v, radius_sum, dt, samples=20001):
+    t = np.linspace(0.0, dt, samples)
+    track = p[None, :] + t[:, None] * v[None, :]
+    return np.hypot(track[:, 0], track[:, 1]).min() - radius_sum
+
+
+def test_closest_separation_matches_brute_force_on_random_pairs():
+    rng = np.random.default_rng(0)
+    p = rng.uniform(-2, 2, (300, 2))
+    v = rng.uniform(-3, 3, (300, 2))
+    v[:20] = 0.0  # standing still relative to each other
+    got = closest_separation(p, v, 0.6, 0.25)
+    expected = [_brute_force_separation(p[i], v[i], 0.6, 0.25) for i in range(300)]
+    # brute force samples the segment: it can only overestimate, by at most |v| dt / samples
+    np.testing.assert_allclose(got, expected, atol=1e-4)
+    assert np.all(got <= np.array(expected) + 1e-12)
+
+
+def test_closest_separation_real_and_complex_forms_agree_and_broadcast():
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(81, 3, 2))
+    v = rng.normal(size=(81, 3, 2))
+    real = closest_separation(p, v, np.full(3, 0.6), 0.25)
+    cplx = closest_separation(as_complex(p), as_complex(v), np.full(3, 0.6), 0.25)
+    assert real.shape == (81, 3)
+    np.testing.assert_array_equal(real, cplx)
+    # float32 and non-contiguous inputs are accepted too
+    sliced = closest_separation(p.astype(np.float32)[:, ::2], v[:, ::2], 0.6, 0.25)
+    np.testing.assert_allclose(sliced, real[:, ::2], rtol=1e-5, atol=1e-6)
+
+
+def test_reached_goal_is_strict():
+    assert reached_goal(np.array([0.0, 0.29]), np.zeros(2), 0.3)
+    assert not reached_goal(np.array([0.0, 0.3]), np.zeros(2), 0.3)
+
+
+def test_clip_speed_keeps_direction_and_short_vectors():
+    velocity = np.array([[3.0, 4.0], [0.3, -0.4], [0.0, 0.0]])
+    np.testing.assert_allclose(clip_speed(velocity, 1.0), [[0.6, 0.8], [0.3, -0.4], [0, 0]])
+
+
+def test_holonomic_heading_follows_motion_and_is_kept_when_still():
+    velocity, theta = holonomic_velocity(np.array([[0.0, 0.0], [0.0, -2.0]]), 0.7, 1.0)
+    np.testing.assert_allclose(velocity, [[0.0, 0.0], [0.0, -1.0]])
+    np.testing.assert_allclose(theta, [0.7, -math.pi / 2])
+
+
+def test_unicycle_clips_speed_and_rotation_and_wraps_heading():
+    velocity, theta = unicycle_velocity(np.array([-5.0, 10.0]), 3.0, 1.0)
+    expected_theta = wrap_angle(3.0 + math.pi)
+    assert theta == pytest.approx(expected_theta)
+    np.testing.assert_allclose(velocity, [-math.cos(expected_theta), -math.sin(expected_theta)])
+    assert -math.pi <= float(wrap_angle(np.float64(math.pi))) < math.pi
+
+
+def test_reward_terms_precedence_and_presets():
+    d_min = np.array([-0.1, 0.05, 0.05, 0.3, np.inf])
+    reached = np.array([True, True, False, False, False])
+    paper = reward_terms(d_min, reached, None, 1.0, 0.25, RewardConfig())
+    np.testing.assert_allclose(paper.total, [-0.25, 1.0, -0.125, 0.0, 0.0])
+    np.testing.assert_allclose(paper.goal, [0, 1, 0, 0, 0])
+    np.testing.assert_allclose(paper.collision, [-0.25, 0, 0, 0, 0])
+    assert not np.signbit(paper.collision[1:]).any()  # no -0.0 in reported terms
+    crowdnav = reward_terms(d_min, reached, None, 1.0, 0.25, RewardConfig("crowdnav"))
+    np.testing.assert_allclose(crowdnav.discomfort, [0, 0, -0.15 * 0.5 * 0.25, 0, 0])
+    speed = np.array([0.0, 0.0, 0.25, 0.0, 0.0])
+    scr = reward_terms(d_min, reached, speed, 1.0, 0.25, RewardConfig("scr"))
+    np.testing.assert_allclose(scr.discomfort, [0, 0, -0.15 * 0.5 * 0.25 * 0.75, 0, 0])
+    with pytest.raises(ValueError, match="speed"):
+        reward_terms(d_min, reached, None, 1.0, 0.25, RewardConfig("scr"))
+
+
+def test_observation_split_inverts_build():
+    state = np.arange(3 * 9, dtype=np.float64).reshape(3, 9)
+    observations = build_observations(state)
+    assert observations.shape == (3, 19) and observations.dtype == np.float32
+    own, others = split_observation(observations)
+    np.testing.assert_array_equal(own, state.astype(np.float32))
+    np.testing.assert_array_equal(others[1], state[[0, 2], :5])  # human_0 sees robot, human_1
+    with pytest.raises(ValueError, match="9 \\+ 5 k"):
+        split_observation(np.zeros(12))
+
+
+@pytest.mark.parametrize("num_humans", [1, 4])
+def test_batched_81_action_evaluation_equals_the_envs_step(num_humans):
+    """A planner's one batched call over 81 robot actions equals 81 env steps."""
+    rng = np.random.default_rng(num_humans)
+    env = parallel_env(scenario="circle_crossing", num_humans=num_humans)
+    config = env.config
+    starts = rng.uniform(-1.5, 1.5, (1 + num_humans, 2))
+    goals = rng.uniform(-4, 4, (1 + num_humans, 2))
+    human_actions = rng.uniform(-1, 1, (num_humans, 2))
+    angles = np.linspace(0, 2 * np.pi, 16, endpoint=False)
+    speeds = (np.exp((np.arange(5) + 1) / 5) - 1) / (np.e - 1)
+    robot_actions = np.concatenate(
+        [
+            np.zeros((1, 2)),
+            (speeds[:, None, None] * np.stack([np.cos(angles), np.sin(angles)], -1)).reshape(-1, 2),
+        ]
+    )
+    assert robot_actions.shape == (81, 2)
+
+    # batched: (81,) robot candidates against every human at once, in one call
+    human_velocity, _ = holonomic_velocity(human_actions, 0.0, config.human_v_pref)
+    outcome = step_outcome(
+        robot_actions,
+        starts[0],
+        0.0,
+        goals[0],
+        config.robot_radius,
+        config.robot_v_pref,
+        starts[1:],
+        human_velocity,
+        config.human_radius,
+        time_step=config.time_step,
+        reward=config.reward,
+    )
+    assert outcome.reward.shape == (81,) and outcome.position.shape == (81, 2)
+
+    for k in range(81):
+        env.reset(options={"starts": starts, "goals": goals})
+        actions = {"robot_0": robot_actions[k]}
+        actions |= {f"human_{i}": human_actions[i] for i in range(num_humans)}
+        observations, rewards, terminations, _, infos = env.step(actions)
+        assert infos["robot_0"]["d_min"] == pytest.approx(outcome.d_min[k], abs=1e-12)
+        assert rewards["robot_0"] == pytest.approx(outcome.reward[k], abs=1e-12)
+        assert terminations["robot_0"] == bool(outcome.done[k])
+        if not terminations["robot_0"]:
+            np.testing.assert_allclose(observations["robot_0"][:2], outcome.position[k], atol=1e-6)
+
+
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+action = st.tuples(finite, finite)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    scenario=st.sampled_from(["paper", "circle_crossing", "square_crossing"]),
+    kinematics=st.sampled_from(["holonomic", "unicycle"]),
+    actions=st.lists(st.lists(action, min_size=4, max_size=4), min_size=1, max_size=30),
+)
+def test_random_actions_keep_observations_finite_and_in_their_space(
+    seed, scenario, kinematics, actions
+):
+    num_humans = 1 if scenario == "paper" else 3
+    env = parallel_env(scenario=scenario, num_humans=num_humans, robot_kinematics=kinematics)
+    observations, _ = env.reset(seed=seed)
+    space = env.observation_space("robot_0")
+    for step_actions in actions:
+        if not env.agents:
+            break
+        chosen = {a: step_actions[i] for i, a in enumerate(env.agents)}
+        observations, rewards, *_ = env.step(chosen)
+        for agent, observation in observations.items():
+            assert np.isfinite(observation).all()
+            assert space.contains(observation), (agent, observation)
+            assert math.isfinite(rewards[agent])
