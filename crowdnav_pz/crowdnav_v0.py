@@ -337,7 +337,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
             if at_goal:
                 parked.append(i)
             obs_out[name] = observations[i]
-            rewards[name] = goal_term[i] + collision_term[i] + discomfort_term[i]
+            rewards[name] = goal_term[i] + collision_term[i] + discomfort_term[i] + 0.0
             terminations[name] = terminated_all or at_goal
             truncations[name] = episode_over and not terminations[name]
             infos[name] = {
@@ -346,9 +346,9 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 "reached_goal": arrived_list[i],
                 "collisions": self._collisions(separation[i]) if any_collision else (),
                 "reward_terms": {
-                    "goal": goal_term[i],
-                    "collision": collision_term[i],
-                    "discomfort": discomfort_term[i],
+                    "goal": goal_term[i] + 0.0,  # + 0.0: report 0, never -0.0
+                    "collision": collision_term[i] + 0.0,
+                    "discomfort": discomfort_term[i] + 0.0,
                 },
             }
         if episode_over:

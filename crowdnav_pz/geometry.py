@@ -16,9 +16,11 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
 
     A float64 array whose last axis is contiguous is viewed, not copied.
     """
+    if type(vectors) is np.ndarray and vectors.dtype.kind == "c":
+        return vectors  # the hot path: already complex
     vectors = np.asarray(vectors)
     if vectors.dtype.kind == "c":
-        return vectors
+        return vectors.astype(np.complex128, copy=False)
     if vectors.shape[-1:] != (2,):
         raise ValueError(f"planar vectors must have shape (..., 2), got {vectors.shape}")
     if vectors.dtype != np.float64 or vectors.strides[-1] != 8:
@@ -53,10 +55,16 @@ def closest_separation(
     """
     p = as_complex(relative_position)
     v = as_complex(relative_velocity)
-    # time of closest approach t* = -Re(p conj(v)) / |v|^2 = -Re(p / v); v = 0 gives t* = 0 below
-    t = (p / (v + (v == 0))).real
-    t = np.minimum(np.maximum(-t, 0.0), time_step)
-    return np.abs(p + v * t) - radius_sum
+    # t* = -Re(p conj(v)) / |v|^2 = -Re(p / v), clipped to [0, dt]; written as p - v s with
+    # s = clip(Re(p / v), -dt, 0) to save a negation. The tiny real offset keeps v = 0 finite:
+    # there v s = 0 whatever s is, so the closest point is p itself, as it must be.
+    s = np.minimum(np.maximum((p / (v + _TINY)).real, -time_step), 0.0)
+    return np.abs(p - v * s) - radius_sum
+
+
+_TINY = 1e-290
+"""Offset that keeps ``p / v`` finite for ``v = 0`` (for ``|p| < 1e18`` m) without changing
+any quotient of a relative speed above ~1e-274 m/s."""
 
 
 def reached_goal(position: np.ndarray, goal: np.ndarray, radius: np.ndarray | float) -> np.ndarray:

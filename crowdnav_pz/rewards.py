@@ -102,14 +102,17 @@ def reward_terms(
         config: the reward parameters.
 
     Returns:
-        :class:`RewardTerms` of float64 arrays of shape S.
+        :class:`RewardTerms` of float64 arrays of shape S. A term that does not apply is 0,
+        possibly ``-0.0`` (add ``0.0`` before printing if the sign bit matters).
     """
-    d_min = np.asarray(d_min, dtype=np.float64)
-    reached_goal = np.asarray(reached_goal, dtype=bool)
+    if type(d_min) is not np.ndarray:
+        d_min = np.asarray(d_min, dtype=np.float64)
+    if type(reached_goal) is not np.ndarray:
+        reached_goal = np.asarray(reached_goal, dtype=bool)
     collided = d_min < 0.0
     blocked = collided | reached_goal  # collision, then goal, take precedence over discomfort
     goal = (reached_goal > collided) * config.success_reward  # reached and not collided
-    collision = collided * config.collision_penalty + 0.0  # + 0.0: no -0.0
+    collision = collided * config.collision_penalty
     near = np.minimum(d_min, config.discomfort_dist)  # finite where the term applies
     if config.preset == "paper":
         value = -0.1 - 0.5 * near
@@ -119,5 +122,5 @@ def reward_terms(
             if speed is None:
                 raise ValueError("the scr reward preset needs the agents' speed; got None")
             value = value * (1.0 - np.asarray(speed) / np.asarray(v_pref))
-    discomfort = value * ((d_min < config.discomfort_dist) > blocked) + 0.0
+    discomfort = value * ((d_min < config.discomfort_dist) > blocked)
     return RewardTerms(goal=goal, collision=collision, discomfort=discomfort)

@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from crowdnav_pz.dynamics import advance, step_velocity
+from crowdnav_pz.dynamics import advance
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.rewards import RewardConfig, RewardTerms, reward_terms
 
@@ -23,17 +23,18 @@ class StepOutcome(NamedTuple):
     """What one step does to the agent, for a batch of shape ``S``."""
 
     position: np.ndarray
-    """Position after the step (m), ``S + (2,)``."""
-    velocity: np.ndarray
-    """Velocity held during the step (m/s), ``S + (2,)``."""
-    theta: np.ndarray
-    """Heading after the step (rad), ``S``."""
+    """Position after the step (m) as complex ``x + 1j y``, ``S`` (see :attr:`position_xy`)."""
     d_min: np.ndarray
     """Closest separation to any other agent during the step (m), ``S``."""
     reached_goal: np.ndarray
     """Whether the agent ends the step at its goal, bool ``S``."""
     terms: RewardTerms
     """The unshaped reward terms, each ``S``; ``terms.total`` is the reward."""
+
+    @property
+    def position_xy(self) -> np.ndarray:
+        """Position after the step (m) as real ``S + (2,)``."""
+        return np.stack([self.position.real, self.position.imag], axis=-1)
 
     @property
     def reward(self) -> np.ndarray:
@@ -47,9 +48,8 @@ class StepOutcome(NamedTuple):
 
 
 def step_outcome(
-    action: np.ndarray,
+    velocity: np.ndarray,
     position: np.ndarray,
-    theta: np.ndarray | float,
     goal: np.ndarray,
     radius: float,
     v_pref: float,
@@ -59,42 +59,41 @@ def step_outcome(
     *,
     time_step: float,
     reward: RewardConfig,
-    kinematics: str = "holonomic",
 ) -> StepOutcome:
-    """The outcome of one step for a batch of actions of one agent.
+    """The outcome of one step for a batch of candidate velocities of one agent.
+
+    Velocities are what the agent holds during the step: turn actions into them with
+    :func:`crowdnav_pz.dynamics.step_velocity` (a fixed holonomic action set needs that only
+    once). Planar arguments are real ``(..., 2)`` or complex ``(...)``.
 
     Args:
-        action: candidate actions in the agent's kinematics, ``S + (2,)``, e.g. ``(81, 2)``.
-        position: the agent's position (m), broadcastable to ``S + (2,)``.
-        theta: the agent's heading (rad), broadcastable to ``S``.
-        goal: the agent's goal (m), broadcastable to ``S + (2,)``.
+        velocity: candidate velocities (m/s), ``S + (2,)`` real or ``S`` complex, e.g. 81.
+        position: the agent's position (m), broadcastable to ``S``.
+        goal: the agent's goal (m), broadcastable to ``S``.
         radius: the agent's radius (m).
         v_pref: the agent's speed limit (m/s).
-        others_position: the other agents' positions at the step's start (m),
-            broadcastable to ``S + (H, 2)``.
+        others_position: the other agents' positions at the step's start (m), broadcastable
+            to ``S + (H,)``.
         others_velocity: the other agents' velocities during the step (m/s), a prediction
-            (constant velocity, ORCA, ...), broadcastable to ``S + (H, 2)``.
+            (constant velocity, ORCA, ...), broadcastable to ``S + (H,)``.
         others_radius: their radii (m), broadcastable to ``S + (H,)``.
         time_step: ``dt`` (s).
         reward: the env's reward parameters.
-        kinematics: ``holonomic`` or ``unicycle``.
 
     Returns:
         :class:`StepOutcome` with arrays of batch shape ``S``.
     """
-    velocity, new_theta = step_velocity(action, theta, v_pref, kinematics)
     moving = as_complex(velocity)
-    here = as_complex(np.broadcast_to(np.asarray(position, dtype=np.float64), velocity.shape))
+    here = as_complex(position)
     separation = closest_separation(
         as_complex(others_position) - here[..., None],
         as_complex(others_velocity) - moving[..., None],
         radius + np.asarray(others_radius),
         time_step,
     )
-    d_min = separation.min(axis=-1)
+    d_min = separation[..., 0] if separation.shape[-1] == 1 else separation.min(axis=-1)
     new_position = advance(here, moving, time_step)
     arrived = reached_goal(new_position, as_complex(goal), radius)
     speed = np.abs(moving) if reward.preset == "scr" else None
     terms = reward_terms(d_min, arrived, speed, v_pref, time_step, reward)
-    real_position = np.stack([new_position.real, new_position.imag], axis=-1)
-    return StepOutcome(real_position, velocity, new_theta, d_min, arrived, terms)
+    return StepOutcome(new_position, d_min, arrived, terms)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -112,3 +114,15 @@ def test_spaces_are_cached_shared_and_contain_observations():
         assert space.contains(observation)
     assert env.state().shape == env.state_space.shape
     assert env.state_space.contains(env.state())
+
+
+def test_env_package_imports_none_of_the_heavy_or_higher_packages():
+    code = (
+        "import sys, crowdnav_pz, crowdnav_pz.transition; "
+        "print(' '.join(m for m in ('torch', 'rerun', 'agents', 'shaping', 'viz', "
+        "'crowdnav_pz_cli') if m in sys.modules))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip() == ""

@@ -102,6 +102,7 @@ def test_truncation_after_exactly_100_steps_standing_still():
             assert not any(truncations.values()) and infos["robot_0"]["outcome"] is None
     assert truncations == {"robot_0": True, "human_0": True}
     assert infos["robot_0"]["outcome"] == "timeout"
+    assert not any(math.copysign(1, v) < 0 for v in infos["robot_0"]["reward_terms"].values())
     assert env.num_steps == 100 and env.num_steps * env.config.time_step == 25.0
     assert env.agents == []
 
