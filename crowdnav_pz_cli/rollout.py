@@ -8,9 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.linear import LinearPolicy
+from agents.orca import ORCAPolicy
 from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
 
-HUMAN_POLICIES: tuple[str, ...] = ("linear",)
+HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
 """Policies ``--human`` accepts."""
 
 
@@ -24,8 +25,8 @@ class RolloutArgs:
     """World layout: paper, circle_crossing or square_crossing."""
     num_humans: int = 1
     """Number of humans (1 for the paper scenario)."""
-    human: str = "linear"
-    """Policy driving every human."""
+    human: str = "orca"
+    """Policy driving every human: ``orca`` (default) or ``linear`` (straight to the goal)."""
 
 
 @dataclass(frozen=True)
@@ -61,19 +62,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: RolloutArgs) -> RolloutResult:
     """Play one episode: a straight-to-goal robot, humans on ``args.human``."""
+    if args.human not in HUMAN_POLICIES:
+        raise ValueError(f"human policy {args.human!r} is unknown; accepted: orca, linear")
     config = CrowdNavConfig(scenario=args.scenario, num_humans=args.num_humans)
     env = parallel_env(config)
     robot_policy = LinearPolicy(time_step=config.time_step)
-    human_policy = LinearPolicy(time_step=config.time_step)
+    human_policy = (
+        ORCAPolicy(time_step=config.time_step)
+        if args.human == "orca"
+        else LinearPolicy(time_step=config.time_step)
+    )
     observations, infos = env.reset(seed=args.seed)
     min_separation = infos[ROBOT]["d_min"]
     robot_return = 0.0
     outcome = None
     while env.agents:
-        actions = {
-            agent: (robot_policy if agent == ROBOT else human_policy).act(observations[agent])
-            for agent in env.agents
-        }
+        actions = {ROBOT: robot_policy.act(observations[ROBOT])}
+        humans = [agent for agent in env.agents if agent != ROBOT]
+        if humans:  # every human in one batched call
+            replies = human_policy.act_batch(np.stack([observations[h] for h in humans]))
+            actions.update(zip(humans, replies, strict=True))
         observations, rewards, _, _, infos = env.step(actions)
         min_separation = min(min_separation, infos[ROBOT]["d_min"])
         robot_return += rewards[ROBOT]

@@ -114,6 +114,15 @@ def test_cli_unknown_choice_exits_2():
     assert exit_info.value.code == 2
 
 
+def test_cli_default_rollout_orca_human_avoids_the_straight_robot(capsys):
+    assert main(["rollout"]) == 0
+    fields = dict(item.split("=") for item in capsys.readouterr().out.split())
+    assert fields["outcome"] == "success"  # the ORCA human steps aside
+    assert float(fields["min_separation"].rstrip("m")) >= 0.0
+    assert main(["rollout", "--human", "linear"]) == 0  # two straight walkers collide
+    assert "outcome=collision" in capsys.readouterr().out
+
+
 def test_cli_rollout_prints_outcome_steps_and_separation():
     result = subprocess.run(
         [sys.executable, "-m", "crowdnav_pz_cli.main", "rollout", "--seed", "3"],

@@ -1,0 +1,175 @@
+"""Time the numpy ORCA (agents/orca.py) against RVO2 (pyrvo), per decision.
+
+Run with ``python -m benchmarks.bench_orca`` (pyrvo is the test oracle: ``pip install
+--no-deps pyrvo==0.4.3``). RVO2 is timed the way CrowdNav's ``ORCA.predict`` uses it: per
+decision, build a simulator holding the deciding agent and every other agent, set the
+preferred velocities, ``doStep`` (which computes every simulated agent's velocity, as
+CrowdNav's simulator does), read the deciding agent's velocity. For the crowd of 64 the table
+also shows RVO2's best case, one shared simulator stepping all 64 agents at once.
+
+States are CrowdNav-like and seeded: radius 0.3 m, v_pref 1 m/s, speeds up to 1 m/s, agents
+uniform in a square (6 m for the 11-agent groups, 16 m for the crowd of 64), single
+neighbours 0.7-5 m away. Each row prints microseconds per decision (best of several
+repeats), the ratio ours / RVO2, the largest velocity difference between the two (RVO2 is
+given the policy's own preferred velocities, tie-break rotation included, so 0 means
+bit-identical) and the share of decisions that needed linearProgram3.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pyrvo
+
+from agents.orca import ORCAPolicy, preferred_velocity
+
+OWN, OTHER = 9, 5
+POLICY = ORCAPolicy()
+PARAMS = (POLICY.neighbor_dist, POLICY.max_neighbors, POLICY.time_horizon, 5.0)
+
+
+def crowd_observations(rng: np.random.Generator, agents: int, side: float) -> np.ndarray:
+    """Observations of all ``agents`` agents of one random crowd, (agents, 9 + 5 (agents-1))."""
+    position = rng.uniform(-side / 2, side / 2, (agents, 2))
+    heading = rng.uniform(0, 2 * np.pi, agents)
+    velocity = rng.uniform(0, 1, (agents, 1)) * np.stack((np.cos(heading), np.sin(heading)), 1)
+    goal = rng.uniform(-side / 2, side / 2, (agents, 2))
+    state = np.concatenate((position, velocity, np.full((agents, 1), 0.3)), axis=1)
+    rows = []
+    for agent in range(agents):
+        own = np.r_[state[agent], goal[agent], 1.0, heading[agent]]
+        rows.append(np.r_[own, np.delete(state, agent, axis=0).ravel()])
+    return np.array(rows, dtype=np.float32)
+
+
+def pair_observations(rng: np.random.Generator, count: int) -> np.ndarray:
+    """``count`` two-agent observations with the other agent 0.7-5 m away."""
+    rows = []
+    for _ in range(count):
+        row = crowd_observations(rng, 2, 8.0)[0]
+        angle, distance = rng.uniform(0, 2 * np.pi), rng.uniform(0.7, 5.0)
+        row[OWN : OWN + 2] = row[0:2] + distance * np.array([np.cos(angle), np.sin(angle)])
+        rows.append(row)
+    return np.array(rows, dtype=np.float32)
+
+
+def pyrvo_decision(observation: np.ndarray, pref: tuple[float, float]) -> tuple[float, float]:
+    """One decision as CrowdNav's ORCA.predict: fresh simulator, everyone in it, one step."""
+    own = observation[:OWN].tolist()
+    sim = pyrvo.RVOSimulator(POLICY.time_step, *PARAMS, 0.3, 1.0)
+    sim.add_agent((own[0], own[1]), *PARAMS, own[4] + 0.01, own[7], (own[2], own[3]))
+    others = observation[OWN:].reshape(-1, OTHER).tolist()
+    for px, py, vx, vy, radius in others:
+        sim.add_agent((px, py), *PARAMS, radius + 0.01, 1.0, (vx, vy))
+    sim.set_agent_pref_velocity(0, pref)
+    for index in range(len(others)):
+        sim.set_agent_pref_velocity(index + 1, (0.0, 0.0))
+    sim.do_step()
+    velocity = sim.get_agent_velocity(0)
+    return velocity.x, velocity.y
+
+
+def pyrvo_shared_crowd(observations: np.ndarray, prefs: list[tuple[float, float]]) -> np.ndarray:
+    """RVO2's best case for a crowd: one simulator with every agent, one step for all."""
+    sim = pyrvo.RVOSimulator(POLICY.time_step, *PARAMS, 0.3, 1.0)
+    for row, pref in zip(observations.tolist(), prefs, strict=True):
+        sim.add_agent((row[0], row[1]), *PARAMS, row[4] + 0.01, row[7], (row[2], row[3]))
+        sim.set_agent_pref_velocity(sim.get_num_agents() - 1, pref)
+    sim.do_step()
+    return np.array([sim.get_agent_velocity(i).to_tuple() for i in range(len(observations))])
+
+
+def best_time(function: Callable[[], object], repeats: int, number: int) -> float:
+    """Best wall time of one call, in seconds, over ``repeats`` runs of ``number`` calls."""
+    best = np.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for _ in range(number):
+            function()
+        best = min(best, (time.perf_counter() - start) / number)
+    return best
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the table."""
+
+    case: str
+    ours_form: str
+    ours_us: float
+    rvo2_us: float
+    max_difference: float
+    lp3_share: float
+
+
+def measure(case: str, observations: np.ndarray, batched: bool, number: int) -> Row:
+    """Time ``observations`` (B decisions) both ways; per-decision microseconds."""
+    obs64 = observations.astype(np.float64)
+    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    decisions = len(observations)
+
+    def ours_batched() -> np.ndarray:
+        return POLICY.act_batch(observations)
+
+    def ours_single() -> np.ndarray:
+        return np.array([POLICY.act(row) for row in observations])
+
+    def rvo2() -> np.ndarray:
+        pairs = zip(observations, prefs, strict=True)
+        return np.array([pyrvo_decision(row, tuple(pref)) for row, pref in pairs])
+
+    ours = ours_batched if batched else ours_single
+    difference = float(np.abs(ours() - rvo2()).max())
+    ours_s = best_time(ours, 7, number) / decisions
+    rvo2_s = best_time(rvo2, 7, number) / decisions
+    form = f"act_batch(B={decisions})" if batched else "act() per decision"
+    share = float(POLICY.solve(observations).used_lp3.mean())
+    return Row(case, form, ours_s * 1e6, rvo2_s * 1e6, difference, share)
+
+
+def main() -> None:
+    """Measure every case and print the table."""
+    rng = np.random.default_rng(0)
+    pairs = pair_observations(rng, 64)
+    groups = np.concatenate([crowd_observations(rng, 11, 6.0)[:1] for _ in range(64)])
+    crowd = crowd_observations(rng, 64, 16.0)
+    cadrl = np.repeat(pairs[:1], 81, axis=0)
+    cadrl[:, 2:4] = rng.uniform(-1, 1, (81, 2))  # 81 hypothetical robot replies
+    rows = [
+        measure("1 decision, 1 neighbour", pairs[:8], batched=False, number=50),
+        measure("1 decision, 10 neighbours", groups[:8], batched=False, number=30),
+        measure("64 decisions, 1 neighbour each", pairs, batched=True, number=40),
+        measure("81 decisions, 1 neighbour (CADRL)", cadrl, batched=True, number=40),
+        measure("64 decisions, 10 neighbours each", groups, batched=True, number=10),
+        measure("crowd of 64, 63 neighbours each", crowd, batched=True, number=3),
+    ]
+    obs64 = crowd.astype(np.float64)
+    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    shared = best_time(lambda: pyrvo_shared_crowd(crowd, prefs), 7, 20) / len(crowd) * 1e6
+    shared_difference = np.abs(POLICY.act_batch(crowd) - pyrvo_shared_crowd(crowd, prefs)).max()
+
+    header = (
+        f"{'case':<36} {'ours':<22} {'ours us':>9} {'RVO2 us':>9} {'ours/RVO2':>10} "
+        f"{'max |dv|':>9} {'lp3':>5}"
+    )
+    print("per-decision time, numpy ORCA vs RVO2 (pyrvo 0.4.3, CrowdNav-style per decision)")
+    print(header)
+    print("-" * len(header))
+    for row in rows:
+        print(
+            f"{row.case:<36} {row.ours_form:<22} {row.ours_us:9.2f} {row.rvo2_us:9.2f} "
+            f"{row.ours_us / row.rvo2_us:10.2f} {row.max_difference:9.1e} {row.lp3_share:5.0%}"
+        )
+    crowd_row = rows[-1]
+    print(
+        f"{'crowd of 64, RVO2 one shared sim':<36} {crowd_row.ours_form:<22} "
+        f"{crowd_row.ours_us:9.2f} {shared:9.2f} {crowd_row.ours_us / shared:10.2f} "
+        f"{shared_difference:9.1e} {crowd_row.lp3_share:5.0%}"
+    )
+
+
+if __name__ == "__main__":
+    main()

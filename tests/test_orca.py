@@ -1,0 +1,528 @@
+"""Tests of the numpy ORCA (agents/orca.py) against RVO2 itself and on behaviours.
+
+The oracle is ``pyrvo`` (RVO2-Library 2.x wrapped for Python; a test-only dependency,
+``pip install --no-deps pyrvo==0.4.3``), driven the way CrowdNav's ``ORCA.predict`` drives its
+``rvo2`` simulator: a fresh simulator per decision holding the deciding agent and every other
+agent, radii ``r + 0.01 + safety_space``, the others' preferred velocities zero, one
+``doStep``, then the deciding agent's new velocity.
+"""
+
+from __future__ import annotations
+
+import hypothesis.extra.numpy as hnp
+import numpy as np
+import pyrvo
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agents.orca import (
+    RADIUS_MARGIN,
+    OrcaLines,
+    ORCAPolicy,
+    agent_orca_lines,
+    orca_velocities,
+    preferred_velocity,
+    solve_orca_program,
+)
+
+OWN, OTHER = 9, 5
+
+# No state may make the maths divide by zero or produce NaN, even on the way.
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+
+# --- the oracle ------------------------------------------------------------------------------
+
+
+def crowdnav_pref_velocity(observation: np.ndarray) -> tuple[float, float]:
+    """CrowdNav's rule, written independently: goal direction, speed min(v_pref, dist / 1 s)."""
+    px, py, _, _, _, gx, gy, v_pref, _ = (float(value) for value in observation[:OWN])
+    velocity = np.array((gx - px, gy - py))
+    speed = float(np.linalg.norm(velocity))
+    pref = velocity / speed * v_pref if speed > v_pref else velocity
+    return float(pref[0]), float(pref[1])
+
+
+def rvo2_velocity(
+    observation: np.ndarray, policy: ORCAPolicy, pref: tuple[float, float]
+) -> tuple[float, float]:
+    """The deciding agent's new velocity from a fresh pyrvo simulator, as CrowdNav builds it."""
+    own = [float(value) for value in observation[:OWN]]
+    others = np.asarray(observation[OWN:], dtype=np.float64).reshape(-1, OTHER)
+    params = (
+        policy.neighbor_dist,
+        policy.max_neighbors,
+        policy.time_horizon,
+        policy.time_horizon_obst,
+    )
+    margin = RADIUS_MARGIN + policy.safety_space
+    sim = pyrvo.RVOSimulator(policy.time_step, *params, 0.3, 1.0)
+    sim.add_agent((own[0], own[1]), *params, own[4] + margin, own[7], (own[2], own[3]))
+    for px, py, vx, vy, radius in others.tolist():
+        sim.add_agent((px, py), *params, radius + margin, 1.0, (vx, vy))
+    sim.set_agent_pref_velocity(0, pref)
+    for index in range(len(others)):
+        sim.set_agent_pref_velocity(index + 1, (0.0, 0.0))
+    sim.do_step()
+    velocity = sim.get_agent_velocity(0)
+    return velocity.x, velocity.y
+
+
+def rvo2_batch(observations: np.ndarray, policy: ORCAPolicy, prefs: np.ndarray) -> np.ndarray:
+    """:func:`rvo2_velocity` for every row, with the given (B, 2) preferred velocities."""
+    return np.array(
+        [
+            rvo2_velocity(row, policy, (float(pref[0]), float(pref[1])))
+            for row, pref in zip(observations, prefs, strict=True)
+        ]
+    )
+
+
+def our_pref(observations: np.ndarray, angle: float = 0.0) -> np.ndarray:
+    """The policy's own preferred velocities, (B, 2) float64."""
+    obs = observations.astype(np.float64)
+    return preferred_velocity(obs[:, 0:2].T, obs[:, 5:7].T, obs[:, 7], angle).T
+
+
+# --- random states ---------------------------------------------------------------------------
+
+
+def random_observations(rng: np.random.Generator, count: int, others: int, side: float):
+    """``count`` float32 observations of an agent among ``others`` agents in a square.
+
+    Positions are uniform in a ``side`` x ``side`` square (dense squares overlap agents and
+    make lp2 infeasible), speeds up to 1.5 m/s in random directions, radii 0.1-0.5 m,
+    v_pref 0.2-1.5 m/s; a fifth of the goals are the position itself, a fifth within 1 m.
+    """
+    total = others + 1
+    position = rng.uniform(-side / 2, side / 2, (count, total, 2))
+    speed = rng.uniform(0.0, 1.5, (count, total, 1))
+    heading = rng.uniform(0.0, 2 * np.pi, (count, total, 1))
+    velocity = speed * np.concatenate((np.cos(heading), np.sin(heading)), axis=2)
+    radius = rng.uniform(0.1, 0.5, (count, total))
+    kind = rng.uniform(size=count)
+    goal = rng.uniform(-6.0, 6.0, (count, 2))
+    near = kind < 0.4
+    goal[near] = position[near, 0] + rng.uniform(-0.7, 0.7, (int(near.sum()), 2))
+    goal[kind < 0.2] = position[kind < 0.2, 0]
+    own = np.concatenate(
+        (
+            position[:, 0],
+            velocity[:, 0],
+            radius[:, :1],
+            goal,
+            rng.uniform(0.2, 1.5, (count, 1)),
+            heading[:, 0],
+        ),
+        axis=1,
+    )
+    rest = np.concatenate((position[:, 1:], velocity[:, 1:], radius[:, 1:, None]), axis=2)
+    return np.concatenate((own, rest.reshape(count, -1)), axis=1).astype(np.float32)
+
+
+def two_agent_states() -> np.ndarray:
+    """3000 seeded two-agent states: a third overlapping, some beyond neighbor_dist."""
+    rng = np.random.default_rng(2024)
+    obs = random_observations(rng, 3000, 1, side=4.0)
+    # Place the other agent at a controlled offset: overlapping, close, or far away.
+    distance = np.concatenate(
+        (rng.uniform(0.0, 0.6, 1000), rng.uniform(0.6, 3.0, 1200), rng.uniform(3.0, 12.0, 800))
+    )
+    angle = rng.uniform(0.0, 2 * np.pi, 3000)
+    obs[:, OWN] = obs[:, 0] + distance * np.cos(angle)
+    obs[:, OWN + 1] = obs[:, 1] + distance * np.sin(angle)
+    return obs
+
+
+def crowd_states() -> list[np.ndarray]:
+    """560 seeded crowds of 3..10 agents (70 of each size) in 1.5-4 m squares."""
+    rng = np.random.default_rng(7)
+    groups = []
+    for others in range(2, 10):
+        groups.append(
+            np.concatenate(
+                [random_observations(rng, 1, others, rng.uniform(1.5, 4.0)) for _ in range(70)]
+            )
+        )
+    return groups
+
+
+@pytest.fixture(scope="module")
+def two_agent() -> np.ndarray:
+    return two_agent_states()
+
+
+@pytest.fixture(scope="module")
+def crowds() -> list[np.ndarray]:
+    return crowd_states()
+
+
+# --- agreement with RVO2 ---------------------------------------------------------------------
+
+
+def test_two_agents_match_rvo2(two_agent: np.ndarray) -> None:
+    policy = ORCAPolicy()
+    ours = policy.act_batch(two_agent)
+    prefs = np.array([crowdnav_pref_velocity(row) for row in two_agent])
+    reference = rvo2_batch(two_agent, policy, prefs)
+    assert ours.dtype == np.float32 and ours.shape == (3000, 2)
+    assert np.abs(ours - reference).max() <= 1e-4
+    # The states cover every branch of the line construction and of the solver.
+    offset = two_agent[:, OWN : OWN + 2] - two_agent[:, 0:2]
+    distance = np.hypot(offset[:, 0], offset[:, 1])
+    overlapping = distance <= two_agent[:, 4] + two_agent[:, OWN + 4] + 2 * RADIUS_MARGIN
+    assert overlapping.sum() > 500
+    assert (distance >= policy.neighbor_dist).sum() > 100
+    # Apart and in range: cut-off circle, left leg and right leg all occur (RVO2's tests).
+    apart = ~overlapping & (distance < policy.neighbor_dist)
+    relative_velocity = two_agent[:, 2:4] - two_agent[:, OWN + 2 : OWN + 4]
+    w = relative_velocity - offset / policy.time_horizon
+    combined = two_agent[:, 4] + two_agent[:, OWN + 4] + 2 * RADIUS_MARGIN
+    w_dot_p = (w * offset).sum(axis=1)
+    cut_off = (w_dot_p < 0) & (w_dot_p**2 > combined**2 * (w * w).sum(axis=1))
+    left_leg = offset[:, 0] * w[:, 1] - offset[:, 1] * w[:, 0] > 0
+    for branch in (cut_off, ~cut_off & left_leg, ~cut_off & ~left_leg):
+        assert (apart & branch).sum() > 200
+    used_lp3 = policy.solve(two_agent).used_lp3
+    assert 0.02 < used_lp3.mean() < 0.9
+
+
+def test_crowds_match_rvo2_and_exercise_lp3(crowds: list[np.ndarray]) -> None:
+    policy = ORCAPolicy()
+    lp3 = []
+    for group in crowds:
+        prefs = np.array([crowdnav_pref_velocity(row) for row in group])
+        reference = rvo2_batch(group, policy, prefs)
+        assert np.abs(policy.act_batch(group) - reference).max() <= 1e-4
+        lp3.append(policy.solve(group).used_lp3)
+    # Dense crowds make lp2 infeasible; lp3 must really have run, and not everywhere.
+    share = np.concatenate(lp3).mean()
+    assert 0.2 < share < 0.95
+
+
+def test_bit_identical_to_rvo2_without_tie_break(
+    two_agent: np.ndarray, crowds: list[np.ndarray]
+) -> None:
+    """Float32 in RVO2's operation order: the very same bits as RVO2, lp3 included."""
+    policy = ORCAPolicy(tie_break_angle=0.0)
+    for group in [two_agent, *crowds]:
+        reference = rvo2_batch(group, policy, our_pref(group))
+        np.testing.assert_array_equal(policy.act_batch(group), reference.astype(np.float32))
+
+
+def test_other_parameters_match_rvo2(crowds: list[np.ndarray]) -> None:
+    """Neighbour cut-off, max_neighbors truncation, horizons and safety space as RVO2."""
+    policy = ORCAPolicy(
+        neighbor_dist=1.5,
+        max_neighbors=3,
+        time_horizon=2.0,
+        time_horizon_obst=1.0,
+        safety_space=0.05,
+        time_step=0.1,
+        tie_break_angle=0.0,
+    )
+    for group in crowds[3:]:
+        reference = rvo2_batch(group, policy, our_pref(group))
+        np.testing.assert_array_equal(policy.act_batch(group), reference.astype(np.float32))
+
+
+def test_no_neighbour_at_all_is_the_capped_preferred_velocity() -> None:
+    policy = ORCAPolicy(max_neighbors=0)
+    obs = np.array([[0, 0, 0.5, 0, 0.3, 3, 4, 1.2, 0, 1, 0, 0, 0, 0.3]], dtype=np.float32)
+    # 1.2 m/s towards (3, 4); the tie-break turns it by 1e-6 rad.
+    np.testing.assert_allclose(policy.act_batch(obs), [[0.72, 0.96]], atol=2e-6)
+    alone = ORCAPolicy().act(obs[0, :OWN])
+    np.testing.assert_allclose(alone, [0.72, 0.96], atol=2e-6)
+
+
+def test_equal_distances_keep_input_order_as_rvo2() -> None:
+    """Ties in the neighbour sort keep the input order, as RVO2's kd-tree for <= 10 agents."""
+    policy = ORCAPolicy(max_neighbors=2, tie_break_angle=0.0)
+    own = [0, 0, 0.4, 0.1, 0.3, 5, 0, 1, 0]
+    # Three neighbours at exactly the same distance 1; only the first two count.
+    others = [[0, 1, 0.2, -0.5, 0.3], [-1, 0, 0.5, 0.1, 0.3], [1, 0, -0.6, 0.0, 0.3]]
+    obs = np.array([own + [value for other in others for value in other]], dtype=np.float32)
+    reference = rvo2_batch(obs, policy, our_pref(obs))
+    ours = policy.act_batch(obs)
+    np.testing.assert_array_equal(ours, reference.astype(np.float32))
+    dropped = np.array([own + others[0] + others[1]], dtype=np.float32)
+    np.testing.assert_array_equal(ours, policy.act_batch(dropped))
+    assert not np.allclose(ours, ORCAPolicy(tie_break_angle=0.0).act_batch(obs))
+
+
+def test_float64_variant_agrees_on_well_conditioned_states(two_agent: np.ndarray) -> None:
+    obs = two_agent.astype(np.float64)
+    kwargs = {"time_step": 0.25, "time_horizon": 5.0, "neighbor_dist": 10.0, "max_neighbors": 10}
+    args = (
+        obs[:, 0:2],
+        obs[:, 2:4],
+        obs[:, 4] + RADIUS_MARGIN,
+        obs[:, 7],
+        our_pref(two_agent),
+        obs[:, None, OWN : OWN + 2],
+        obs[:, None, OWN + 2 : OWN + 4],
+        obs[:, None, OWN + 4] + RADIUS_MARGIN,
+    )
+    single = orca_velocities(*args, **kwargs)
+    double = orca_velocities(*args, **kwargs, dtype=np.float64)
+    assert single.dtype == double.dtype == np.float64
+    np.testing.assert_array_equal(single, ORCAPolicy(tie_break_angle=0.0).act_batch(two_agent))
+    assert np.abs(single - double).max() < 1e-4
+
+
+def test_neighbor_mask_is_the_same_as_leaving_the_agent_out(crowds: list[np.ndarray]) -> None:
+    group = crowds[4].astype(np.float64)  # 7 agents: the decider and 6 others
+    others = group[:, OWN:].reshape(len(group), -1, OTHER)
+    mask = np.ones(others.shape[:2], dtype=bool)
+    mask[:, 1::2] = False
+    kwargs = {"time_step": 0.25, "time_horizon": 5.0, "neighbor_dist": 10.0, "max_neighbors": 10}
+    pref = our_pref(group)
+    masked = orca_velocities(
+        group[:, 0:2],
+        group[:, 2:4],
+        group[:, 4],
+        group[:, 7],
+        pref,
+        np.where(mask[:, :, None], others[:, :, 0:2], np.nan),  # hidden agents may be NaN
+        others[:, :, 2:4],
+        others[:, :, 4],
+        mask,
+        **kwargs,
+    )
+    kept = others[:, ::2]
+    removed = orca_velocities(
+        group[:, 0:2],
+        group[:, 2:4],
+        group[:, 4],
+        group[:, 7],
+        pref,
+        kept[:, :, 0:2],
+        kept[:, :, 2:4],
+        kept[:, :, 4],
+        **kwargs,
+    )
+    np.testing.assert_array_equal(masked, removed)
+
+
+def test_preferred_velocity_rule() -> None:
+    position = np.array([[0.0, 0.0, 1.0, 2.0], [0.0, 0.0, 1.0, -1.0]])
+    goal = np.array([[3.0, 0.3, 1.0, 2.0], [4.0, 0.4, 1.0, -1.5]])
+    v_pref = np.array([1.0, 1.0, 1.0, 0.3])
+    pref = preferred_velocity(position, goal, v_pref)
+    np.testing.assert_allclose(pref.T, [[0.6, 0.8], [0.3, 0.4], [0.0, 0.0], [0.0, -0.3]])
+    for row in range(4):  # same as the independent CrowdNav formula
+        observation = np.r_[position[:, row], 0, 0, 0.3, goal[:, row], v_pref[row], 0]
+        np.testing.assert_allclose(pref[:, row], crowdnav_pref_velocity(observation))
+    turned = preferred_velocity(position, goal, v_pref, 1e-6)
+    np.testing.assert_allclose(np.hypot(*turned), np.hypot(*pref), rtol=1e-12)
+    cross = pref[0] * turned[1] - pref[1] * turned[0]  # counter-clockwise by 1e-6 rad
+    np.testing.assert_allclose(cross, 1e-6 * np.hypot(*pref) ** 2, rtol=1e-6, atol=1e-18)
+
+
+def test_act_is_act_batch_on_one_row(crowds: list[np.ndarray]) -> None:
+    policy = ORCAPolicy()
+    batch = policy.act_batch(crowds[0])
+    for row, expected in zip(crowds[0][:20], batch[:20], strict=True):
+        single = policy.act(row)
+        assert single.dtype == np.float32 and single.shape == (2,)
+        np.testing.assert_array_equal(single, expected)
+    assert policy.act_batch(np.zeros((0, OWN + OTHER), dtype=np.float32)).shape == (0, 2)
+
+
+def test_obstacle_lines_stay_hard_in_lp3() -> None:
+    """The solver's obstacle-line hook: lp3 relaxes agent lines only, never obstacle lines.
+
+    Line 0 allows vx <= 0, line 1 (an agent line) demands vx >= 0.5: infeasible together.
+    """
+    lines = OrcaLines(
+        direction_x=np.zeros((2, 1), dtype=np.float32),
+        direction_y=np.array([[1.0], [-1.0]], dtype=np.float32),
+        point_x=np.array([[0.0], [0.5]], dtype=np.float32),
+        point_y=np.zeros((2, 1), dtype=np.float32),
+        active=np.ones((2, 1), dtype=bool),
+    )
+    pref = np.array([[1.0], [0.0]], dtype=np.float32)
+    soft = solve_orca_program(lines, [1.0], pref, num_obstacle_lines=0)
+    hard = solve_orca_program(lines, [1.0], pref, num_obstacle_lines=1)
+    assert soft.used_lp3[0] and hard.used_lp3[0]
+    np.testing.assert_allclose(soft.velocity[0, 0], 0.25, atol=1e-6)  # splits the violation
+    assert hard.velocity[0, 0] <= 1e-7  # keeps vx <= 0
+    assert np.hypot(*hard.velocity[0]) <= 1.0 + 1e-6
+
+
+# --- behaviour in closed loop ----------------------------------------------------------------
+
+
+def observations_of(position, velocity, goal, radius, v_pref) -> np.ndarray:
+    """SPEC-layout float32 observations of n agents: own full state, then the others in order."""
+    count = len(position)
+    heading = np.arctan2(velocity[:, 1], velocity[:, 0])
+    rows = []
+    for agent in range(count):
+        own = [*position[agent], *velocity[agent], radius, *goal[agent], v_pref, heading[agent]]
+        others = [[*position[o], *velocity[o], radius] for o in range(count) if o != agent]
+        rows.append(own + [value for other in others for value in other])
+    return np.array(rows, dtype=np.float32)
+
+
+def simulate(policy, start, goal, radius=0.3, v_pref=1.0, time_step=0.25, steps=160):
+    """Run every agent on ``policy``; return (steps until all are home or None, min gap).
+
+    The gap is the smallest centre distance minus the sum of radii over every pair, taken at
+    the closest point of each step (constant velocities within a step), not only at its ends.
+    """
+    position, goal = np.array(start, dtype=float), np.array(goal, dtype=float)
+    velocity = np.zeros_like(position)
+    upper = np.triu_indices(len(position), 1)
+    min_gap = np.inf
+    for step in range(steps):
+        observations = observations_of(position, velocity, goal, radius, v_pref)
+        action = policy.act_batch(observations).astype(np.float64)
+        relative = (position[:, None] - position[None])[upper]
+        relative_velocity = (action[:, None] - action[None])[upper]
+        speed_sq = np.maximum((relative_velocity**2).sum(axis=1), 1e-300)
+        when = np.clip(-(relative * relative_velocity).sum(axis=1) / speed_sq, 0.0, time_step)
+        closest = np.linalg.norm(relative + when[:, None] * relative_velocity, axis=1)
+        min_gap = min(min_gap, float(closest.min()) - 2 * radius)
+        position += action * time_step
+        velocity = action
+        if (np.linalg.norm(position - goal, axis=1) < radius).all():
+            return step + 1, min_gap
+    return None, min_gap
+
+
+def test_exact_head_on_pair_passes_thanks_to_the_tie_break() -> None:
+    start, goal = [[0.0, -4.0], [0.0, 4.0]], [[0.0, 4.0], [0.0, -4.0]]
+    arrived, gap = simulate(ORCAPolicy(), start, goal, steps=100)
+    assert arrived is not None and arrived <= 50
+    assert gap > 0.0
+    # Without the tie-break the symmetric pair stalls nose to nose, as RVO2 does.
+    stalled, _ = simulate(ORCAPolicy(tie_break_angle=0.0), start, goal, steps=100)
+    assert stalled is None
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_ten_agents_swap_across_a_circle(seed: int) -> None:
+    """10 agents on a 4 m circle, start jitter +-0.5 m per axis, goals diametrically opposite.
+
+    (Without jitter the perfectly symmetric ring gridlocks, in RVO2 as here.)
+    """
+    rng = np.random.default_rng(seed)
+    angle = 2 * np.pi * np.arange(10) / 10
+    start = 4.0 * np.stack((np.cos(angle), np.sin(angle)), axis=1) + rng.uniform(-0.5, 0.5, (10, 2))
+    arrived, gap = simulate(ORCAPolicy(), start, -start, steps=200)
+    assert arrived is not None
+    assert gap >= 0.0
+
+
+crowd_arrays = st.integers(0, 5).flatmap(
+    lambda others: hnp.arrays(
+        np.float32,
+        (st.integers(1, 4).map(lambda batch: (batch, OWN + OTHER * others))),
+        # A 1 cm grid: exact coincidences and zeros happen, float underflow does not.
+        elements=st.integers(-300, 300).map(lambda centimetres: centimetres / 100),
+    )
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(crowd_arrays)
+def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
+    obs = raw.copy()
+    obs[:, 4] = np.abs(obs[:, 4]) / 6.0  # radii 0..0.5 m
+    obs[:, OWN + 4 :: OTHER] = np.abs(obs[:, OWN + 4 :: OTHER]) / 6.0
+    obs[:, 7] = np.abs(obs[:, 7]) / 2.0  # v_pref 0..1.5 m/s
+    policy = ORCAPolicy()
+    velocity = policy.act_batch(obs).astype(np.float64)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    assert np.isfinite(velocity).all()
+    assert (speed <= obs[:, 7] * (1 + 1e-6) + 1e-6).all()
+    prefs = np.array([crowdnav_pref_velocity(row) for row in obs])
+    assert np.abs(velocity - rvo2_batch(obs, policy, prefs)).max() <= 1e-4
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("neighbor_dist", 0.0),
+        ("neighbor_dist", -1.0),
+        ("time_horizon", 0.0),
+        ("time_horizon", -5.0),
+        ("time_horizon_obst", 0.0),
+        ("time_step", 0.0),
+        ("time_step", float("nan")),
+        ("safety_space", -0.1),
+        ("max_neighbors", -1),
+        ("max_neighbors", 2.5),
+        ("tie_break_angle", 0.1),
+        ("tie_break_angle", -1e-6),
+    ],
+)
+def test_bad_parameters_name_the_field(field: str, value: float) -> None:
+    with pytest.raises(ValueError, match=field):
+        ORCAPolicy(**{field: value})
+
+
+GOOD = np.array([0, 0, 0, 0, 0.3, 1, 1, 1, 0, 2, 0, 0, 0, 0.3], dtype=np.float32)
+
+
+@pytest.mark.parametrize(
+    ("observation", "message"),
+    [
+        (GOOD[None, :], "1-D"),
+        (GOOD[:10], "9 \\+ 5k"),
+        (GOOD[:8], "9 \\+ 5k"),
+        (np.r_[GOOD[:4], np.nan, GOOD[5:]], "finite"),
+        (np.r_[GOOD[:2], np.inf, GOOD[3:]], "finite"),
+        (np.r_[GOOD[:4], -0.3, GOOD[5:]], "radius \\(index 4\\)"),
+        (np.r_[GOOD[:13], -0.1], "radius \\(index 13\\)"),
+        (np.r_[GOOD[:7], -1.0, GOOD[8:]], "v_pref"),
+        (np.array(["a"] * 14), "real numbers"),
+    ],
+)
+def test_bad_observations_are_named(observation: np.ndarray, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        ORCAPolicy().act(observation)
+
+
+@pytest.mark.parametrize("observations", [GOOD, GOOD[None, None, :], np.zeros((2, 12))])
+def test_bad_batches_are_named(observations: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="9 \\+ 5k"):
+        ORCAPolicy().act_batch(observations)
+
+
+def test_bad_pure_function_input() -> None:
+    position, velocity = np.zeros((3, 2)), np.zeros((3, 2))
+    radius, speed, pref = np.full(3, 0.3), np.ones(3), np.zeros((3, 2))
+    neighbors, neighbor_radius = np.ones((3, 2, 2)), np.full((3, 2), 0.3)
+    kwargs = {"time_step": 0.25, "time_horizon": 5.0, "neighbor_dist": 10.0, "max_neighbors": 10}
+    args = (position, velocity, radius, speed, pref, neighbors, neighbors, neighbor_radius)
+    assert orca_velocities(*args, **kwargs).shape == (3, 2)
+    with pytest.raises(ValueError, match="radius must have shape"):
+        orca_velocities(*args[:2], np.full(2, 0.3), *args[3:], **kwargs)
+    with pytest.raises(ValueError, match="neighbor_position must have shape"):
+        orca_velocities(*args[:5], np.ones((3, 2)), *args[6:], **kwargs)
+    with pytest.raises(ValueError, match="neighbor_mask must have shape"):
+        orca_velocities(*args, np.ones((3, 3), dtype=bool), **kwargs)
+    with pytest.raises(ValueError, match="max_speed must have shape"):
+        orca_velocities(*args[:3], np.ones(2), *args[4:], **kwargs)
+    for name, value in [
+        ("time_step", 0.0),
+        ("time_horizon", -1.0),
+        ("neighbor_dist", 0.0),
+        ("max_neighbors", -2),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            orca_velocities(*args, **{**kwargs, name: value})
+    with pytest.raises(ValueError, match="dtype"):
+        orca_velocities(*args, **kwargs, dtype=np.float16)
+    lines = agent_orca_lines(
+        position.T, velocity.T, radius, neighbors.transpose(2, 1, 0),
+        neighbors.transpose(2, 1, 0), neighbor_radius.T, **kwargs,
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="num_obstacle_lines"):
+        solve_orca_program(lines, speed, pref.T, num_obstacle_lines=3)
