@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from crowdnav_pz_cli import rollout
+from crowdnav_pz_cli import rollout, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,6 +28,16 @@ def build_parser() -> argparse.ArgumentParser:
             "rollout", help="play one episode with fixed policies and print its outcome"
         )
     )
+    train.add_train_arguments(
+        commands.add_parser(
+            "train",
+            help="train CADRL (imitation, RL, evaluation) into a run directory",
+            description="Train the CADRL robot: imitation from ORCA, RL, then greedy tests.",
+        )
+    )
+    train.add_evaluate_arguments(
+        commands.add_parser("evaluate", help="greedy test episodes of a trained run")
+    )
     return parser
 
 
@@ -35,7 +45,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``), run the subcommand, return the exit status."""
     parser = build_parser()
     namespace = parser.parse_args(argv)
-    handlers = {"rollout": rollout.main}
+    handlers = {"rollout": rollout.main, "train": train.train_main, "evaluate": train.evaluate_main}
     try:
         return handlers[namespace.command](namespace)
     except ValueError as error:

@@ -1,0 +1,404 @@
+"""CADRL: a value network over the rotated joint state, and a one-step lookahead policy.
+
+Chen, Liu, Everett and How, "Decentralized non-communicating multiagent collision avoidance
+with deep reinforcement learning" (2017), as packaged by CrowdNav and used by the paper:
+
+* the joint state of the robot and one human, ``[px, py, vx, vy, r, gx, gy, v_pref, theta,
+  px1, py1, vx1, vy1, r1]`` (exactly a 2-agent observation of this env), is turned into the
+  agent-centric *rotated* state ``[dg, v_pref, theta, radius, vx, vy, px1, py1, vx1, vy1,
+  radius1, da, radius_sum]`` (13 values; x along the direction to the goal, the human's
+  position relative to the robot; theta relative to that direction for a unicycle, 0 for a
+  holonomic robot, as CrowdNav);
+* a value network 13 -> 150 -> 100 -> 100 -> 1 (ReLU) scores it;
+* the policy takes ``argmax_a r(s, a) + gamma^(dt v_pref) V(s')`` over 81 actions, where
+  ``s'`` moves the robot by ``a`` and the humans by a model (constant velocity by default, or
+  their ORCA reply), and ``r`` is the env's own reward
+  (:func:`crowdnav_pz.transition.step_outcome`).
+  A step that ends the episode (collision, goal) scores its reward alone. With several
+  humans, ``V(s')`` is the minimum over humans of the pairwise value (Chen et al. 2017).
+
+All 81 candidates are scored with one batched call of the env's pure functions and one
+forward pass of the network.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+import torch
+
+from crowdnav_pz.geometry import as_complex
+from crowdnav_pz.observation import SELF_SIZE, build_observations, split_observation
+from crowdnav_pz.rewards import RewardConfig
+from crowdnav_pz.transition import step_outcome
+
+if TYPE_CHECKING:
+    from agents.orca import ORCAPolicy
+
+JOINT_SIZE = 14
+"""Length of a pairwise joint state (robot full state + one human's observable state)."""
+ROTATED_SIZE = 13
+"""Length of the rotated joint state the network reads."""
+LAYERS: tuple[int, ...] = (ROTATED_SIZE, 150, 100, 100, 1)
+"""Widths of the value network, input to output."""
+HUMAN_MODELS: tuple[str, ...] = ("constant_velocity", "orca")
+"""How the lookahead predicts the humans' next step."""
+
+
+# ---------------------------------------------------------------------------- state
+
+
+def joint_states(observation: np.ndarray) -> np.ndarray:
+    """Pairwise joint states of an observation: own full state with each other agent's.
+
+    Args:
+        observation: one agent's observation ``(..., 9 + 5 H)``.
+
+    Returns:
+        ``(..., H, 14)``: row ``h`` is ``own state + other agent h``.
+    """
+    own, others = split_observation(observation)
+    own = np.broadcast_to(own[..., None, :], (*others.shape[:-1], SELF_SIZE))
+    return np.concatenate([own, others], axis=-1)
+
+
+def rotate(joint: np.ndarray, *, unicycle: bool = False) -> np.ndarray:
+    """Rotated joint states, CrowdNav's ``CADRL.rotate``, batched over leading axes.
+
+    Args:
+        joint: ``(..., 14)`` joint states (see :data:`JOINT_SIZE`).
+        unicycle: keep theta relative to the goal direction (else 0, as CrowdNav).
+
+    Returns:
+        ``(..., 13)`` float32 ``[dg, v_pref, theta, radius, vx, vy, px1, py1, vx1, vy1,
+        radius1, da, radius_sum]``; lengths in m, speeds in m/s, theta in rad.
+    """
+    joint = np.asarray(joint, dtype=np.float64)
+    return rotated_state(
+        position=as_complex(joint[..., 0:2]),
+        velocity=as_complex(joint[..., 2:4]),
+        radius=joint[..., 4],
+        goal=as_complex(joint[..., 5:7]),
+        v_pref=joint[..., 7],
+        theta=joint[..., 8],
+        other_position=as_complex(joint[..., 9:11]),
+        other_velocity=as_complex(joint[..., 11:13]),
+        other_radius=joint[..., 13],
+        unicycle=unicycle,
+    )
+
+
+def rotated_state(
+    *,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    radius: np.ndarray | float,
+    goal: np.ndarray,
+    v_pref: np.ndarray | float,
+    theta: np.ndarray | float,
+    other_position: np.ndarray,
+    other_velocity: np.ndarray,
+    other_radius: np.ndarray | float,
+    unicycle: bool,
+) -> np.ndarray:
+    """The rotated joint state from its parts, broadcast together; planar values complex.
+
+    The frame is turned by ``u = conj(g - p) / |g - p|`` (multiplying by ``u`` rotates the
+    direction to the goal onto +x), so every rotated vector is one complex product. A state
+    exactly on its goal gets ``u = 0`` (such a state ends the episode; its value is never used).
+
+    Returns:
+        float32 ``S + (13,)``, ``S`` the broadcast shape of the planar arguments (the others
+        must broadcast to it).
+    """
+    to_goal = goal - position
+    dg = np.abs(to_goal)
+    unit = np.conj(to_goal) / np.maximum(dg, 1e-12)
+    relative = other_position - position
+    own_velocity = velocity * unit
+    other_rel = relative * unit
+    other_vel = other_velocity * unit
+    shape = np.broadcast_shapes(own_velocity.shape, other_rel.shape, other_vel.shape)
+    out = np.empty((*shape, ROTATED_SIZE), dtype=np.float32)
+    out[..., 0] = dg
+    out[..., 1] = v_pref
+    out[..., 2] = (theta - np.angle(to_goal)) if unicycle else 0.0
+    out[..., 3] = radius
+    out[..., 4] = own_velocity.real
+    out[..., 5] = own_velocity.imag
+    out[..., 6] = other_rel.real
+    out[..., 7] = other_rel.imag
+    out[..., 8] = other_vel.real
+    out[..., 9] = other_vel.imag
+    out[..., 10] = other_radius
+    out[..., 11] = np.abs(relative)
+    out[..., 12] = radius + other_radius
+    return out
+
+
+# ---------------------------------------------------------------------------- actions
+
+
+def action_speeds(v_pref: float, count: int = 5) -> np.ndarray:
+    """CADRL's exponentially spaced speeds ``(e^((i+1)/count) - 1) / (e - 1) * v_pref`` (m/s)."""
+    return (np.exp((np.arange(count) + 1) / count) - 1.0) / (math.e - 1.0) * v_pref
+
+
+def action_headings(constrained: bool, headings: int = 16) -> np.ndarray:
+    """Heading offsets (rad): the full circle, or within +-pi/6 of the current heading."""
+    if constrained:
+        return np.linspace(-math.pi / 6, math.pi / 6, headings)
+    return np.linspace(0.0, 2.0 * math.pi, headings, endpoint=False)
+
+
+def action_velocities(
+    v_pref: float, *, constrained: bool = False, heading: float = 0.0
+) -> np.ndarray:
+    """The 81 candidate velocities ``(81, 2)`` (m/s): stop, then 5 speeds x 16 headings.
+
+    Unconstrained headings are absolute (``heading`` is ignored); constrained ones are
+    offsets from ``heading`` (rad), the paper's variant.
+    """
+    angles = action_headings(constrained) + (heading if constrained else 0.0)
+    ring = action_speeds(v_pref)[:, None, None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+    return np.concatenate([np.zeros((1, 2)), ring.reshape(-1, 2)])
+
+
+# ---------------------------------------------------------------------------- network
+
+
+class ValueNetwork(torch.nn.Module):
+    """CADRL's value network: 13 -> 150 -> 100 -> 100 -> 1 with ReLU between layers."""
+
+    def __init__(self, generator: torch.Generator | None = None) -> None:
+        super().__init__()
+        layers: list[torch.nn.Module] = []
+        for index, (width_in, width_out) in enumerate(itertools.pairwise(LAYERS)):
+            layers.append(torch.nn.Linear(width_in, width_out))
+            if index < len(LAYERS) - 2:
+                layers.append(torch.nn.ReLU())
+        self.layers = torch.nn.Sequential(*layers)
+        if generator is not None:
+            self.reset_parameters(generator)
+
+    def reset_parameters(self, generator: torch.Generator) -> None:
+        """PyTorch's default ``Linear`` init, drawn from ``generator`` (not the global RNG)."""
+        with torch.no_grad():
+            for layer in self.linears:
+                bound = 1.0 / math.sqrt(layer.in_features)
+                layer.weight.uniform_(-bound, bound, generator=generator)
+                layer.bias.uniform_(-bound, bound, generator=generator)
+
+    @property
+    def linears(self) -> list[torch.nn.Linear]:
+        """The four linear layers, input first."""
+        return [m for m in self.layers if isinstance(m, torch.nn.Linear)]
+
+    def forward(self, rotated: torch.Tensor) -> torch.Tensor:
+        """Values ``(..., 1)`` of rotated joint states ``(..., 13)``."""
+        return self.layers(rotated)
+
+
+def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
+    """Values of rotated joint states ``(..., 13)`` as float64 ``(...)``, without autograd.
+
+    Runs on detached views of the parameters (so no autograd bookkeeping and no context
+    manager), which stay valid while the parameters are updated in place.
+    """
+    flat = torch.from_numpy(
+        np.ascontiguousarray(rotated, dtype=np.float32).reshape(-1, ROTATED_SIZE)
+    )
+    views = network.__dict__.get("_detached")
+    if views is None:
+        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
+        network.__dict__["_detached"] = views
+    hidden = flat
+    last = len(views) - 1
+    for index, (weight_t, bias) in enumerate(views):
+        hidden = torch.addmm(bias, hidden, weight_t)
+        if index < last:
+            hidden = hidden.relu_()
+    return hidden.numpy().astype(np.float64).reshape(rotated.shape[:-1])
+
+
+# ---------------------------------------------------------------------------- policy
+
+
+@dataclass
+class CADRLPolicy:
+    """Greedy (or epsilon-greedy) one-step lookahead on a value network.
+
+    The policy drives one holonomic or unicycle agent from its observation in the env's
+    layout; the output is an env action (a velocity for holonomic, ``(v, rotation)`` for a
+    unicycle).
+    """
+
+    network: ValueNetwork = field(default_factory=ValueNetwork)
+    """The value network (shared with a trainer, which updates it in place)."""
+    time_step: float = 0.25
+    """The env's ``dt`` (s)."""
+    gamma: float = 0.9
+    """Discount per second of travel at ``v_pref``: the step discount is ``gamma^(dt v_pref)``."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The env's reward parameters (the lookahead scores with the env's reward)."""
+    kinematics: str = "holonomic"
+    """The agent's kinematics: ``holonomic`` or ``unicycle``."""
+    constrained: bool = False
+    """Headings within +-pi/6 of the current one (the paper's variant) instead of all 16."""
+    human_model: str = "constant_velocity"
+    """How the others move in ``s'``: ``constant_velocity`` or ``orca`` (needs their goals)."""
+    orca: ORCAPolicy | None = None
+    """The ORCA model of the others for ``human_model="orca"`` (default parameters if None)."""
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.gamma <= 1.0):
+            raise ValueError(f"gamma={self.gamma!r} must be in (0, 1]")
+        if not (0.0 < self.time_step < math.inf):
+            raise ValueError(f"time_step={self.time_step!r} must be a finite number > 0 (s)")
+        if self.kinematics not in ("holonomic", "unicycle"):
+            raise ValueError(
+                f"kinematics {self.kinematics!r} is unknown; accepted: holonomic, unicycle"
+            )
+        if self.human_model not in HUMAN_MODELS:
+            raise ValueError(
+                f"human_model {self.human_model!r} is unknown; accepted: {', '.join(HUMAN_MODELS)}"
+            )
+        if self.human_model == "orca" and self.orca is None:
+            from agents.orca import ORCAPolicy
+
+            self.orca = ORCAPolicy(time_step=self.time_step)
+        self._velocities: dict[float, np.ndarray] = {}
+
+    def step_discount(self, v_pref: float) -> float:
+        """``gamma^(dt v_pref)``: the discount of one step."""
+        return self.gamma ** (self.time_step * v_pref)
+
+    def candidate_velocities(self, own: np.ndarray) -> np.ndarray:
+        """The 81 velocities ``(81, 2)`` available from an own state ``(9,)``."""
+        v_pref = float(own[7])
+        if self.constrained:
+            return action_velocities(v_pref, constrained=True, heading=float(own[8]))
+        cached = self._velocities.get(v_pref)
+        if cached is None:
+            cached = self._velocities[v_pref] = action_velocities(v_pref)
+        return cached
+
+    def to_action(self, velocity: np.ndarray, own: np.ndarray) -> np.ndarray:
+        """The env action (float32 ``(2,)``) that holds ``velocity`` for an own state."""
+        if self.kinematics == "holonomic":
+            return np.asarray(velocity, dtype=np.float32)
+        speed = float(np.hypot(*velocity))
+        if speed == 0.0:
+            return np.zeros(2, dtype=np.float32)
+        rotation = math.remainder(math.atan2(velocity[1], velocity[0]) - float(own[8]), math.tau)
+        return np.array([speed, rotation], dtype=np.float32)
+
+    def predict_others(
+        self, observation: np.ndarray, world_state: np.ndarray | None, agent_index: int = 0
+    ) -> np.ndarray:
+        """The others' velocities during the next step (m/s), ``(H, 2)``.
+
+        ``constant_velocity`` keeps their observed velocities. ``orca`` computes each one's
+        ORCA reply to the current state from what it observes, which needs the env's full
+        state (``env.world_state``, privileged information, as the paper's code had by
+        querying the simulator) and this agent's row in it.
+        """
+        _, others = split_observation(observation)
+        if self.human_model == "constant_velocity":
+            return others[:, 2:4].astype(np.float64)
+        if world_state is None:
+            raise ValueError("human_model='orca' needs the env's world_state (A, 9)")
+        assert self.orca is not None
+        their = np.delete(build_observations(np.asarray(world_state)), agent_index, axis=0)
+        return self.orca.act_batch(their).astype(np.float64)
+
+    def scores(
+        self,
+        observation: np.ndarray,
+        world_state: np.ndarray | None = None,
+        agent_index: int = 0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Lookahead scores of the candidates: ``(velocities (81, 2), scores (81,))``."""
+        observation = np.asarray(observation, dtype=np.float64)
+        own, others = split_observation(observation)
+        velocities = self.candidate_velocities(own)
+        others_velocity = self.predict_others(observation, world_state, agent_index)
+        outcome = step_outcome(
+            velocities,
+            own[0:2],
+            own[5:7],
+            float(own[4]),
+            float(own[7]),
+            others[:, 0:2],
+            others_velocity,
+            others[:, 4],
+            time_step=self.time_step,
+            reward=self.reward,
+        )
+        # s': the agent moved by each candidate (81, 1), the others by the model (H,)
+        moving = as_complex(velocities)[:, None]
+        theta = (
+            np.where(moving != 0, np.angle(moving), float(own[8]))
+            if self.kinematics == "unicycle"
+            else 0.0
+        )
+        rotated = rotated_state(
+            position=outcome.position[:, None],
+            velocity=moving,
+            radius=float(own[4]),
+            goal=complex(own[5], own[6]),
+            v_pref=float(own[7]),
+            theta=theta,
+            other_position=as_complex(others[:, 0:2] + others_velocity * self.time_step),
+            other_velocity=as_complex(others_velocity),
+            other_radius=others[:, 4],
+            unicycle=self.kinematics == "unicycle",
+        )
+        values = evaluate(self.network, rotated)  # (81, H)
+        value = values.min(axis=1)  # pairwise rule: the worst human decides
+        discount = self.step_discount(float(own[7]))
+        reward = outcome.reward
+        score = reward + (discount * value) * ~outcome.done  # a final step scores r alone
+        return velocities, score
+
+    def act(
+        self,
+        observation: np.ndarray,
+        *,
+        epsilon: float = 0.0,
+        rng: np.random.Generator | None = None,
+        world_state: np.ndarray | None = None,
+        agent_index: int = 0,
+    ) -> np.ndarray:
+        """The env action for one observation ``(9 + 5 H,)``: greedy, or random w.p. epsilon."""
+        observation = np.asarray(observation)
+        if observation.ndim != 1 or not np.isfinite(observation).all():
+            raise ValueError(
+                f"act() takes one finite observation of shape (9 + 5 H,), got shape "
+                f"{observation.shape}"
+            )
+        own = observation[:SELF_SIZE].astype(np.float64)
+        if epsilon > 0.0:
+            if rng is None:
+                raise ValueError("epsilon > 0 needs a seeded rng (numpy Generator)")
+            if rng.random() < epsilon:
+                velocities = self.candidate_velocities(own)
+                return self.to_action(velocities[rng.integers(len(velocities))], own)
+        velocities, score = self.scores(observation, world_state, agent_index)
+        return self.to_action(velocities[int(np.argmax(score))], own)
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray:
+        """Greedy actions ``(B, 2)`` for a batch of observations ``(B, 9 + 5 H)``."""
+        observations = np.asarray(observations)
+        if observations.ndim != 2:
+            raise ValueError(
+                f"act_batch() takes (B, 9 + 5 H) observations, got {observations.shape}"
+            )
+        return np.stack([self.act(row) for row in observations])
+
+    def reset(self) -> None:
+        """Nothing to reset between episodes (the policy is memoryless)."""

@@ -1,0 +1,172 @@
+"""Playing episodes of the parallel env with given policies, and their metrics.
+
+The robot is driven by a callable (so that a learner can add exploration and see the env's
+full state); every human by one policy with ``act_batch`` (ORCA, straight-to-goal, ...), all
+humans in one batched call per step. Shaping, when given, is asked for ``F`` after every step;
+it never changes the env's reward, which is what the metrics report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from crowdnav_pz import ROBOT, CrowdNavEnv
+
+
+class HumanPolicy(Protocol):
+    """Anything that maps a batch of observations ``(B, 9 + 5k)`` to velocities ``(B, 2)``."""
+
+    def act_batch(self, observations: np.ndarray) -> np.ndarray: ...
+
+
+class Shaper(Protocol):
+    """A reward-shaping plug-in, called by the learner once per transition.
+
+    ``reset`` starts an episode at its first observation; ``step`` returns ``F`` for the
+    transition ``s -> s'`` with the env's reward ``r``; ``end_episode`` closes it (the outcome
+    is ``success``, ``collision`` or ``timeout``). It must never touch the environment.
+    """
+
+    def reset(self, observation: np.ndarray) -> None: ...
+
+    def step(
+        self, observation: np.ndarray, reward: float, next_observation: np.ndarray, done: bool
+    ) -> float: ...
+
+    def end_episode(self, outcome: str) -> None: ...
+
+
+class NoShaping:
+    """The ``none`` method: ``F = 0`` always."""
+
+    def reset(self, observation: np.ndarray) -> None:
+        """Nothing to reset."""
+
+    def step(
+        self, observation: np.ndarray, reward: float, next_observation: np.ndarray, done: bool
+    ) -> float:
+        """``F = 0``."""
+        return 0.0
+
+    def end_episode(self, outcome: str) -> None:
+        """Nothing to close."""
+
+
+RobotActor = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``(robot observation (9 + 5H,), env full state (A, 9)) -> robot action (2,)``."""
+
+
+@dataclass
+class Episode:
+    """One played episode, seen from the robot."""
+
+    observations: np.ndarray
+    """The robot's observation before each step, float32 ``(T, 9 + 5H)``."""
+    final_observation: np.ndarray
+    """The robot's observation after the last step, float32 ``(9 + 5H,)``."""
+    rewards: np.ndarray
+    """The env's (unshaped) robot reward of each step, float64 ``(T,)``."""
+    shaping: np.ndarray
+    """The shaping term ``F`` of each step, float64 ``(T,)`` (zeros without shaping)."""
+    d_min: np.ndarray
+    """The robot's closest separation during each step (m), float64 ``(T,)``."""
+    outcome: str
+    """``success``, ``collision`` or ``timeout``."""
+
+    @property
+    def steps(self) -> int:
+        """Number of steps ``T``."""
+        return len(self.rewards)
+
+
+def play_episode(
+    env: CrowdNavEnv,
+    robot: RobotActor,
+    humans: HumanPolicy,
+    seed: int,
+    shaper: Shaper | None = None,
+) -> Episode:
+    """Play one episode from ``env.reset(seed=seed)`` until the robot's episode ends."""
+    observations, _ = env.reset(seed=seed)
+    if shaper is not None:
+        shaper.reset(observations[ROBOT])
+    seen, rewards, shaping, d_min = [], [], [], []
+    outcome = None
+    while outcome is None:
+        robot_observation = observations[ROBOT]
+        actions = {ROBOT: robot(robot_observation, env.world_state)}
+        walking = [agent for agent in env.agents if agent != ROBOT]
+        if walking:
+            replies = humans.act_batch(np.stack([observations[agent] for agent in walking]))
+            actions.update(zip(walking, replies, strict=True))
+        observations, step_rewards, _, _, infos = env.step(actions)
+        info = infos[ROBOT]
+        outcome = info["outcome"]
+        reward = step_rewards[ROBOT]
+        seen.append(robot_observation)
+        rewards.append(reward)
+        d_min.append(info["d_min"])
+        if shaper is not None:
+            shaping.append(
+                shaper.step(robot_observation, reward, observations[ROBOT], outcome is not None)
+            )
+    if shaper is not None:
+        shaper.end_episode(outcome)
+    return Episode(
+        observations=np.stack(seen),
+        final_observation=observations[ROBOT],
+        rewards=np.array(rewards),
+        shaping=np.array(shaping) if shaper is not None else np.zeros(len(rewards)),
+        d_min=np.array(d_min),
+        outcome=outcome,
+    )
+
+
+def discounted(values: np.ndarray, discount: float) -> float:
+    """``sum_t discount^t values_t``."""
+    return float(np.sum(values * discount ** np.arange(len(values))))
+
+
+def returns_to_go(values: np.ndarray, discount: float) -> np.ndarray:
+    """``G_i = sum_{t >= i} discount^(t - i) values_t`` for every ``i``, ``(T,)``."""
+    result = np.empty(len(values))
+    running = 0.0
+    for index in range(len(values) - 1, -1, -1):
+        running = values[index] + discount * running
+        result[index] = running
+    return result
+
+
+def summarise(
+    episodes: list[Episode], discount: float, time_step: float, discomfort_dist: float
+) -> dict[str, float | int | None]:
+    """The evaluation metrics of a list of episodes (SPEC's definitions).
+
+    ``navigation_time`` is the mean episode length in seconds over all episodes (a timeout
+    counts the full time limit, as the paper); ``navigation_time_success`` the mean over
+    successes only (CrowdNav's figure, ``None`` without success); ``total_reward`` the mean
+    discounted unshaped return; ``discomfort_frequency`` the share of steps with
+    ``d_min < discomfort_dist``; ``discomfort_min_separation`` the mean ``d_min`` over those
+    steps (``None`` when there are none).
+    """
+    count = len(episodes)
+    outcomes = [e.outcome for e in episodes]
+    lengths = np.array([e.steps * time_step for e in episodes])
+    success = np.array([o == "success" for o in outcomes])
+    d_all = np.concatenate([e.d_min for e in episodes])
+    close = d_all[(d_all < discomfort_dist) & (d_all >= 0.0)]
+    return {
+        "episodes": count,
+        "success_rate": float(success.mean()),
+        "collision_rate": outcomes.count("collision") / count,
+        "timeout_rate": outcomes.count("timeout") / count,
+        "navigation_time": float(lengths.mean()),
+        "navigation_time_success": float(lengths[success].mean()) if success.any() else None,
+        "total_reward": float(np.mean([discounted(e.rewards, discount) for e in episodes])),
+        "discomfort_frequency": float(len(close) / len(d_all)),
+        "discomfort_min_separation": float(close.mean()) if len(close) else None,
+    }

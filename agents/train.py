@@ -1,0 +1,636 @@
+"""Training CADRL: imitation learning, then RL, then evaluation, in a resumable run directory.
+
+CrowdNav's procedure as the paper ran it (SPEC, "CADRL"):
+
+1. **Imitation**: ``il_episodes`` episodes with the robot driven by ORCA (safety space
+   0.15 m); every robot state of a success or collision episode goes to the replay memory with
+   its discounted return as value target; ``il_epochs`` epochs of SGD (lr 0.01, momentum 0.9,
+   batch 100) over the memory.
+2. **RL**: ``episodes`` episodes, epsilon-greedy with epsilon linear from 0.5 to 0.4 over all
+   episodes (``epsilon_schedule="authors"``: 0.5 to 0.1 over 500, the authors' code). After
+   each success or collision episode its states go to the memory with TD targets
+   ``r + F + gamma_step V_target(s')`` (``r + F`` at the last step), then ``train_batches``
+   batches of SGD (lr 0.001); the target network is copied every ``target_update`` episodes.
+   Timeout episodes are not stored, as CrowdNav (``store_timeouts=True`` stores them,
+   bootstrapping at the truncation).
+3. **Evaluation**: ``test_episodes`` greedy episodes, no learning.
+
+Run directory: ``config.json`` (every setting and the package version), ``episodes.csv`` (one
+row per RL episode), ``checkpoint.pt`` (everything needed to continue: networks, optimiser,
+replay memory, generator state, CSV rows), ``model.pt`` (the final value network),
+``evaluation.json``. Every file is written atomically; a run killed at any moment and resumed
+ends with the same bytes as an uninterrupted one.
+
+Randomness: one ``numpy.random.Generator`` (exploration and replay sampling) and one
+``torch.Generator`` (network initialisation), both from ``seed``; each episode's env seed is
+derived from ``(seed, phase, episode)``. Torch runs single-threaded by default so that
+parallel learnings do not fight for cores.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import io
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
+from agents.episodes import (
+    Episode,
+    NoShaping,
+    Shaper,
+    discounted,
+    play_episode,
+    returns_to_go,
+    summarise,
+)
+from agents.learner import ValueLearner
+from agents.linear import LinearPolicy
+from agents.orca import ORCAPolicy
+from agents.replay import ReplayMemory
+from agents.runfiles import atomic_open, read_json, read_torch, write_json, write_torch
+from crowdnav_pz import CrowdNavConfig, RewardConfig, __version__, parallel_env
+
+HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
+"""Policies that can drive the humans during training and evaluation."""
+EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
+"""``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
+SHAPING_METHODS: tuple[str, ...] = ("none",)
+"""Shaping methods the trainer knows (the shaping package adds more through ``shaper``)."""
+CSV_COLUMNS: tuple[str, ...] = (
+    "episode",
+    "outcome",
+    "steps",
+    "navigation_time",
+    "return",
+    "epsilon",
+    "loss",
+    "min_separation",
+    "shaping_return",
+)
+"""Columns of ``episodes.csv``; ``return`` is the unshaped discounted total reward."""
+
+_PHASE_IL = 1
+_PHASE_RL = 2
+_PHASE_TEST = 3
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a learning; the defaults are the paper's (SPEC, "CADRL")."""
+
+    seed: int = 0
+    """Seed of every generator of the run."""
+    episodes: int = 1001
+    """RL episodes (>= 0)."""
+    il_episodes: int = 300
+    """Imitation episodes with an ORCA-driven robot (>= 0)."""
+    test_episodes: int = 500
+    """Greedy evaluation episodes after learning (>= 1)."""
+    il_epochs: int = 50
+    """Epochs of SGD over the imitation memory (>= 0)."""
+    il_learning_rate: float = 0.01
+    """SGD learning rate of imitation (> 0)."""
+    il_safety_space: float = 0.15
+    """Safety space of the demonstrating ORCA robot (m, >= 0)."""
+    rl_learning_rate: float = 0.001
+    """SGD learning rate of RL (> 0)."""
+    momentum: float = 0.9
+    """SGD momentum (in [0, 1))."""
+    batch_size: int = 100
+    """Batch size of both phases (>= 1)."""
+    train_batches: int = 100
+    """SGD batches after each RL episode (>= 0)."""
+    capacity: int = 100_000
+    """Replay memory capacity (>= 1)."""
+    target_update: int = 50
+    """RL episodes between copies of the network into the target network (>= 1)."""
+    gamma: float = 0.9
+    """Discount per second at v_pref; per step ``gamma^(dt v_pref)`` (in (0, 1])."""
+    epsilon_schedule: str = "paper"
+    """Exploration schedule: ``paper`` (0.5 -> 0.4 over all) or ``authors`` (0.5 -> 0.1 / 500)."""
+    human: str = "orca"
+    """Policy of the humans: ``orca`` or ``linear``."""
+    human_model: str = "constant_velocity"
+    """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
+    constrained_actions: bool = False
+    """Headings within +-pi/6 of the current one instead of the full circle."""
+    store_timeouts: bool = False
+    """Also store timeout episodes (bootstrapped at the truncation); CrowdNav drops them."""
+    shaping: str = "none"
+    """Reward shaping method (``none`` here; see the ``shaping`` package)."""
+    shaping_options: dict[str, Any] = field(default_factory=dict)
+    """Options of the shaping method, recorded as given."""
+    checkpoint_every: int = 20
+    """RL episodes between checkpoints (>= 1)."""
+    world: CrowdNavConfig = field(default_factory=CrowdNavConfig)
+    """The environment."""
+
+    def __post_init__(self) -> None:
+        for name, low in (
+            ("episodes", 0),
+            ("il_episodes", 0),
+            ("test_episodes", 1),
+            ("il_epochs", 0),
+            ("batch_size", 1),
+            ("train_batches", 0),
+            ("capacity", 1),
+            ("target_update", 1),
+            ("checkpoint_every", 1),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
+        for name in ("il_learning_rate", "rl_learning_rate"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0 < value < np.inf):
+                raise ValueError(f"{name}={value!r} must be a finite number > 0")
+        if not (0.0 <= self.momentum < 1.0):
+            raise ValueError(f"momentum={self.momentum!r} must be in [0, 1)")
+        if not (0.0 < self.gamma <= 1.0):
+            raise ValueError(f"gamma={self.gamma!r} must be in (0, 1]")
+        if not (0.0 <= self.il_safety_space < np.inf):
+            raise ValueError(f"il_safety_space={self.il_safety_space!r} must be >= 0 (m)")
+        choices = (
+            ("epsilon_schedule", EPSILON_SCHEDULES),
+            ("human", HUMAN_POLICIES),
+            ("human_model", ("constant_velocity", "orca")),
+        )
+        for name, accepted in choices:
+            if getattr(self, name) not in accepted:
+                raise ValueError(
+                    f"{name} {getattr(self, name)!r} is unknown; accepted: {', '.join(accepted)}"
+                )
+        if not isinstance(self.world, CrowdNavConfig):
+            raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
+
+    def epsilon(self, episode: int) -> float:
+        """Exploration rate of RL episode ``episode`` (0-based), CrowdNav's linear decay."""
+        if self.epsilon_schedule == "paper":
+            start, end, decay = 0.5, 0.4, max(self.episodes, 1)
+        else:
+            start, end, decay = 0.5, 0.1, 500
+        if episode >= decay:
+            return end
+        return start + (end - start) / decay * episode
+
+    @property
+    def step_discount(self) -> float:
+        """``gamma^(dt v_pref)``: the robot's discount per step."""
+        return self.gamma ** (self.world.time_step * self.world.robot_v_pref)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting as JSON-ready data (nested dataclasses as dicts)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """The inverse of :meth:`to_dict`; a ``ValueError`` on unknown or bad fields."""
+        data = dict(data)
+        world = dict(data.pop("world", {}))
+        reward = RewardConfig(**world.pop("reward", {}))
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown training setting(s): {', '.join(unknown)}")
+        try:
+            return cls(**data, world=CrowdNavConfig(**world, reward=reward))
+        except TypeError as error:
+            raise ValueError(f"bad settings: {error}") from None
+
+
+class TrainingInterrupted(Exception):  # noqa: N818 - it is a stop, not an error
+    """Raised after a clean stop (SIGINT) at an episode boundary with a checkpoint written."""
+
+
+def episode_seed(seed: int, phase: int, episode: int) -> int:
+    """The env seed of one episode, derived from the run's seed; independent of history."""
+    return int(np.random.SeedSequence([seed, phase, episode]).generate_state(1)[0])
+
+
+def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
+    """The fixed policy of the humans."""
+    if config.human == "orca":
+        return ORCAPolicy(time_step=config.world.time_step)
+    return LinearPolicy(time_step=config.world.time_step)
+
+
+def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+    """The CADRL policy of a run, on ``network``."""
+    world = config.world
+    return CADRLPolicy(
+        network=network,
+        time_step=world.time_step,
+        gamma=config.gamma,
+        reward=world.reward,
+        kinematics=world.robot_kinematics,
+        constrained=config.constrained_actions,
+        human_model=config.human_model,
+    )
+
+
+class Trainer:
+    """One learning in one run directory: ``Trainer(config, out).run(resume=...)``."""
+
+    def __init__(
+        self,
+        config: TrainConfig,
+        out: Path,
+        *,
+        shaper: Shaper | None = None,
+        progress: bool = True,
+        threads: int | None = 1,
+    ) -> None:
+        self.config = config
+        self.out = Path(out)
+        self.shaper: Shaper = shaper if shaper is not None else NoShaping()
+        self.progress = progress
+        if threads is not None:
+            torch.set_num_threads(threads)
+        world = config.world
+        self.env = parallel_env(world)
+        self.humans = human_policy(config)
+        generator = torch.Generator().manual_seed(
+            int(np.random.SeedSequence([config.seed, 0]).generate_state(1)[0])
+        )
+        self.network = ValueNetwork(generator)
+        self.target = copy.deepcopy(self.network)
+        self.policy = make_policy(config, self.network)
+        self.learner = ValueLearner(self.network, config.il_learning_rate, config.momentum)
+        self.memory = ReplayMemory(config.capacity, world.num_humans)
+        self.rng = np.random.default_rng(config.seed)
+        self.rows: list[dict[str, str]] = []
+        self.phase = 0
+        self._stop_requested = False
+
+    # ------------------------------------------------------------------ files
+    @property
+    def paths(self) -> dict[str, Path]:
+        """The run directory's files."""
+        names = ("config.json", "episodes.csv", "checkpoint.pt", "model.pt", "evaluation.json")
+        return {name: self.out / name for name in names}
+
+    def _prepare_directory(self, resume: bool) -> None:
+        record = {"crowdnav_pz_version": __version__, "train": self.config.to_dict()}
+        config_path = self.paths["config.json"]
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"--out {self.out} exists and is not a directory")
+        occupied = self.out.exists() and any(self.out.iterdir())
+        if occupied and not resume:
+            raise ValueError(
+                f"--out {self.out} is not empty; pass --resume to continue that run, or "
+                "choose another directory"
+            )
+        if resume and config_path.exists():
+            stored = read_json(config_path)
+            if not isinstance(stored, dict) or stored.get("train") != record["train"]:
+                differing = _differences(
+                    stored.get("train") if isinstance(stored, dict) else None, record["train"]
+                )
+                raise ValueError(
+                    f"{config_path} holds another run's settings ({differing}); resume with the "
+                    "same settings or choose another --out"
+                )
+            return
+        if occupied:
+            raise ValueError(f"{self.out} has no config.json: it is not a run directory")
+        self.out.mkdir(parents=True, exist_ok=True)
+        write_json(config_path, record)
+
+    # ------------------------------------------------------------------ checkpoint
+    def _checkpoint(self, episode: int) -> None:
+        write_torch(
+            self.paths["checkpoint.pt"],
+            {
+                "format": 1,
+                "phase": self.phase,
+                "episode": episode,
+                "network": self.network.state_dict(),
+                "target": self.target.state_dict(),
+                "learner": self.learner.state_dict(),
+                "memory": {
+                    key: torch.from_numpy(value) if isinstance(value, np.ndarray) else value
+                    for key, value in self.memory.state_dict().items()
+                },
+                "rng": self.rng.bit_generator.state,
+                "rows": self.rows,
+                "shaper": _shaper_state(self.shaper),
+            },
+        )
+
+    def _restore(self) -> int:
+        """Load the checkpoint if there is one; return the RL episodes already done."""
+        path = self.paths["checkpoint.pt"]
+        if not path.exists():
+            return 0
+        state = read_torch(path, _check_checkpoint)
+        try:
+            self.network.load_state_dict(state["network"])
+            self.target.load_state_dict(state["target"])
+            self.learner.load_state_dict(state["learner"])
+            memory = {
+                key: value.numpy() if isinstance(value, torch.Tensor) else value
+                for key, value in state["memory"].items()
+            }
+            self.memory.load_state_dict(memory)
+        except (RuntimeError, ValueError, KeyError) as error:
+            raise ValueError(f"{path}: does not fit this run ({error})") from None
+        self.rng.bit_generator.state = state["rng"]
+        self.rows = list(state["rows"])
+        if state["shaper"] is not None and hasattr(self.shaper, "load_state_dict"):
+            self.shaper.load_state_dict(state["shaper"])  # type: ignore[attr-defined]
+        self.phase = int(state["phase"])
+        return int(state["episode"])
+
+    def _write_csv(self) -> None:
+        buffer = io.StringIO(newline="")
+        writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(self.rows)
+        with atomic_open(self.paths["episodes.csv"]) as handle:
+            handle.write(buffer.getvalue())
+
+    # ------------------------------------------------------------------ phases
+    def run(self, resume: bool = False) -> dict[str, Any]:
+        """Imitation, RL, evaluation; returns the evaluation metrics."""
+        self._prepare_directory(resume)
+        evaluation_path = self.paths["evaluation.json"]
+        if resume and evaluation_path.exists():
+            return read_json(evaluation_path)
+        done = self._restore() if resume else 0
+        previous = _install_sigint(self._request_stop)
+        try:
+            if self.phase < _PHASE_IL:
+                self.imitate()
+                self.phase = _PHASE_IL
+                self.target.load_state_dict(self.network.state_dict())
+                self._checkpoint(0)
+            if self.phase < _PHASE_RL:
+                self.reinforce(start=done)
+                self.phase = _PHASE_RL
+                write_torch(self.paths["model.pt"], self.network.state_dict())
+                self._checkpoint(self.config.episodes)
+            self._stop_if_requested("before evaluation; --resume runs it")
+            metrics = self.test()
+        finally:
+            _restore_sigint(previous)
+        record = {"crowdnav_pz_version": __version__, **metrics}
+        write_json(evaluation_path, record)
+        return record
+
+    def imitate(self) -> None:
+        """Imitation learning from ORCA demonstrations (see the module docstring)."""
+        config = self.config
+        world = config.world
+        demonstrator = ORCAPolicy(time_step=world.time_step, safety_space=config.il_safety_space)
+
+        def robot(observation: np.ndarray, _: np.ndarray) -> np.ndarray:
+            velocity = demonstrator.act(observation)
+            return self.policy.to_action(velocity, observation)
+
+        for episode in _bar(range(config.il_episodes), self.progress, "imitation episodes"):
+            self._stop_if_requested("during imitation; --resume restarts imitation")
+            played = play_episode(
+                self.env, robot, self.humans, episode_seed(config.seed, _PHASE_IL, episode)
+            )
+            if played.outcome in ("success", "collision") or config.store_timeouts:
+                values = returns_to_go(played.rewards, config.step_discount)
+                self.memory.push(self._rotated(played.observations), values.astype(np.float32))
+        self.learner.learning_rate = config.il_learning_rate
+        if len(self.memory) == 0:
+            return
+        for _ in _bar(range(config.il_epochs), self.progress, "imitation epochs"):
+            self._stop_if_requested("during imitation; --resume restarts imitation")
+            for states, values in self.memory.epoch(self.rng, config.batch_size):
+                self.learner.train_batch(states, values)
+
+    def reinforce(self, start: int = 0) -> None:
+        """RL episodes ``start .. episodes - 1`` (see the module docstring)."""
+        config = self.config
+        if start == 0:
+            self._reset_optimiser()
+            self.rows = []
+        self.learner.learning_rate = config.rl_learning_rate
+        self._write_csv()  # exactly the rows up to the checkpoint
+        bar = _bar(
+            range(start, config.episodes),
+            self.progress,
+            "RL episodes",
+            total=config.episodes,
+            initial=start,
+        )
+        successes: list[bool] = [row["outcome"] == "success" for row in self.rows][-100:]
+        for episode in bar:
+            epsilon = config.epsilon(episode)
+
+            def robot(
+                observation: np.ndarray, world_state: np.ndarray, eps: float = epsilon
+            ) -> np.ndarray:
+                return self.policy.act(
+                    observation, epsilon=eps, rng=self.rng, world_state=world_state
+                )
+
+            played = play_episode(
+                self.env,
+                robot,
+                self.humans,
+                episode_seed(config.seed, _PHASE_RL, episode),
+                self.shaper,
+            )
+            if played.outcome in ("success", "collision") or config.store_timeouts:
+                self._store_td(played)
+            losses = (
+                [
+                    self.learner.train_batch(*self.memory.sample(self.rng, config.batch_size))
+                    for _ in range(config.train_batches)
+                ]
+                if len(self.memory)
+                else []
+            )
+            if (episode + 1) % config.target_update == 0:
+                self.target.load_state_dict(self.network.state_dict())
+            row = _row(episode, played, epsilon, losses, config)
+            self.rows.append(row)
+            with self.paths["episodes.csv"].open("a", encoding="utf-8", newline="") as handle:
+                csv.DictWriter(handle, fieldnames=CSV_COLUMNS, lineterminator="\n").writerow(row)
+            successes = [*successes[-99:], played.outcome == "success"]
+            if hasattr(bar, "set_postfix"):
+                bar.set_postfix(
+                    eps=f"{epsilon:.3f}", success=f"{np.mean(successes):.2f}", ret=row["return"][:7]
+                )
+            finished = episode + 1
+            if finished % config.checkpoint_every == 0 or self._stop_requested:
+                self._checkpoint(finished)
+            if self._stop_requested and finished < config.episodes:
+                raise TrainingInterrupted(
+                    f"stopped after RL episode {finished} of {config.episodes}; a checkpoint is in "
+                    f"{self.paths['checkpoint.pt']}: continue with --resume"
+                )
+
+    def test(self, episodes: int | None = None) -> dict[str, Any]:
+        """Greedy evaluation episodes, no learning; SPEC's metrics."""
+        config = self.config
+        count = config.test_episodes if episodes is None else episodes
+        return evaluate_policy(self.policy, config, count, self.progress, self.humans, self.env)
+
+    # ------------------------------------------------------------------ helpers
+    def _rotated(self, observations: np.ndarray) -> np.ndarray:
+        unicycle = self.config.world.robot_kinematics == "unicycle"
+        return rotate(joint_states(observations), unicycle=unicycle)
+
+    def _store_td(self, played: Episode) -> None:
+        config = self.config
+        states = self._rotated(played.observations)
+        targets = played.rewards + played.shaping
+        if played.steps > 1:
+            next_values = evaluate(self.target, states[1:]).min(axis=-1)
+            targets[:-1] += config.step_discount * next_values
+        if played.outcome == "timeout":  # only when store_timeouts: bootstrap the truncation
+            last = evaluate(self.target, self._rotated(played.final_observation[None]))
+            targets[-1] += config.step_discount * float(last.min())
+        self.memory.push(states, targets.astype(np.float32))
+
+    def _reset_optimiser(self) -> None:
+        self.learner = ValueLearner(
+            self.network, self.config.rl_learning_rate, self.config.momentum
+        )
+
+    def _request_stop(self) -> None:
+        self._stop_requested = True
+
+    def _stop_if_requested(self, where: str) -> None:
+        if self._stop_requested:
+            raise TrainingInterrupted(f"stopped {where}")
+
+
+def evaluate_policy(
+    policy: CADRLPolicy,
+    config: TrainConfig,
+    episodes: int,
+    progress: bool = False,
+    humans: ORCAPolicy | LinearPolicy | None = None,
+    env: Any = None,
+) -> dict[str, Any]:
+    """``episodes`` greedy test episodes of ``policy`` in ``config.world``; SPEC's metrics."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+    env = env if env is not None else parallel_env(config.world)
+    humans = humans if humans is not None else human_policy(config)
+
+    def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
+        return policy.act(observation, world_state=world_state)
+
+    played = [
+        play_episode(env, robot, humans, episode_seed(config.seed, _PHASE_TEST, k))
+        for k in _bar(range(episodes), progress, "test episodes")
+    ]
+    return summarise(
+        played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
+    )
+
+
+def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
+    """The settings and the trained greedy policy of a finished run directory."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: no such run directory")
+    record = read_json(run_dir / "config.json")
+    if not isinstance(record, dict) or "train" not in record:
+        raise ValueError(f"{run_dir / 'config.json'}: not a crowdnav-pz run configuration")
+    config = TrainConfig.from_dict(record["train"])
+    network = ValueNetwork()
+    state = read_torch(run_dir / "model.pt", _check_model)
+    try:
+        network.load_state_dict(state)
+    except RuntimeError as error:
+        raise ValueError(
+            f"{run_dir / 'model.pt'}: does not fit the value network ({error})"
+        ) from None
+    return config, make_policy(config, network)
+
+
+def _row(
+    episode: int, played: Episode, epsilon: float, losses: list[float], config: TrainConfig
+) -> dict[str, str]:
+    world = config.world
+    return {
+        "episode": str(episode),
+        "outcome": played.outcome,
+        "steps": str(played.steps),
+        "navigation_time": repr(played.steps * world.time_step),
+        "return": repr(discounted(played.rewards, config.step_discount)),
+        "epsilon": repr(epsilon),
+        "loss": repr(float(np.mean(losses))) if losses else "",
+        "min_separation": repr(float(played.d_min.min())),
+        "shaping_return": repr(float(played.shaping.sum())),
+    }
+
+
+def _check_checkpoint(data: Any) -> str | None:
+    keys = {
+        "format",
+        "phase",
+        "episode",
+        "network",
+        "target",
+        "learner",
+        "memory",
+        "rng",
+        "rows",
+        "shaper",
+    }
+    if not isinstance(data, dict) or not keys <= set(data):
+        return "not a crowdnav-pz training checkpoint (missing fields)"
+    if data["format"] != 1:
+        return f"checkpoint format {data['format']!r} is not supported (expected 1)"
+    return None
+
+
+def _check_model(data: Any) -> str | None:
+    if not isinstance(data, dict) or not all(isinstance(v, torch.Tensor) for v in data.values()):
+        return "not a value-network state dict"
+    return None
+
+
+def _differences(stored: Any, wanted: dict[str, Any]) -> str:
+    if not isinstance(stored, dict):
+        return "no settings"
+    keys = sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
+    return ", ".join(f"{k}: {stored.get(k)!r} there, {wanted.get(k)!r} here" for k in keys[:3])
+
+
+def _shaper_state(shaper: Shaper) -> Any:
+    return shaper.state_dict() if hasattr(shaper, "state_dict") else None  # type: ignore[attr-defined]
+
+
+def _bar(iterable: Any, enabled: bool, description: str, **kwargs: Any) -> Any:
+    if not enabled:
+        return iterable
+    from tqdm import tqdm
+
+    return tqdm(
+        iterable, desc=description, leave=False, file=sys.stderr, dynamic_ncols=True, **kwargs
+    )
+
+
+def _install_sigint(callback: Callable[[], None]) -> Any:
+    try:
+        return signal.signal(signal.SIGINT, lambda signum, frame: callback())
+    except ValueError:  # not the main thread: no handler, SIGINT stays the default
+        return None
+
+
+def _restore_sigint(previous: Any) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGINT, previous)

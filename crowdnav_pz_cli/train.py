@@ -1,0 +1,149 @@
+"""``crowdnav-pz train`` and ``crowdnav-pz evaluate``: a CADRL learning in a run directory."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+from typing import Any
+
+from agents.runfiles import read_json
+from agents.train import (
+    EPSILON_SCHEDULES,
+    HUMAN_POLICIES,
+    SHAPING_METHODS,
+    TrainConfig,
+    Trainer,
+    TrainingInterrupted,
+    evaluate_policy,
+    load_run,
+)
+from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
+
+# option name -> (TrainConfig field, type, help); defaults come from TrainConfig
+_SETTINGS: dict[str, tuple[str, type, str]] = {
+    "--seed": ("seed", int, "seed of every generator (default 0)"),
+    "--episodes": ("episodes", int, "RL episodes (default 1001)"),
+    "--il-episodes": ("il_episodes", int, "imitation episodes (default 300)"),
+    "--test-episodes": ("test_episodes", int, "greedy test episodes (default 500)"),
+    "--il-epochs": ("il_epochs", int, "imitation epochs (default 50)"),
+    "--train-batches": ("train_batches", int, "SGD batches per RL episode (default 100)"),
+    "--target-update": ("target_update", int, "episodes between target copies (default 50)"),
+    "--checkpoint-every": ("checkpoint_every", int, "episodes between checkpoints (default 20)"),
+    "--capacity": ("capacity", int, "replay memory capacity (default 100000)"),
+}
+_WORLD: dict[str, tuple[str, type, str]] = {
+    "--num-humans": ("num_humans", int, "number of humans (default 1)"),
+}
+
+
+def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register ``train``'s options (defaults None: unset options keep stored settings)."""
+    parser.add_argument("--out", type=Path, required=True, help="run directory")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    for option, (_, kind, text) in {**_SETTINGS, **_WORLD}.items():
+        parser.add_argument(option, type=kind, default=None, help=text)
+    parser.add_argument("--shaping", choices=SHAPING_METHODS, default=None, help="default none")
+    parser.add_argument("--human", choices=HUMAN_POLICIES, default=None, help="default orca")
+    parser.add_argument(
+        "--human-model",
+        choices=("constant_velocity", "orca"),
+        default=None,
+        help="the robot's lookahead model of the humans (default constant_velocity)",
+    )
+    parser.add_argument(
+        "--epsilon-schedule", choices=EPSILON_SCHEDULES, default=None, help="default paper"
+    )
+    parser.add_argument(
+        "--constrained-actions",
+        action="store_const",
+        const=True,
+        default=None,
+        help="headings within +-pi/6 of the current one",
+    )
+    parser.add_argument(
+        "--store-timeouts",
+        action="store_const",
+        const=True,
+        default=None,
+        help="also learn from timeout episodes (CrowdNav drops them)",
+    )
+    parser.add_argument("--scenario", choices=SCENARIOS, default=None, help="default paper")
+    parser.add_argument("--reward", choices=REWARD_PRESETS, default=None, help="default paper")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register ``evaluate``'s options."""
+    parser.add_argument("run", type=Path, help="a finished run directory")
+    parser.add_argument("--episodes", type=int, default=None, help="test episodes (default: run's)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
+    """The run's settings: stored ones on ``--resume``, defaults otherwise; given options win."""
+    base = TrainConfig()
+    stored_path = namespace.out / "config.json"
+    if namespace.resume and stored_path.exists():
+        record = read_json(stored_path)
+        if not isinstance(record, dict) or "train" not in record:
+            raise ValueError(f"{stored_path}: not a crowdnav-pz run configuration")
+        base = TrainConfig.from_dict(record["train"])
+    given: dict[str, Any] = {}
+    for option, (name, _, _) in _SETTINGS.items():
+        value = getattr(namespace, option[2:].replace("-", "_"))
+        if value is not None:
+            given[name] = value
+    for name in ("shaping", "human", "human_model", "epsilon_schedule"):
+        if getattr(namespace, name) is not None:
+            given[name] = getattr(namespace, name)
+    for name in ("constrained_actions", "store_timeouts"):
+        if getattr(namespace, name) is not None:
+            given[name] = True
+    world: dict[str, Any] = {}
+    if namespace.num_humans is not None:
+        world["num_humans"] = namespace.num_humans
+    if namespace.scenario is not None:
+        world["scenario"] = namespace.scenario
+    if namespace.reward is not None:
+        world["reward"] = namespace.reward
+    if world:
+        fields = {f.name: getattr(base.world, f.name) for f in dataclasses.fields(CrowdNavConfig)}
+        given["world"] = CrowdNavConfig(**{**fields, **world})
+    return dataclasses.replace(base, **given) if given else base
+
+
+def format_evaluation(metrics: dict[str, Any]) -> str:
+    """One line of the headline metrics."""
+    nav_success = metrics.get("navigation_time_success")
+    return (
+        f"success={metrics['success_rate']:.3f} collision={metrics['collision_rate']:.3f} "
+        f"timeout={metrics['timeout_rate']:.3f} navigation_time={metrics['navigation_time']:.2f}s "
+        f"(successes: {'-' if nav_success is None else f'{nav_success:.2f}s'}) "
+        f"total_reward={metrics['total_reward']:.4f} episodes={metrics['episodes']}"
+    )
+
+
+def train_main(namespace: argparse.Namespace) -> int:
+    """Run ``train``."""
+    config = config_from_arguments(namespace)
+    trainer = Trainer(config, namespace.out, progress=not namespace.no_progress)
+    try:
+        metrics = trainer.run(resume=namespace.resume)
+    except TrainingInterrupted as stop:
+        print(f"crowdnav-pz train: {stop}")
+        return 130
+    print(format_evaluation(metrics))
+    print(f"run directory: {namespace.out}")
+    return 0
+
+
+def evaluate_main(namespace: argparse.Namespace) -> int:
+    """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
+    config, policy = load_run(namespace.run)
+    episodes = config.test_episodes if namespace.episodes is None else namespace.episodes
+    metrics = evaluate_policy(policy, config, episodes, progress=not namespace.no_progress)
+    print(json.dumps(metrics, indent=2, sort_keys=True))
+    print(format_evaluation(metrics))
+    return 0

@@ -1,0 +1,191 @@
+"""CADRL: rotation, action set, batched lookahead vs the env, the fused learner vs autograd."""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from agents.cadrl import (
+    CADRLPolicy,
+    ValueNetwork,
+    action_speeds,
+    action_velocities,
+    evaluate,
+    joint_states,
+    rotate,
+)
+from agents.learner import ValueLearner
+from crowdnav_pz import parallel_env
+
+
+def _joint(robot_xy, velocity, goal, human_xy, human_velocity, theta=0.0):
+    return np.array([*robot_xy, *velocity, 0.3, *goal, 1.0, theta, *human_xy, *human_velocity, 0.3])
+
+
+@pytest.mark.parametrize(
+    ("goal", "velocity", "human", "human_velocity", "expected_v", "expected_h", "expected_hv"),
+    [
+        # goal along +y: the frame turns by +90 degrees; +y becomes +x
+        ((0, 4), (0, 1), (1, 0), (0, -1), (1, 0), (0, -1), (-1, 0)),
+        # goal along +x: nothing turns
+        ((4, 0), (0.5, 0.2), (1, 2), (0.3, 0), (0.5, 0.2), (1, 2), (0.3, 0)),
+        # goal behind (-x): everything flips
+        ((-4, 0), (1, 0), (0, 1), (0, 1), (-1, 0), (0, -1), (0, -1)),
+    ],
+)
+def test_rotation_hand_computed(
+    goal, velocity, human, human_velocity, expected_v, expected_h, expected_hv
+):
+    rotated = rotate(_joint((0, 0), velocity, goal, human, human_velocity))
+    dg, v_pref, theta, radius, vx, vy, px1, py1, vx1, vy1, radius1, da, radius_sum = rotated
+    assert (
+        dg == pytest.approx(4.0) and v_pref == 1.0 and theta == 0.0 and radius == pytest.approx(0.3)
+    )
+    np.testing.assert_allclose([vx, vy], expected_v, atol=1e-6)
+    np.testing.assert_allclose([px1, py1], expected_h, atol=1e-6)
+    np.testing.assert_allclose([vx1, vy1], expected_hv, atol=1e-6)
+    assert da == pytest.approx(math.hypot(*human)) and radius1 == pytest.approx(0.3)
+    assert radius_sum == pytest.approx(0.6)
+
+
+def test_rotation_keeps_unicycle_heading_relative_to_the_goal():
+    rotated = rotate(_joint((0, 0), (0, 0), (0, 4), (1, 1), (0, 0), theta=0.0), unicycle=True)
+    assert rotated[2] == pytest.approx(-math.pi / 2)
+
+
+def test_rotation_is_batched_and_translation_invariant():
+    rng = np.random.default_rng(0)
+    joints = rng.uniform(-3, 3, (50, 14))
+    joints[:, [4, 13]] = 0.3
+    joints[:, 7] = 1.0
+    shifted = joints.copy()
+    shifted[:, [0, 5, 9]] += 7.0
+    shifted[:, [1, 6, 10]] -= 2.0
+    np.testing.assert_allclose(rotate(joints), rotate(shifted), atol=1e-5)
+    np.testing.assert_allclose(rotate(joints)[7], rotate(joints[7]), atol=0)
+
+
+def test_action_set_81_unique_velocities_with_exponential_speeds():
+    velocities = action_velocities(1.0)
+    assert velocities.shape == (81, 2)
+    assert len({tuple(np.round(v, 12)) for v in velocities}) == 81
+    speeds = np.hypot(velocities[:, 0], velocities[:, 1])
+    expected = [(math.exp((i + 1) / 5) - 1) / (math.e - 1) for i in range(5)]
+    np.testing.assert_allclose(action_speeds(1.0), expected)
+    np.testing.assert_allclose(np.unique(np.round(speeds, 12)), [0.0, *expected])
+    assert speeds.max() == pytest.approx(1.0)
+    constrained = action_velocities(1.0, constrained=True, heading=math.pi / 2)
+    angles = np.arctan2(constrained[1:, 1], constrained[1:, 0])
+    assert np.all(np.abs(angles - math.pi / 2) <= math.pi / 6 + 1e-12)
+
+
+def _random_network(seed=0):
+    return ValueNetwork(torch.Generator().manual_seed(seed))
+
+
+@pytest.mark.parametrize("num_humans", [1, 3])
+def test_batched_lookahead_equals_a_loop_over_actions_with_the_envs_step(num_humans):
+    scenario = "paper" if num_humans == 1 else "circle_crossing"
+    env = parallel_env(scenario=scenario, num_humans=num_humans)
+    observations, _ = env.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(4):  # move a little so that velocities are not zero
+        actions = {agent: rng.uniform(-1, 1, 2) for agent in env.agents}
+        observations, *_ = env.step(actions)
+    state = env.world_state
+    observation = observations["robot_0"]
+    policy = CADRLPolicy(network=_random_network())
+    velocities, scores = policy.scores(observation)
+    discount = policy.step_discount(1.0)
+    human_velocities = state[1:, 2:4]  # constant-velocity model: humans keep their velocity
+    for k in range(81):
+        env.reset(options={"starts": state[:, 0:2], "goals": state[:, 5:7]})
+        env._state[:] = state  # the same world, velocities and headings included
+        actions = {"robot_0": velocities[k]}
+        actions |= {f"human_{i}": human_velocities[i] for i in range(num_humans)}
+        next_observations, rewards, terminations, *_ = env.step(actions)
+        if terminations["robot_0"]:
+            expected = rewards["robot_0"]
+        else:
+            value = evaluate(policy.network, rotate(joint_states(next_observations["robot_0"])))
+            expected = rewards["robot_0"] + discount * value.min()
+        assert scores[k] == pytest.approx(expected, abs=2e-5), k
+
+
+def test_greedy_act_picks_the_best_score_and_epsilon_needs_a_generator():
+    env = parallel_env()
+    observations, _ = env.reset(seed=0)
+    policy = CADRLPolicy(network=_random_network(2))
+    velocities, scores = policy.scores(observations["robot_0"])
+    np.testing.assert_allclose(
+        policy.act(observations["robot_0"]), velocities[np.argmax(scores)], atol=1e-7
+    )
+    with pytest.raises(ValueError, match="seeded rng"):
+        policy.act(observations["robot_0"], epsilon=0.5)
+    picks = {
+        tuple(policy.act(observations["robot_0"], epsilon=1.0, rng=np.random.default_rng(s)))
+        for s in range(20)
+    }
+    assert len(picks) > 5  # exploration draws from the action set
+
+
+def test_a_hand_made_value_that_prefers_the_goal_reaches_it_in_the_papers_world():
+    network = ValueNetwork()
+    with torch.no_grad():
+        for layer in network.linears:
+            layer.weight.zero_()
+            layer.bias.zero_()
+        first, second, third, last = network.linears
+        first.weight[0, 0] = 1.0  # unit 0 carries dg
+        second.weight[0, 0] = 1.0
+        third.weight[0, 0] = 1.0
+        last.weight[0, 0] = -0.1  # V = -0.1 dg: closer to the goal is better
+    policy = CADRLPolicy(network=network)
+    from agents.orca import ORCAPolicy
+
+    orca = ORCAPolicy()
+    env = parallel_env()
+    observations, infos = env.reset(seed=0)
+    while env.agents:
+        actions = {"robot_0": policy.act(observations["robot_0"])}
+        if "human_0" in env.agents:
+            actions["human_0"] = orca.act(observations["human_0"])
+        observations, rewards, terminations, truncations, infos = env.step(actions)
+    assert infos["robot_0"]["outcome"] == "success"
+
+
+@pytest.mark.parametrize("humans", [1, 3])
+def test_fused_learner_equals_autograd_and_torch_sgd(humans):
+    fused = _random_network(5)
+    reference = copy.deepcopy(fused)
+    learner = ValueLearner(fused, learning_rate=0.01, momentum=0.9)
+    optimiser = torch.optim.SGD(reference.parameters(), lr=0.01, momentum=0.9)
+    rng = np.random.default_rng(0)
+    for _ in range(15):
+        states = rng.normal(size=(100, humans, 13)).astype(np.float32)
+        targets = rng.normal(size=100).astype(np.float32)
+        loss = learner.train_batch(states, targets)
+        optimiser.zero_grad()
+        values = reference(torch.from_numpy(states))[..., 0].min(dim=1).values
+        expected = torch.nn.functional.mse_loss(values, torch.from_numpy(targets))
+        expected.backward()
+        optimiser.step()
+        assert loss == pytest.approx(float(expected.detach()), rel=1e-6)
+    for ours, theirs in zip(fused.parameters(), reference.parameters(), strict=True):
+        torch.testing.assert_close(ours, theirs, rtol=1e-6, atol=1e-7)
+
+
+def test_learner_reduces_the_loss_on_a_small_set():
+    network = _random_network(1)
+    learner = ValueLearner(network, learning_rate=0.01)
+    rng = np.random.default_rng(0)
+    states = rng.uniform(-1, 1, (200, 1, 13)).astype(np.float32)
+    targets = (states[:, 0, 0] * 0.5 - 0.2).astype(np.float32)
+    first = learner.train_batch(states, targets)
+    for _ in range(300):
+        last = learner.train_batch(states, targets)
+    assert last < 0.2 * first

@@ -1,0 +1,215 @@
+"""Training runs: determinism, kill-and-resume, SIGINT, bad input, evaluation (tiny budgets)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from agents.train import TrainConfig, Trainer
+from crowdnav_pz_cli.main import main
+
+TINY = [
+    "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
+    "--train-batches", "5", "--checkpoint-every", "4", "--target-update", "5",
+]  # fmt: skip
+FILES = ("episodes.csv", "evaluation.json", "config.json")
+
+
+def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "crowdnav_pz_cli.main", *args],
+        capture_output=True,
+        text=True,
+        **kwargs,
+    )
+
+
+def _bytes(run: Path) -> dict[str, bytes]:
+    return {name: (run / name).read_bytes() for name in FILES}
+
+
+def _model(run: Path) -> dict[str, torch.Tensor]:
+    return torch.load(run / "model.pt", weights_only=True)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """An uninterrupted tiny run (seed 3)."""
+    out = tmp_path_factory.mktemp("reference") / "run"
+    result = _cli("train", *TINY, "--seed", "3", "--out", str(out), "--no-progress")
+    assert result.returncode == 0, result.stderr
+    assert "success=" in result.stdout
+    return out
+
+
+def _same_run(a: Path, b: Path) -> None:
+    assert _bytes(a) == _bytes(b)
+    for key, tensor in _model(a).items():
+        assert torch.equal(tensor, _model(b)[key]), key
+
+
+def test_run_directory_holds_every_file_and_column(reference):
+    assert {p.name for p in reference.iterdir()} >= {*FILES, "model.pt", "checkpoint.pt"}
+    lines = (reference / "episodes.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:6] == ["episode", "outcome", "steps", "navigation_time", "return", "epsilon"]
+    assert "loss" in header and len(lines) == 1 + 16
+    config = json.loads((reference / "config.json").read_text())
+    assert config["train"]["seed"] == 3 and config["train"]["episodes"] == 16
+    assert "crowdnav_pz_version" in config
+    evaluation = json.loads((reference / "evaluation.json").read_text())
+    rates = evaluation["success_rate"] + evaluation["collision_rate"] + evaluation["timeout_rate"]
+    assert rates == pytest.approx(1.0)
+    assert evaluation["episodes"] == 3
+    for key in ("navigation_time", "navigation_time_success", "total_reward",
+                "discomfort_frequency", "discomfort_min_separation"):  # fmt: skip
+        assert key in evaluation
+
+
+def test_same_seed_same_bytes(reference, tmp_path):
+    again = tmp_path / "again"
+    Trainer(_tiny_config(3), again, progress=False).run()
+    _same_run(reference, again)
+
+
+def _tiny_config(seed: int) -> TrainConfig:
+    return TrainConfig(
+        seed=seed, il_episodes=3, il_epochs=2, episodes=16, test_episodes=3,
+        train_batches=5, checkpoint_every=4, target_update=5,
+    )  # fmt: skip
+
+
+def test_other_seed_other_learning(reference, tmp_path):
+    other = tmp_path / "other"
+    Trainer(_tiny_config(4), other, progress=False).run()
+    assert (other / "episodes.csv").read_bytes() != (reference / "episodes.csv").read_bytes()
+
+
+def _start(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "crowdnav_pz_cli.main", "train", *TINY, "--seed", "3",
+         "--out", str(out), "--no-progress", *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _wait_for_rows(out: Path, rows: int, process: subprocess.Popen, timeout: float = 60) -> None:
+    deadline = time.monotonic() + timeout
+    csv = out / "episodes.csv"
+    while time.monotonic() < deadline and process.poll() is None:
+        if csv.exists() and len(csv.read_text().splitlines()) > rows:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the run did not reach {rows} episodes (exit {process.poll()})")
+
+
+@pytest.mark.parametrize("rows", [0, 6, 13])
+def test_sigkill_then_resume_gives_the_same_bytes(reference, tmp_path, rows):
+    out = tmp_path / "killed"
+    process = _start(out)
+    if rows == 0:  # during imitation: no RL row yet
+        deadline = time.monotonic() + 60
+        while not (out / "config.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(0.3)
+    else:
+        _wait_for_rows(out, rows, process)
+    process.kill()
+    process.wait()
+    assert not (out / "evaluation.json").exists()
+    result = _cli("train", *TINY, "--seed", "3", "--out", str(out), "--resume", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    _same_run(reference, out)
+
+
+def test_sigint_stops_cleanly_with_a_checkpoint_and_resumes(reference, tmp_path):
+    out = tmp_path / "interrupted"
+    process = _start(out)
+    _wait_for_rows(out, 5, process)
+    process.send_signal(signal.SIGINT)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130, stderr
+    assert "--resume" in stdout and "Traceback" not in stderr
+    assert (out / "checkpoint.pt").exists()
+    result = _cli(
+        "train", "--out", str(out), "--resume", "--no-progress"
+    )  # settings from config.json
+    assert result.returncode == 0, result.stderr
+    _same_run(reference, out)
+
+
+def test_resume_of_a_finished_run_prints_its_evaluation_and_changes_nothing(reference):
+    before = _bytes(reference)
+    assert main(["train", "--out", str(reference), "--resume", "--no-progress"]) == 0
+    assert _bytes(reference) == before
+
+
+def test_non_empty_out_without_resume_is_refused_and_untouched(reference, capsys):
+    before = {p.name: p.read_bytes() for p in reference.iterdir()}
+    assert main(["train", *TINY, "--out", str(reference)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not empty" in err[0] and "--resume" in err[0]
+    assert {p.name: p.read_bytes() for p in reference.iterdir()} == before
+
+
+def test_resume_with_other_settings_is_refused(reference, capsys):
+    assert main(["train", "--out", str(reference), "--resume", "--seed", "9"]) == 2
+    assert "another run's settings" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--episodes", "-1"], "episodes=-1 must be an integer >= 0"),
+        (["--test-episodes", "0"], "test_episodes=0 must be an integer >= 1"),
+        (["--num-humans", "0"], "num_humans=0 must be >= 1"),
+    ],
+)
+def test_bad_counts_exit_2_with_a_message_and_write_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "bad"
+    assert main(["train", *args, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_damaged_checkpoint_is_named_and_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "damaged"
+    process = _start(out)
+    _wait_for_rows(out, 6, process)
+    process.kill()
+    process.wait()
+    checkpoint = out / "checkpoint.pt"
+    checkpoint.write_bytes(checkpoint.read_bytes()[:1000])  # truncated
+    damaged = checkpoint.read_bytes()
+    assert main(["train", "--out", str(out), "--resume", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert str(checkpoint) in err and "not a readable checkpoint" in err
+    assert checkpoint.read_bytes() == damaged
+
+
+def test_evaluate_a_run_directory(reference, capsys):
+    assert main(["evaluate", str(reference), "--episodes", "2", "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    metrics = json.loads(out[: out.rindex("}") + 1])
+    assert metrics["episodes"] == 2
+    assert metrics["success_rate"] + metrics["collision_rate"] + metrics["timeout_rate"] == 1.0
+
+
+def test_evaluate_bad_directories(tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "missing")]) == 2
+    assert "no such run directory" in capsys.readouterr().err
+    (tmp_path / "config.json").write_text("{not json")
+    assert main(["evaluate", str(tmp_path)]) == 2
+    assert "not a readable JSON file" in capsys.readouterr().err
+
+
+def test_training_uses_one_thread_by_default(tmp_path):
+    Trainer(_tiny_config(0), tmp_path / "unused", progress=False)
+    assert torch.get_num_threads() == 1
