@@ -67,22 +67,20 @@ class ValueLearner:
             grad.scatter_(1, argmin[:, None], (error * (2.0 / batch))[:, None])
             grad = grad.reshape(-1, 1)
         loss = float(error.square().mean())
+        weight_grads: list[torch.Tensor] = [grad] * len(weights)  # placeholders, filled below
+        bias_grads: list[torch.Tensor] = [grad] * len(weights)
         for index in range(last, -1, -1):
-            weight_grad = grad.t().mm(hidden[index])
-            bias_grad = grad.sum(dim=0)
+            weight_grads[index] = grad.t().mm(hidden[index])
+            bias_grads[index] = grad.sum(dim=0)
             if index > 0:
-                # ReLU's derivative: the stored activation is > 0 exactly where its input was
-                grad = grad.mm(weights[index]).mul_(hidden[index] > 0)
-            self._update(index, weight_grad, bias_grad)
+                # ReLU's backward as autograd does it: zero where the activation is not > 0
+                grad = torch.ops.aten.threshold_backward(grad.mm(weights[index]), hidden[index], 0)
+        # SGD with momentum for all parameters at once: buf = m buf + g; p -= lr buf
+        buffers = self._weight_buffers + self._bias_buffers
+        torch._foreach_mul_(buffers, self.momentum)
+        torch._foreach_add_(buffers, weight_grads + bias_grads)
+        torch._foreach_add_(self._weights + self._biases, buffers, alpha=-self.learning_rate)
         return loss
-
-    def _update(self, index: int, weight_grad: torch.Tensor, bias_grad: torch.Tensor) -> None:
-        for param, buffer, grad in (
-            (self._weights[index], self._weight_buffers[index], weight_grad),
-            (self._biases[index], self._bias_buffers[index], bias_grad),
-        ):
-            buffer.mul_(self.momentum).add_(grad)
-            param.sub_(buffer, alpha=self.learning_rate)
 
     def state_dict(self) -> dict[str, object]:
         """Momentum buffers and hyper-parameters (the network's own state is saved apart)."""
