@@ -309,7 +309,7 @@ class CADRLPolicy:
         """
         _, others = split_observation(observation)
         if self.human_model == "constant_velocity":
-            return others[:, 2:4].astype(np.float64)
+            return others[:, 2:4]
         if world_state is None:
             raise ValueError("human_model='orca' needs the env's world_state (A, 9)")
         assert self.orca is not None
@@ -326,21 +326,22 @@ class CADRLPolicy:
         observation = np.asarray(observation, dtype=np.float64)
         own, others = split_observation(observation)
         velocities = self.candidate_velocities(own)
-        others_velocity = self.predict_others(observation, world_state, agent_index)
+        others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
+        others_position = as_complex(others[:, 0:2])
         outcome = step_outcome(
             velocities,
             own[0:2],
             own[5:7],
             float(own[4]),
             float(own[7]),
-            others[:, 0:2],
-            others_velocity,
+            others_position,
+            others_moving,
             others[:, 4],
             time_step=self.time_step,
             reward=self.reward,
         )
         # s': the agent moved by each candidate (81, 1), the others by the model (H,)
-        moving = as_complex(velocities)[:, None]
+        moving = as_complex(velocities)[:, None]  # a view: velocities are float64 (81, 2)
         theta = (
             np.where(moving != 0, np.angle(moving), float(own[8]))
             if self.kinematics == "unicycle"
@@ -353,8 +354,8 @@ class CADRLPolicy:
             goal=complex(own[5], own[6]),
             v_pref=float(own[7]),
             theta=theta,
-            other_position=as_complex(others[:, 0:2] + others_velocity * self.time_step),
-            other_velocity=as_complex(others_velocity),
+            other_position=others_position + others_moving * self.time_step,
+            other_velocity=others_moving,
             other_radius=others[:, 4],
             unicycle=self.kinematics == "unicycle",
         )
@@ -376,7 +377,8 @@ class CADRLPolicy:
     ) -> np.ndarray:
         """The env action for one observation ``(9 + 5 H,)``: greedy, or random w.p. epsilon."""
         observation = np.asarray(observation)
-        if observation.ndim != 1 or not np.isfinite(observation).all():
+        # one sum catches any NaN or inf (an overflow to inf would be far out of the space)
+        if observation.ndim != 1 or not math.isfinite(float(observation.sum())):
             raise ValueError(
                 f"act() takes one finite observation of shape (9 + 5 H,), got shape "
                 f"{observation.shape}"

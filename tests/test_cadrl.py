@@ -19,6 +19,7 @@ from agents.cadrl import (
     rotate,
 )
 from agents.learner import ValueLearner
+from agents.orca import ORCAPolicy
 from crowdnav_pz import parallel_env
 
 
@@ -87,8 +88,10 @@ def _random_network(seed=0):
     return ValueNetwork(torch.Generator().manual_seed(seed))
 
 
-@pytest.mark.parametrize("num_humans", [1, 3])
-def test_batched_lookahead_equals_a_loop_over_actions_with_the_envs_step(num_humans):
+@pytest.mark.parametrize(
+    ("num_humans", "human_model"), [(1, "constant_velocity"), (3, "constant_velocity"), (3, "orca")]
+)
+def test_batched_lookahead_equals_a_loop_over_actions_with_the_envs_step(num_humans, human_model):
     scenario = "paper" if num_humans == 1 else "circle_crossing"
     env = parallel_env(scenario=scenario, num_humans=num_humans)
     observations, _ = env.reset(seed=3)
@@ -98,10 +101,15 @@ def test_batched_lookahead_equals_a_loop_over_actions_with_the_envs_step(num_hum
         observations, *_ = env.step(actions)
     state = env.world_state
     observation = observations["robot_0"]
-    policy = CADRLPolicy(network=_random_network())
-    velocities, scores = policy.scores(observation)
+    policy = CADRLPolicy(network=_random_network(), human_model=human_model)
+    velocities, scores = policy.scores(observation, world_state=state)
     discount = policy.step_discount(1.0)
-    human_velocities = state[1:, 2:4]  # constant-velocity model: humans keep their velocity
+    if human_model == "orca":  # the humans' actual ORCA replies to the current state
+        human_velocities = ORCAPolicy().act_batch(
+            np.stack([observations[f"human_{i}"] for i in range(num_humans)])
+        )
+    else:  # constant velocity: the humans keep their velocity
+        human_velocities = state[1:, 2:4]
     for k in range(81):
         env.reset(options={"starts": state[:, 0:2], "goals": state[:, 5:7]})
         env._state[:] = state  # the same world, velocities and headings included
@@ -145,8 +153,6 @@ def test_a_hand_made_value_that_prefers_the_goal_reaches_it_in_the_papers_world(
         third.weight[0, 0] = 1.0
         last.weight[0, 0] = -0.1  # V = -0.1 dg: closer to the goal is better
     policy = CADRLPolicy(network=network)
-    from agents.orca import ORCAPolicy
-
     orca = ORCAPolicy()
     env = parallel_env()
     observations, infos = env.reset(seed=0)
@@ -154,7 +160,7 @@ def test_a_hand_made_value_that_prefers_the_goal_reaches_it_in_the_papers_world(
         actions = {"robot_0": policy.act(observations["robot_0"])}
         if "human_0" in env.agents:
             actions["human_0"] = orca.act(observations["human_0"])
-        observations, rewards, terminations, truncations, infos = env.step(actions)
+        observations, _, _, _, infos = env.step(actions)
     assert infos["robot_0"]["outcome"] == "success"
 
 
