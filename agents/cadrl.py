@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -253,6 +254,9 @@ class CADRLPolicy:
     """How the others move in ``s'``: ``constant_velocity`` or ``orca`` (needs their goals)."""
     orca: ORCAPolicy | None = None
     """The ORCA model of the others for ``human_model="orca"`` (default parameters if None)."""
+    lookahead_shaping: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    """Optional shaping of the action choice: ``(observation (D,), next observations (81, D))
+    -> F (81,)``, added to each candidate's score (the DTA option ``shape_lookahead``)."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.gamma <= 1.0):
@@ -364,6 +368,21 @@ class CADRLPolicy:
         discount = self.step_discount(float(own[7]))
         reward = outcome.reward
         score = reward + (discount * value) * ~outcome.done  # a final step scores r alone
+        if self.lookahead_shaping is not None:
+            next_observations = np.empty((len(velocities), observation.shape[-1]))
+            next_observations[:, 0] = outcome.position.real
+            next_observations[:, 1] = outcome.position.imag
+            next_observations[:, 2:4] = velocities
+            next_observations[:, 4:9] = own[4:9]
+            if self.kinematics == "unicycle":
+                next_observations[:, 8] = np.broadcast_to(theta, (len(velocities), 1))[:, 0]
+            moved = others_position + others_moving * self.time_step
+            others_next = np.concatenate(
+                [moved.real[:, None], moved.imag[:, None], others_moving.real[:, None],
+                 others_moving.imag[:, None], others[:, 4:5]], axis=1
+            )  # fmt: skip
+            next_observations[:, SELF_SIZE:] = others_next.reshape(-1)
+            score = score + self.lookahead_shaping(observation, next_observations)
         return velocities, score
 
     def act(

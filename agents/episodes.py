@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -27,17 +27,36 @@ class Shaper(Protocol):
     """A reward-shaping plug-in, called by the learner once per transition.
 
     ``reset`` starts an episode at its first observation; ``step`` returns ``F`` for the
-    transition ``s -> s'`` with the env's reward ``r``; ``end_episode`` closes it (the outcome
-    is ``success``, ``collision`` or ``timeout``). It must never touch the environment.
+    transition ``s -> s'`` with the env's reward ``r`` (``outcome`` is the robot's outcome on
+    the final step, else None); ``end_episode`` closes it. ``summary`` reports the episode
+    (``{"subgoals": int, "values": list}``), ``state_dict``/``load_state_dict`` carry its state
+    across a checkpoint, and ``potential``/``potential_batch`` give ``Phi`` of the current and
+    of hypothetical next states (for shaping the lookahead). It never touches the environment.
     """
 
     def reset(self, observation: np.ndarray) -> None: ...
 
     def step(
-        self, observation: np.ndarray, reward: float, next_observation: np.ndarray, done: bool
+        self,
+        observation: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        done: bool,
+        *,
+        outcome: str | None = None,
     ) -> float: ...
 
     def end_episode(self, outcome: str) -> None: ...
+
+    def summary(self) -> dict[str, Any]: ...
+
+    def state_dict(self) -> dict[str, Any]: ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+
+    def potential(self, observation: np.ndarray) -> float: ...
+
+    def potential_batch(self, next_observations: np.ndarray) -> np.ndarray: ...
 
 
 class NoShaping:
@@ -47,13 +66,38 @@ class NoShaping:
         """Nothing to reset."""
 
     def step(
-        self, observation: np.ndarray, reward: float, next_observation: np.ndarray, done: bool
+        self,
+        observation: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        done: bool,
+        *,
+        outcome: str | None = None,
     ) -> float:
         """``F = 0``."""
         return 0.0
 
     def end_episode(self, outcome: str) -> None:
         """Nothing to close."""
+
+    def summary(self) -> dict[str, Any]:
+        """No subgoals, no values."""
+        return {"subgoals": 0, "values": []}
+
+    def state_dict(self) -> dict[str, Any]:
+        """No state."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """No state."""
+
+    def potential(self, observation: np.ndarray) -> float:
+        """``Phi = 0``."""
+        return 0.0
+
+    def potential_batch(self, next_observations: np.ndarray) -> np.ndarray:
+        """``Phi = 0`` for every state."""
+        return np.zeros(len(next_observations))
 
 
 RobotActor = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -111,8 +155,10 @@ def play_episode(
         rewards.append(reward)
         d_min.append(info["d_min"])
         if shaper is not None:
+            done = outcome is not None
+            next_observation = observations[ROBOT]
             shaping.append(
-                shaper.step(robot_observation, reward, observations[ROBOT], outcome is not None)
+                shaper.step(robot_observation, reward, next_observation, done, outcome=outcome)
             )
     if shaper is not None:
         shaper.end_episode(outcome)

@@ -33,6 +33,7 @@ import copy
 import csv
 import dataclasses
 import io
+import json
 import signal
 import sys
 from collections.abc import Callable
@@ -64,8 +65,6 @@ HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
 """Policies that can drive the humans during training and evaluation."""
 EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
 """``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
-SHAPING_METHODS: tuple[str, ...] = ("none",)
-"""Shaping methods the trainer knows (the shaping package adds more through ``shaper``)."""
 CSV_COLUMNS: tuple[str, ...] = (
     "episode",
     "outcome",
@@ -76,8 +75,12 @@ CSV_COLUMNS: tuple[str, ...] = (
     "loss",
     "min_separation",
     "shaping_return",
+    "subgoals",
+    "potentials",
 )
-"""Columns of ``episodes.csv``; ``return`` is the unshaped discounted total reward."""
+"""Columns of ``episodes.csv``: ``return`` is the unshaped discounted total reward;
+``shaping_return`` the sum of the shaping terms F, ``subgoals`` the subgoals achieved and
+``potentials`` the shaper's potential table after the episode (JSON; empty without shaping)."""
 
 _PHASE_IL = 1
 _PHASE_RL = 2
@@ -127,9 +130,9 @@ class TrainConfig:
     store_timeouts: bool = False
     """Also store timeout episodes (bootstrapped at the truncation); CrowdNav drops them."""
     shaping: str = "none"
-    """Reward shaping method (``none`` here; see the ``shaping`` package)."""
+    """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
     shaping_options: dict[str, Any] = field(default_factory=dict)
-    """Options of the shaping method, recorded as given."""
+    """Options of the shaping method, every one recorded (the shaper is built from them)."""
     checkpoint_every: int = 20
     """RL episodes between checkpoints (>= 1)."""
     world: CrowdNavConfig = field(default_factory=CrowdNavConfig)
@@ -172,6 +175,8 @@ class TrainConfig:
                 raise ValueError(
                     f"{name} {getattr(self, name)!r} is unknown; accepted: {', '.join(accepted)}"
                 )
+        if not isinstance(self.shaping, str) or not isinstance(self.shaping_options, dict):
+            raise ValueError("shaping must be a method name and shaping_options a dict")
         if not isinstance(self.world, CrowdNavConfig):
             raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
 
@@ -254,6 +259,11 @@ class Trainer:
     ) -> None:
         self.config = config
         self.out = Path(out)
+        if shaper is None and config.shaping != "none":
+            raise ValueError(
+                f"shaping {config.shaping!r} needs its shaper (build it with "
+                "shaping.make_shaper from the config's shaping and shaping_options)"
+            )
         self.shaper: Shaper = shaper if shaper is not None else NoShaping()
         self.progress = progress
         if threads is not None:
@@ -267,6 +277,8 @@ class Trainer:
         self.network = ValueNetwork(generator)
         self.target = copy.deepcopy(self.network)
         self.policy = make_policy(config, self.network)
+        if config.shaping_options.get("shape_lookahead"):
+            self.policy.lookahead_shaping = self._lookahead_shaping
         self.learner = ValueLearner(self.network, config.il_learning_rate, config.momentum)
         self.memory = ReplayMemory(config.capacity, world.num_humans)
         self.rng = np.random.default_rng(config.seed)
@@ -348,8 +360,10 @@ class Trainer:
             raise ValueError(f"{path}: does not fit this run ({error})") from None
         self.rng.bit_generator.state = state["rng"]
         self.rows = list(state["rows"])
-        if state["shaper"] is not None and hasattr(self.shaper, "load_state_dict"):
-            self.shaper.load_state_dict(state["shaper"])  # type: ignore[attr-defined]
+        try:
+            self.shaper.load_state_dict(state["shaper"])
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"{path}: shaping state does not fit this run ({error})") from None
         self.phase = int(state["phase"])
         return int(state["episode"])
 
@@ -460,7 +474,7 @@ class Trainer:
             )
             if (episode + 1) % config.target_update == 0:
                 self.target.load_state_dict(self.network.state_dict())
-            row = _row(episode, played, epsilon, losses, config)
+            row = _row(episode, played, epsilon, losses, config, self.shaper.summary())
             self.rows.append(row)
             with self.paths["episodes.csv"].open("a", encoding="utf-8", newline="") as handle:
                 csv.DictWriter(handle, fieldnames=CSV_COLUMNS, lineterminator="\n").writerow(row)
@@ -505,6 +519,13 @@ class Trainer:
         self.learner = ValueLearner(
             self.network, self.config.rl_learning_rate, self.config.momentum
         )
+
+    def _lookahead_shaping(
+        self, observation: np.ndarray, next_observations: np.ndarray
+    ) -> np.ndarray:
+        """``F = gamma Phi(s') - Phi(s)`` of candidate next states, from the shaper's state."""
+        now = self.shaper.potential(observation)
+        return self.config.step_discount * self.shaper.potential_batch(next_observations) - now
 
     def _request_stop(self) -> None:
         self._stop_requested = True
@@ -561,7 +582,12 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
 
 
 def _row(
-    episode: int, played: Episode, epsilon: float, losses: list[float], config: TrainConfig
+    episode: int,
+    played: Episode,
+    epsilon: float,
+    losses: list[float],
+    config: TrainConfig,
+    shaping: dict[str, Any],
 ) -> dict[str, str]:
     world = config.world
     return {
@@ -574,6 +600,8 @@ def _row(
         "loss": repr(float(np.mean(losses))) if losses else "",
         "min_separation": repr(float(played.d_min.min())),
         "shaping_return": repr(float(played.shaping.sum())),
+        "subgoals": str(int(shaping.get("subgoals", 0))),
+        "potentials": json.dumps([float(v) for v in shaping.get("values", [])]),
     }
 
 
@@ -611,7 +639,7 @@ def _differences(stored: Any, wanted: dict[str, Any]) -> str:
 
 
 def _shaper_state(shaper: Shaper) -> Any:
-    return shaper.state_dict() if hasattr(shaper, "state_dict") else None  # type: ignore[attr-defined]
+    return shaper.state_dict()
 
 
 def _bar(iterable: Any, enabled: bool, description: str, **kwargs: Any) -> Any:

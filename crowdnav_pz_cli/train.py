@@ -12,7 +12,6 @@ from agents.runfiles import read_json
 from agents.train import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
-    SHAPING_METHODS,
     TrainConfig,
     Trainer,
     TrainingInterrupted,
@@ -44,7 +43,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     for option, (_, kind, text) in {**_SETTINGS, **_WORLD}.items():
         parser.add_argument(option, type=kind, default=None, help=text)
-    parser.add_argument("--shaping", choices=SHAPING_METHODS, default=None, help="default none")
+    parser.add_argument("--shaping", choices=("none",), default=None, help="default none")
     parser.add_argument("--human", choices=HUMAN_POLICIES, default=None, help="default orca")
     parser.add_argument(
         "--human-model",
