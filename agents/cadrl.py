@@ -254,9 +254,9 @@ class CADRLPolicy:
     """How the others move in ``s'``: ``constant_velocity`` or ``orca`` (needs their goals)."""
     orca: ORCAPolicy | None = None
     """The ORCA model of the others for ``human_model="orca"`` (default parameters if None)."""
-    lookahead_shaping: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
-    """Optional shaping of the action choice: ``(observation (D,), next observations (81, D))
-    -> F (81,)``, added to each candidate's score (the DTA option ``shape_lookahead``)."""
+    lookahead_shaping: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray] | None = None
+    """Optional shaping of the action choice: ``(observation (D,), next observations (81, D),
+    terminal (81,) bool) -> F (81,)``, added to each candidate's score (``shape_lookahead``)."""
 
     def __post_init__(self) -> None:
         if not (0.0 < self.gamma <= 1.0):
@@ -382,7 +382,7 @@ class CADRLPolicy:
                  others_moving.imag[:, None], others[:, 4:5]], axis=1
             )  # fmt: skip
             next_observations[:, SELF_SIZE:] = others_next.reshape(-1)
-            score = score + self.lookahead_shaping(observation, next_observations)
+            score = score + self.lookahead_shaping(observation, next_observations, outcome.done)
         return velocities, score
 
     def act(

@@ -56,7 +56,9 @@ class Shaper(Protocol):
 
     def potential(self, observation: np.ndarray) -> float: ...
 
-    def potential_batch(self, next_observations: np.ndarray) -> np.ndarray: ...
+    def potential_batch(
+        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
+    ) -> np.ndarray: ...
 
 
 class NoShaping:
@@ -95,7 +97,9 @@ class NoShaping:
         """``Phi = 0``."""
         return 0.0
 
-    def potential_batch(self, next_observations: np.ndarray) -> np.ndarray:
+    def potential_batch(
+        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
+    ) -> np.ndarray:
         """``Phi = 0`` for every state."""
         return np.zeros(len(next_observations))
 

@@ -90,6 +90,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache, cached_property
 from typing import NamedTuple
 
 import numpy as np
@@ -162,24 +163,127 @@ class OrcaSolution(NamedTuple):
     used_lp3: BoolArray
 
 
+# --- internals: constants, index helpers, the stacked line layout ----------------------------
+#
+# Internally a line set is one (4, L, B) array ``lines`` holding ``[dx, dy, px, py]`` (so
+# ``lines[0:2]`` are the directions and ``lines[2:4]`` the points) plus the (L, B) ``active``
+# mask; vectors are (2, ...) arrays, x first. Stacking the two components lets one numpy call
+# do the x and the y operation, which halves the calls on the small batches where call
+# overhead, not arithmetic, is the cost. Every stacked operation is the same float operation
+# on each component as the unstacked formula quoted next to it, so the results are unchanged.
+
+
+class _Constants(NamedTuple):
+    """0-d arrays of one float dtype: as cheap as array operands in numpy calls, and they
+    keep every operation in that dtype (like Python scalars, unlike NumPy scalars)."""
+
+    zero: FloatArray
+    half: FloatArray
+    one: FloatArray
+    minus_one: FloatArray
+    epsilon: FloatArray
+    minus_epsilon: FloatArray
+    inf: FloatArray
+    minus_inf: FloatArray
+    perp: FloatArray
+    """(2, 1, 1) ``[1, -1]``: ``v[::-1] * perp`` is ``(vy, -vx)``, ``v`` turned clockwise."""
+    turn: FloatArray
+    """(2, 1, 1) ``[-1, 1]``: ``v[::-1] * turn`` is ``(-vy, vx)``, ``v`` turned anticlockwise."""
+
+
+def _make_constants(dtype: type[np.floating]) -> _Constants:
+    """The :class:`_Constants` of ``dtype``."""
+
+    def scalar(value: float) -> FloatArray:
+        return np.array(value, dtype=dtype)
+
+    return _Constants(
+        zero=scalar(0.0),
+        half=scalar(0.5),
+        one=scalar(1.0),
+        minus_one=scalar(-1.0),
+        epsilon=scalar(RVO_EPSILON),
+        minus_epsilon=scalar(-RVO_EPSILON),
+        inf=scalar(np.inf),
+        minus_inf=scalar(-np.inf),
+        perp=np.array([1.0, -1.0], dtype=dtype)[:, None, None],
+        turn=np.array([-1.0, 1.0], dtype=dtype)[:, None, None],
+    )
+
+
+_CONSTANTS = {dtype: _make_constants(dtype) for dtype in (np.float32, np.float64)}
+
+
+class _LineParameters(NamedTuple):
+    """What :func:`_agent_lines` needs besides the states, precomputed in its dtype."""
+
+    const: _Constants
+    inv_time_step: FloatArray
+    """0-d ``1 / time_step`` (horizon of the overlap case), computed in the dtype as RVO2."""
+    inv_time_horizon: FloatArray
+    """0-d ``1 / time_horizon``."""
+    reach_sq: FloatArray
+    """0-d ``neighbor_dist ** 2``; a candidate is a neighbour when ``dist_sq < reach_sq``."""
+    max_neighbors: int
+
+
+@cache
+def _line_parameters(
+    dtype: type[np.floating],
+    time_step: float,
+    time_horizon: float,
+    neighbor_dist: float,
+    max_neighbors: int,
+) -> _LineParameters:
+    """The :class:`_LineParameters` of validated parameters (cached: few distinct sets)."""
+    one = dtype(1.0)
+    reach = dtype(neighbor_dist)
+    return _LineParameters(
+        const=_CONSTANTS[dtype],
+        inv_time_step=np.array(one / dtype(time_step), dtype=dtype),
+        inv_time_horizon=np.array(one / dtype(time_horizon), dtype=dtype),
+        reach_sq=np.array(reach * reach, dtype=dtype),
+        max_neighbors=int(max_neighbors),
+    )
+
+
 _INDEX_CACHE: dict[tuple[str, int], NDArray[np.generic]] = {}
 
 
 def _index_helper(kind: str, size: int) -> NDArray[np.generic]:
-    """Cached index grids for ``size`` lines, shaped to broadcast against ``(..., B)``.
+    """Cached index grids, shaped to broadcast against ``(..., B)``.
 
     ``"j_before_i"``: (L, L, 1) bool, ``[j, i] = j < i``; ``"line"``: (L, 1) intp,
-    ``[i, 0] = i``.
+    ``[i, 0] = i``; ``"arange"``: (B,) intp, ``0 .. B - 1``; ``"gather6"``: (6, 1, 1) intp,
+    ``[k] = k * size`` (offsets of the six planes of a flattened (6, N, B) array whose planes
+    hold ``size = N * B`` values).
     """
     key = (kind, size)
     helper = _INDEX_CACHE.get(key)
     if helper is None:
         if kind == "j_before_i":
             helper = np.tri(size, size, -1, dtype=bool).T[:, :, None].copy()
-        else:
+        elif kind == "line":
             helper = np.arange(size)[:, None]
+        elif kind == "arange":
+            helper = np.arange(size)
+        else:
+            helper = (np.arange(6) * size)[:, None, None]
         _INDEX_CACHE[key] = helper
     return helper
+
+
+def _stack_lines(lines: OrcaLines) -> FloatArray:
+    """The (4, L, B) ``[dx, dy, px, py]`` array of a public :class:`OrcaLines`."""
+    return np.stack(lines[:4])
+
+
+def _as_orca_lines(lines: FloatArray, active: BoolArray) -> OrcaLines:
+    """A public :class:`OrcaLines` viewing a (4, L, B) line array."""
+    return OrcaLines(lines[0], lines[1], lines[2], lines[3], active)
+
+
+# --- neighbours and ORCA lines ---------------------------------------------------------------
 
 
 def select_neighbors(
@@ -205,15 +309,45 @@ def select_neighbors(
         which slots hold real neighbours (the others come last).
     """
     radius = dist_sq.dtype.type(neighbor_dist)
-    in_range = dist_sq < radius * radius
+    reach_sq = np.array(radius * radius, dtype=dist_sq.dtype)
+    in_range = dist_sq < reach_sq
     if neighbor_mask is not None:
         in_range &= neighbor_mask
     count = min(max_neighbors, dist_sq.shape[0])
-    if dist_sq.shape[0] <= 1:
-        return np.zeros((count, dist_sq.shape[1]), dtype=np.intp), in_range[:count]
-    key = np.where(in_range, dist_sq, np.inf)
+    order, _, selected = _select_neighbors(dist_sq, in_range, count, _CONSTANTS[dist_sq.dtype.type])
+    if order is None:
+        return np.zeros((count, dist_sq.shape[1]), dtype=np.intp), selected
+    return order, selected
+
+
+def _select_neighbors(
+    dist_sq: FloatArray, in_range: BoolArray, count: int, const: _Constants
+) -> tuple[IntArray | None, IntArray | None, BoolArray]:
+    """The ``count`` nearest in-range candidates of each decision, in distance order.
+
+    Args:
+        dist_sq: (N, B) squared distances.
+        in_range: (N, B) bool, which candidates are neighbours (in range and existing).
+        count: ``min(max_neighbors, N)``.
+        const: constants of ``dist_sq``'s dtype.
+
+    Returns:
+        ``(order, flat, selected)``: ``order`` (K, B) holds the indices of the ``K = count``
+        nearest candidates (ties in input order) and ``flat`` the same as flat indices into
+        an (N, B) array (``candidate * B + decision``); both are None when no reordering is
+        needed (``N <= 1``: the first ``count`` candidates). ``selected`` (K, B) tells which
+        of them are neighbours (these come first).
+    """
+    candidates, batch = dist_sq.shape
+    if candidates <= 1:
+        return None, None, in_range[:count]
+    everyone = np.count_nonzero(in_range) == in_range.size
+    key = dist_sq if everyone else np.where(in_range, dist_sq, const.inf)
     order = np.argsort(key, axis=0, kind="stable")[:count]
-    return order, in_range[order, np.arange(dist_sq.shape[1])]
+    flat = order * batch
+    flat += _index_helper("arange", batch)
+    # Everyone in range: the first ``count`` slots are all neighbours.
+    return order, flat, in_range[:count] if everyone else np.take(in_range, flat)
 
 
 def agent_orca_lines(
@@ -256,15 +390,7 @@ def agent_orca_lines(
     Raises:
         ValueError: on inconsistent shapes or out-of-range parameters.
     """
-    _check_positive("time_step", time_step)
-    _check_positive("time_horizon", time_horizon)
-    _check_positive("neighbor_dist", neighbor_dist)
-    if isinstance(max_neighbors, bool) or not isinstance(max_neighbors, (int, np.integer)):
-        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
-    if max_neighbors < 0:
-        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
-    if dtype not in (np.float32, np.float64):
-        raise ValueError(f"dtype must be np.float32 or np.float64, got {dtype!r}")
+    params = _checked_line_parameters(time_step, time_horizon, neighbor_dist, max_neighbors, dtype)
     position = np.asarray(position, dtype=dtype)
     velocity = np.asarray(velocity, dtype=dtype)
     radius = np.asarray(radius, dtype=dtype)
@@ -282,67 +408,138 @@ def agent_orca_lines(
         neighbor_radius,
         neighbor_mask,
     )
-    px, py, vx, vy = position[0], position[1], velocity[0], velocity[1]
-    nvx, nvy = neighbor_velocity[0], neighbor_velocity[1]
-    rpx, rpy = neighbor_position[0] - px, neighbor_position[1] - py
-    dist_sq = rpx * rpx + rpy * rpy
-    order, selected = select_neighbors(
-        dist_sq, neighbor_mask, neighbor_dist=neighbor_dist, max_neighbors=max_neighbors
+    lines, active = _agent_lines(
+        position,
+        velocity,
+        radius,
+        neighbor_position,
+        neighbor_velocity,
+        neighbor_radius,
+        neighbor_mask,
+        params,
     )
-    count, batch = order.shape
-    if neighbor_position.shape[1] > 1:
-        # Gather the chosen neighbours into distance order.
-        columns = np.arange(batch)
-        rpx, rpy = rpx[order, columns], rpy[order, columns]
-        dist_sq = dist_sq[order, columns]
-        nvx, nvy = nvx[order, columns], nvy[order, columns]
-        neighbor_radius = neighbor_radius[order, columns]
-    else:
-        rpx, rpy, dist_sq = rpx[:count], rpy[:count], dist_sq[:count]
-        nvx, nvy, neighbor_radius = nvx[:count], nvy[:count], neighbor_radius[:count]
+    return _as_orca_lines(lines, active)
+
+
+def _agent_lines(
+    position: FloatArray,
+    velocity: FloatArray,
+    radius: FloatArray,
+    neighbor_position: FloatArray,
+    neighbor_velocity: FloatArray,
+    neighbor_radius: FloatArray,
+    neighbor_mask: BoolArray | None,
+    params: _LineParameters,
+) -> tuple[FloatArray, BoolArray]:
+    """:func:`agent_orca_lines` on validated arrays of one dtype.
+
+    Returns:
+        ``(lines, active)``: the (4, K, B) ``[dx, dy, px, py]`` line array and its (K, B)
+        active mask, ``K = min(max_neighbors, N)``.
+    """
+    const = params.const
+    dtype = position.dtype
+    candidates, batch = neighbor_radius.shape
+    count = min(params.max_neighbors, candidates)
+    if count == 0:
+        return np.zeros((4, 0, batch), dtype=dtype), np.zeros((0, batch), dtype=bool)
+    # Per candidate, in one (8, N, B) array: w (filled in below), relative position p_rel
+    # (neighbour minus agent), relative velocity v_rel (agent minus neighbour), squared
+    # distance, combined radius.
+    state = np.empty((8, candidates, batch), dtype=dtype)
+    relative_position = state[2:4]
+    np.subtract(neighbor_position, position[:, None], out=relative_position)
+    np.subtract(velocity[:, None], neighbor_velocity, out=state[4:6])
+    square = relative_position * relative_position
+    np.add(square[0], square[1], out=state[6])  # RVO2: dx * dx + dy * dy
+    np.add(radius, neighbor_radius, out=state[7])
+    in_range = state[6] < params.reach_sq
+    if neighbor_mask is not None:
+        in_range &= neighbor_mask
+    _, flat, selected = _select_neighbors(state[6], in_range, count, const)
+    if flat is None:
+        state = state[:, :count]
+    else:  # gather the chosen neighbours into distance order, all six planes at once
+        gathered = np.empty((8, count, batch), dtype=dtype)
+        offsets = _index_helper("gather6", candidates * batch)
+        np.take(state[2:], flat + offsets, out=gathered[2:], mode="clip")
+        state = gathered
+    w, relative_position, relative_velocity = state[0:2], state[2:4], state[4:6]
+    dist_sq, combined_radius = state[6], state[7]
 
     # Each expression keeps RVO2's operation order (bit-identical results in float32).
-    rvx, rvy = vx - nvx, vy - nvy
-    combined_radius = radius + neighbor_radius
     combined_sq = combined_radius * combined_radius
     collision = dist_sq <= combined_sq
+    collisions = np.count_nonzero(collision)
     # Cut-off centre at p_rel / horizon; the horizon is time_step when already overlapping.
-    one = dtype(1.0)
-    inv_horizon = np.full_like(dist_sq, one / dtype(time_horizon))
-    inv_horizon[collision] = one / dtype(time_step)
-    wx = rvx - inv_horizon * rpx
-    wy = rvy - inv_horizon * rpy
-    w_sq = wx * wx + wy * wy
-    w_dot_p = wx * rpx + wy * rpy
-    circle = collision | ((w_dot_p < 0.0) & (w_dot_p * w_dot_p > combined_sq * w_sq))
+    if not collisions:
+        inv_horizon = params.inv_time_horizon
+    elif collisions == collision.size:
+        inv_horizon = params.inv_time_step
+    else:
+        inv_horizon = np.where(collision, params.inv_time_step, params.inv_time_horizon)
+    np.subtract(relative_velocity, inv_horizon * relative_position, out=w)  # v_rel - p_rel / h
+    # (w . w, w . p_rel) at once: w times the (2, 2, K, B) view [w, p_rel] of the state.
+    products = w * state[0:4].reshape(2, 2, count, batch)
+    w_sq, w_dot_p = products[:, 0] + products[:, 1]
+    if collisions == collision.size:
+        circle = collision
+    else:
+        circle = (w_dot_p < const.zero) & (w_dot_p * w_dot_p > combined_sq * w_sq)
+        if collisions:
+            circle |= collision
+    circles = np.count_nonzero(circle)
 
-    # Cut-off circle (also the collision case): the line is perpendicular to w.
-    w_len = np.sqrt(w_sq)
-    degenerate = circle & (w_len == 0.0)
-    inv_len = 1.0 / (w_len + (w_len == 0.0))  # RVO2 divides a vector this way
-    ux, uy = wx * inv_len, wy * inv_len
-    circle_scale = combined_radius * inv_horizon - w_len
+    lines = np.empty((4, count, batch), dtype=dtype)
+    direction, point = lines[0:2], lines[2:4]
+    if circles < circle.size:
+        # Legs: tangents of the velocity-obstacle cone, the left one when det(p, w) > 0.
+        if circles:
+            leg = np.sqrt(np.maximum(dist_sq - combined_sq, const.zero))
+            # 1 / (dist_sq + (dist_sq == 0)): only used where dist_sq > 0
+            inv_dist_sq = const.one / np.where(dist_sq == const.zero, const.one, dist_sq)
+        else:  # no overlap: dist_sq > combined_sq >= 0, so both guards are no-ops
+            leg = np.sqrt(dist_sq - combined_sq)
+            inv_dist_sq = const.one / dist_sq
+        products = relative_position * w[::-1]
+        side = np.where(products[0] - products[1] > const.zero, const.one, const.minus_one)
+        # (rpx * leg - side * rpy * r, side * rpx * r + rpy * leg) * inv_dist_sq * side
+        # (side is +-1, so multiplying by it in any order is exact).
+        across = relative_position[::-1] * combined_radius
+        across *= side * const.turn
+        across += relative_position * leg
+        across *= inv_dist_sq
+        np.multiply(across, side, out=direction)
+        products = relative_velocity * direction
+        v_dot_leg = products[0] + products[1]
+        np.subtract(v_dot_leg * direction, relative_velocity, out=point)
+    degenerate = None
+    if circles:
+        # Cut-off circle (also the collision case): the line is perpendicular to w.
+        w_len = np.sqrt(w_sq)
+        zero_length = w_len == const.zero
+        divisor = w_len
+        if np.count_nonzero(zero_length):
+            degenerate = circle & zero_length
+            divisor = np.where(zero_length, const.one, w_len)  # w_len + (w_len == 0)
+        unit = w * (const.one / divisor)  # RVO2 divides a vector this way
+        scale = combined_radius * inv_horizon - w_len
+        target = lines if circles == circle.size else np.empty_like(lines)
+        np.multiply(unit[::-1], const.perp, out=target[0:2])  # (uy, -ux)
+        np.multiply(scale, unit, out=target[2:4])
+        if target is not lines:
+            np.copyto(lines, target, where=circle)
+    # point = v + 0.5 * (the circle's or the leg's offset)
+    np.multiply(const.half, point, out=point)
+    np.add(velocity[:, None], point, out=point)
 
-    # Legs: tangents of the velocity-obstacle cone, the left one when det(p, w) > 0.
-    leg = np.sqrt(np.maximum(dist_sq - combined_sq, 0.0))
-    inv_dist_sq = 1.0 / (dist_sq + (dist_sq == 0.0))  # only used where dist_sq > 0
-    side = (rpx * wy - rpy * wx > 0.0).astype(dtype) * 2.0 - 1.0  # +1: left leg
-    leg_x = (rpx * leg - side * rpy * combined_radius) * inv_dist_sq * side
-    leg_y = (side * rpx * combined_radius + rpy * leg) * inv_dist_sq * side
-    v_dot_leg = rvx * leg_x + rvy * leg_y
+    active = selected if degenerate is None else selected & ~degenerate
+    if np.count_nonzero(active) < active.size:
+        lines = np.where(active, lines, const.zero)
+    return lines, active
 
-    active = selected & ~degenerate
-    direction_x = np.where(circle, uy, leg_x)
-    direction_y = np.where(circle, -ux, leg_y)
-    point_x = vx + 0.5 * np.where(circle, circle_scale * ux, v_dot_leg * leg_x - rvx)
-    point_y = vy + 0.5 * np.where(circle, circle_scale * uy, v_dot_leg * leg_y - rvy)
-    return OrcaLines(
-        direction_x=np.where(active, direction_x, 0.0),
-        direction_y=np.where(active, direction_y, 0.0),
-        point_x=np.where(active, point_x, 0.0),
-        point_y=np.where(active, point_y, 0.0),
-        active=active,
-    )
+
+# --- the linear programs ---------------------------------------------------------------------
 
 
 def linear_program1(
@@ -365,36 +562,63 @@ def linear_program1(
         ``(x, y, feasible)``, each (L, B): the candidate result of line ``i`` and whether
         line ``i`` has any admissible point (RVO2 returns false otherwise).
     """
-    dx, dy, px, py, _ = lines
-    size = dx.shape[0]
-    dot = px * dx + py * dy
-    discriminant = dot * dot + radius * radius - (px * px + py * py)
-    feasible = discriminant >= 0.0
-    root = np.sqrt(np.maximum(discriminant, 0.0))
-    t_left = -dot - root
-    t_right = -dot + root
+    candidate, feasible = _linear_program1(
+        _stack_lines(lines), np.asarray(radius), np.asarray(optimum), direction_opt
+    )
+    return candidate[0], candidate[1], feasible
+
+
+def _linear_program1(
+    lines: FloatArray,
+    radius: FloatArray,
+    optimum: FloatArray,
+    direction_opt: bool,
+    radius_sq: FloatArray | None = None,
+) -> tuple[FloatArray, BoolArray]:
+    """:func:`linear_program1` on a (4, L, B) line array.
+
+    Returns:
+        ``(candidate, feasible)``: (2, L, B) candidate results and (L, B) feasibility.
+    """
+    const = _CONSTANTS[lines.dtype.type]
+    size = lines.shape[1]
+    direction, point = lines[0:2], lines[2:4]
+    # [p . d, p . p]: (px * dx + py * dy, px * px + py * py)
+    products = point * lines.reshape(2, 2, *lines.shape[1:])
+    dot, point_sq = products[:, 0] + products[:, 1]
+    if radius_sq is None:
+        radius_sq = radius * radius
+    discriminant = dot * dot + radius_sq - point_sq
+    feasible = discriminant >= const.zero
+    root = np.sqrt(np.maximum(discriminant, const.zero))
+    minus_dot = -dot
+    t_left = minus_dot - root
+    t_right = minus_dot + root
     if size > 1:
         # Pair grid [j, i, b]: how line j bounds line i (only j < i counts).
-        dxi, dyi, pxi, pyi = dx[None], dy[None], px[None], py[None]
-        dxj, dyj, pxj, pyj = dx[:, None], dy[:, None], px[:, None], py[:, None]
         before = _index_helper("j_before_i", size)
-        denominator = dxi * dyj - dyi * dxj
-        numerator = dxj * (pyi - pyj) - dyj * (pxi - pxj)
-        parallel = np.abs(denominator) <= RVO_EPSILON
+        swapped_j = lines[1::-1, :, None]  # (dy_j, dx_j)
+        # (dx_i * dy_j, dy_i * dx_j) and (dy_j * (px_i - px_j), dx_j * (py_i - py_j))
+        products = direction[:, None] * swapped_j
+        denominator = products[0] - products[1]
+        products = swapped_j * (point[:, None] - point[:, :, None])
+        numerator = products[1] - products[0]
+        parallel = np.abs(denominator) <= const.epsilon
         # A parallel line j with the feasible side away from line i empties line i.
-        feasible &= ~(parallel & (numerator < 0.0) & before).any(axis=0)
+        feasible &= ~(parallel & (numerator < const.zero) & before).any(axis=0)
         t = numerator / (denominator + parallel)  # + 1 where parallel: discarded anyway
-        right = (denominator > RVO_EPSILON) & before
-        left = (denominator < -RVO_EPSILON) & before
-        t_right = np.minimum(t_right, np.where(right, t, np.inf).min(axis=0))
-        t_left = np.maximum(t_left, np.where(left, t, -np.inf).max(axis=0))
+        right = (denominator > const.epsilon) & before
+        left = (denominator < const.minus_epsilon) & before
+        t_right = np.minimum(t_right, np.where(right, t, const.inf).min(axis=0))
+        t_left = np.maximum(t_left, np.where(left, t, const.minus_inf).max(axis=0))
         feasible &= t_left <= t_right
-    ox, oy = optimum
     if direction_opt:
-        t_best = np.where(ox * dx + oy * dy > 0.0, t_right, t_left)
+        products = optimum[:, None] * direction
+        t_best = np.where(products[0] + products[1] > const.zero, t_right, t_left)
     else:
-        t_best = np.minimum(np.maximum(dx * (ox - px) + dy * (oy - py), t_left), t_right)
-    return px + t_best * dx, py + t_best * dy, feasible
+        products = direction * (optimum[:, None] - point)  # d . (optimum - p)
+        t_best = np.minimum(np.maximum(products[0] + products[1], t_left), t_right)
+    return point + t_best * direction, feasible
 
 
 def linear_program2(
@@ -404,8 +628,9 @@ def linear_program2(
 
     RVO2 walks the lines in order and, whenever the running result violates line ``i``,
     replaces it by ``linearProgram1`` on line ``i`` (stopping with failure if that is
-    infeasible). Every ``linearProgram1`` is solved up front (:func:`linear_program1`), so the
-    walk itself is a loop over the lines of a few vectorised operations on ``(B,)`` arrays.
+    infeasible). Every ``linearProgram1`` is solved up front (:func:`linear_program1`, at the
+    first violation: none is needed while the optimum satisfies every line), so the walk
+    itself is a loop over the lines of a few vectorised operations on ``(B,)`` arrays.
 
     Args:
         lines: (L, B) line set.
@@ -418,32 +643,55 @@ def linear_program2(
         every line is satisfied. On failure the result is the one before the failing line,
         as in RVO2.
     """
-    size, batch = lines.direction_x.shape
-    ox, oy = optimum
+    result, fail_line = _linear_program2(
+        _stack_lines(lines), np.asarray(radius), np.asarray(optimum), direction_opt
+    )
+    return np.array(result), fail_line  # never a view of ``optimum``
+
+
+def _linear_program2(
+    lines: FloatArray, radius: FloatArray, optimum: FloatArray, direction_opt: bool
+) -> tuple[FloatArray, IntArray]:
+    """:func:`linear_program2` on a (4, L, B) line array (the result may be ``optimum``)."""
+    const = _CONSTANTS[lines.dtype.type]
+    size, batch = lines.shape[1:]
+    radius_sq = None
     if direction_opt:
-        start_x, start_y = ox * radius, oy * radius
+        result = optimum * radius
     else:
-        norm_sq = ox * ox + oy * oy
-        outside = norm_sq > radius * radius
-        inv_norm = 1.0 / np.sqrt(np.where(outside, norm_sq, 1.0))
-        start_x = np.where(outside, (ox * inv_norm) * radius, ox)
-        start_y = np.where(outside, (oy * inv_norm) * radius, oy)
+        square = optimum * optimum
+        norm_sq = square[0] + square[1]
+        radius_sq = radius * radius
+        outside = norm_sq > radius_sq
+        result = optimum
+        if np.count_nonzero(outside):  # the optimum scaled back onto the disc
+            inv_norm = const.one / np.sqrt(np.where(outside, norm_sq, const.one))
+            result = np.where(outside, (optimum * inv_norm) * radius, optimum)
+    fail_line = np.empty(batch, dtype=np.intp)
+    fail_line.fill(size)
     if size == 0:
-        return np.stack((start_x, start_y)), np.zeros(batch, dtype=np.intp)
-    cand_x, cand_y, feasible = linear_program1(lines, radius, optimum, direction_opt)
-    dx, dy, px, py, _ = lines
-    res_x, res_y = start_x, start_y
-    fail_line = np.full(batch, size, dtype=np.intp)
-    running = np.ones(batch, dtype=bool)
+        return result, fail_line
+    swapped, point = lines[1::-1], lines[2:4]  # (dy, dx) and (px, py)
+    candidate = feasible = running = None
     for i in range(size):
-        violated = (dx[i] * (py[i] - res_y) - dy[i] * (px[i] - res_x) > 0.0) & running
+        # det(d_i, p_i - result) > 0: dx * (py - ry) - dy * (px - rx)
+        products = swapped[:, i] * (point[:, i] - result)
+        violated = products[1] - products[0] > const.zero
+        if running is not None:
+            violated &= running
+        if not np.count_nonzero(violated):
+            continue
+        if candidate is None:
+            candidate, feasible = _linear_program1(lines, radius, optimum, direction_opt, radius_sq)
         take = violated & feasible[i]
-        res_x = np.where(take, cand_x[i], res_x)
-        res_y = np.where(take, cand_y[i], res_y)
+        result = np.where(take, candidate[:, i], result)
         stop = violated ^ take  # violated but infeasible: RVO2 returns i, result unchanged
-        fail_line = np.where(stop, i, fail_line)
-        running ^= stop
-    return np.stack((res_x, res_y)), fail_line
+        if np.count_nonzero(stop):
+            fail_line[stop] = i
+            running = ~stop if running is None else running ^ stop
+            if not np.count_nonzero(running):
+                break
+    return result, fail_line
 
 
 def linear_program3(
@@ -473,67 +721,88 @@ def linear_program3(
     Returns:
         (2, B) new velocity, m/s.
     """
-    dx, dy, px, py, active = lines
-    size, batch = dx.shape
-    base, column = np.nonzero(active & (_index_helper("line", size) >= begin_line))
-    dxi, dyi = dx[base, column], dy[base, column]
+    result = _linear_program3(
+        _stack_lines(lines),
+        np.asarray(lines.active),
+        num_obstacle_lines,
+        np.asarray(begin_line),
+        np.asarray(radius),
+        np.asarray(start),
+    )
+    return np.array(result)  # never a view of ``start``
+
+
+def _linear_program3(
+    lines: FloatArray,
+    active: BoolArray,
+    num_obstacle_lines: int,
+    begin_line: IntArray,
+    radius: FloatArray,
+    start: FloatArray,
+) -> FloatArray:
+    """:func:`linear_program3` on a (4, L, B) line array and its (L, B) active mask."""
+    const = _CONSTANTS[lines.dtype.type]
+    size, batch = active.shape
+    pending = active & (_index_helper("line", size) >= begin_line)
+    base, column = np.nonzero(pending)
+    direction_i = lines[0:2, base, column]  # (2, P): line i of every pending pair
+    pair_radius = radius[column]
     # Projected lines come from lines j < i (so j <= L - 2), plus every obstacle line.
     width = max(size - 1, num_obstacle_lines)
     if width == 0:
         # Nothing to project: the furthest point of the disc into line i's side.
-        candidate, ok_pairs = np.stack((-dyi * radius[column], dxi * radius[column])), True
+        candidate, ok_pairs = direction_i[::-1] * const.turn[:, 0] * pair_radius, True
     else:
-        pxi, pyi = px[base, column], py[base, column]
-        dxj, dyj = dx[:width, column], dy[:width, column]
-        pxj, pyj = px[:width, column], py[:width, column]
-        determinant = dxi * dyj - dyi * dxj  # det(d_i, d_j), grid [j, pair]
-        parallel = np.abs(determinant) <= RVO_EPSILON
-        same_direction = parallel & (dxi * dxj + dyi * dyj > 0.0)
-        along = (dxj * (pyi - pyj) - dyj * (pxi - pxj)) / (determinant + parallel)
-        proj_px = np.where(parallel, 0.5 * (pxi + pxj), pxi + along * dxi)
-        proj_py = np.where(parallel, 0.5 * (pyi + pyj), pyi + along * dyi)
-        diff_x, diff_y = dxj - dxi, dyj - dyi
-        norm = np.sqrt(diff_x * diff_x + diff_y * diff_y)
-        inv_norm = 1.0 / np.where(norm > 0.0, norm, 1.0)
-        proj_dx, proj_dy = diff_x * inv_norm, diff_y * inv_norm
+        point_i = lines[2:4, base, column]
+        lines_j = lines[:, :width, column]  # (4, W, P)
+        direction_j, point_j = lines_j[0:2], lines_j[2:4]
+        swapped_j = lines_j[1::-1]  # (dy_j, dx_j)
+        direction_i, point_i = direction_i[:, None], point_i[:, None]
+        products = direction_i * swapped_j  # det(d_i, d_j) = dx_i * dy_j - dy_i * dx_j
+        determinant = products[0] - products[1]
+        parallel = np.abs(determinant) <= const.epsilon
+        products = direction_i * direction_j
+        same_direction = parallel & (products[0] + products[1] > const.zero)
+        # (dx_j * (py_i - py_j) - dy_j * (px_i - px_j)) / det
+        products = swapped_j * (point_i - point_j)
+        along = (products[1] - products[0]) / (determinant + parallel)
+        projected = np.empty_like(lines_j)
+        np.add(point_i, along * direction_i, out=projected[2:4])
+        np.copyto(projected[2:4], const.half * (point_i + point_j), where=parallel)
+        difference = direction_j - direction_i
+        square = difference * difference
+        norm = np.sqrt(square[0] + square[1])
+        inv_norm = const.one / np.where(norm > const.zero, norm, const.one)
+        np.multiply(difference, inv_norm, out=projected[0:2])
         line_j = _index_helper("line", width)
         proj_active = active[:width, column] & (line_j < base) & ~same_direction
         if num_obstacle_lines:
             obstacle = line_j < num_obstacle_lines
-            proj_px = np.where(obstacle, pxj, proj_px)
-            proj_py = np.where(obstacle, pyj, proj_py)
-            proj_dx = np.where(obstacle, dxj, proj_dx)
-            proj_dy = np.where(obstacle, dyj, proj_dy)
+            np.copyto(projected, lines_j, where=obstacle)
             proj_active = np.where(obstacle, active[:width, column], proj_active)
-        projected = OrcaLines(
-            direction_x=np.where(proj_active, proj_dx, 0.0),
-            direction_y=np.where(proj_active, proj_dy, 0.0),
-            point_x=np.where(proj_active, proj_px, 0.0),
-            point_y=np.where(proj_active, proj_py, 0.0),
-            active=proj_active,
-        )
-        optimum = np.stack((-dyi, dxi))
-        candidate, fail = linear_program2(projected, radius[column], optimum, True)
+        projected = np.where(proj_active, projected, const.zero)
+        optimum = direction_i[::-1, 0] * const.turn[:, 0]  # (-dy_i, dx_i)
+        candidate, fail = _linear_program2(projected, pair_radius, optimum, True)
         ok_pairs = fail == width
     ok = np.zeros((size, batch), dtype=bool)
     ok[base, column] = ok_pairs
-    cand_x = np.zeros((size, batch), dtype=dx.dtype)
-    cand_y = np.zeros((size, batch), dtype=dx.dtype)
-    cand_x[base, column] = candidate[0]
-    cand_y[base, column] = candidate[1]
+    candidates = np.zeros((2, size, batch), dtype=lines.dtype)
+    candidates[:, base, column] = candidate
 
-    res_x, res_y = start
-    distance = np.zeros(batch, dtype=dx.dtype)
+    swapped, point = lines[1::-1], lines[2:4]
+    result = start
+    distance = np.zeros(batch, dtype=lines.dtype)
     for i in range(int(begin_line.min()), size):
-        violation = dx[i] * (py[i] - res_y) - dy[i] * (px[i] - res_x)
-        # The worst violation can be negative, so skipped lines need the active mask here.
-        worse = (violation > distance) & active[i] & (begin_line <= i)
+        products = swapped[:, i] * (point[:, i] - result)
+        # The worst violation can be negative, so skipped lines need the pending mask here.
+        worse = (products[1] - products[0] > distance) & pending[i]
+        if not np.count_nonzero(worse):
+            continue
         take = worse & ok[i]
-        res_x = np.where(take, cand_x[i], res_x)
-        res_y = np.where(take, cand_y[i], res_y)
-        new_violation = dx[i] * (py[i] - res_y) - dy[i] * (px[i] - res_x)
-        distance = np.where(worse, new_violation, distance)
-    return np.stack((res_x, res_y))
+        result = np.where(take, candidates[:, i], result)
+        products = swapped[:, i] * (point[:, i] - result)
+        distance = np.where(worse, products[1] - products[0], distance)
+    return result
 
 
 def solve_orca_program(
@@ -561,7 +830,7 @@ def solve_orca_program(
     size, batch = lines.direction_x.shape
     dtype = lines.direction_x.dtype
     max_speed = np.asarray(max_speed, dtype=dtype)
-    pref_velocity = np.asarray(pref_velocity, dtype=dtype)
+    pref_velocity = np.array(pref_velocity, dtype=dtype)  # a copy: the result may be it
     if max_speed.shape != (batch,) or pref_velocity.shape != (2, batch):
         raise ValueError(
             f"max_speed must have shape ({batch},) and pref_velocity (2, {batch}) for "
@@ -571,12 +840,32 @@ def solve_orca_program(
         raise ValueError(
             f"num_obstacle_lines must be in [0, {size}] (the line count), got {num_obstacle_lines}"
         )
-    velocity, fail_line = linear_program2(lines, max_speed, pref_velocity, direction_opt=False)
-    used_lp3 = fail_line < size
+    velocity, fail_line, used_lp3 = _solve(
+        _stack_lines(lines), np.asarray(lines.active), max_speed, pref_velocity, num_obstacle_lines
+    )
+    return OrcaSolution(velocity=velocity.T, lp2_fail_line=fail_line, used_lp3=used_lp3)
+
+
+def _solve(
+    lines: FloatArray,
+    active: BoolArray,
+    max_speed: FloatArray,
+    pref_velocity: FloatArray,
+    num_obstacle_lines: int,
+) -> tuple[FloatArray, IntArray, BoolArray]:
+    """:func:`solve_orca_program` on a (4, L, B) line array: ``(velocity (2, B), fail_line,
+    used_lp3)``; ``velocity`` may be ``pref_velocity`` itself."""
+    velocity, fail_line = _linear_program2(lines, max_speed, pref_velocity, direction_opt=False)
+    used_lp3 = fail_line < lines.shape[1]
     if np.count_nonzero(used_lp3):
         # Decisions whose lp2 succeeded have begin line L: lp3 leaves their result alone.
-        velocity = linear_program3(lines, num_obstacle_lines, fail_line, max_speed, velocity)
-    return OrcaSolution(velocity=velocity.T, lp2_fail_line=fail_line, used_lp3=used_lp3)
+        velocity = _linear_program3(
+            lines, active, num_obstacle_lines, fail_line, max_speed, velocity
+        )
+    return velocity, fail_line, used_lp3
+
+
+# --- the pure function and the policy --------------------------------------------------------
 
 
 def orca_velocities(
@@ -650,23 +939,26 @@ def orca_velocities(
     for name, (actual, shape) in shapes.items():
         if actual != shape:
             raise ValueError(f"{name} must have shape {shape}, got {actual}")
-    mask = None if neighbor_mask is None else np.asarray(neighbor_mask).T
-    lines = agent_orca_lines(
-        position.T,
-        velocity.T,
-        radius,
-        neighbor_position.transpose(2, 1, 0),
-        neighbor_velocity.transpose(2, 1, 0),
-        neighbor_radius.T,
+    params = _checked_line_parameters(time_step, time_horizon, neighbor_dist, max_neighbors, dtype)
+    mask = None if neighbor_mask is None else np.asarray(neighbor_mask, dtype=bool).T
+    lines, active = _agent_lines(
+        np.asarray(position.T, dtype=dtype),
+        np.asarray(velocity.T, dtype=dtype),
+        np.asarray(radius, dtype=dtype),
+        np.asarray(neighbor_position.transpose(2, 1, 0), dtype=dtype),
+        np.asarray(neighbor_velocity.transpose(2, 1, 0), dtype=dtype),
+        np.asarray(neighbor_radius.T, dtype=dtype),
         mask,
-        time_step=time_step,
-        time_horizon=time_horizon,
-        neighbor_dist=neighbor_dist,
-        max_neighbors=max_neighbors,
-        dtype=dtype,
+        params,
     )
-    solution = solve_orca_program(lines, max_speed, pref_velocity.T)
-    return solution.velocity.astype(np.float64)
+    new_velocity, _, _ = _solve(
+        lines,
+        active,
+        np.asarray(max_speed, dtype=dtype),
+        np.asarray(pref_velocity.T, dtype=dtype),
+        num_obstacle_lines=0,
+    )
+    return new_velocity.T.astype(np.float64)
 
 
 def preferred_velocity(
@@ -685,17 +977,45 @@ def preferred_velocity(
     Returns:
         (2, B) float64 preferred velocities, m/s; zero at the goal.
     """
-    to_goal = np.asarray(goal, dtype=np.float64) - np.asarray(position, dtype=np.float64)
+    return _preferred_velocity(
+        np.asarray(position, dtype=np.float64),
+        np.asarray(goal, dtype=np.float64),
+        np.asarray(v_pref, dtype=np.float64),
+        _rotation(tie_break_angle),
+    )
+
+
+def _preferred_velocity(
+    position: FloatArray, goal: FloatArray, v_pref: FloatArray, rotation: FloatArray | None
+) -> NDArray[np.float64]:
+    """:func:`preferred_velocity` on float64 arrays, with the tie-break rotation matrix
+    (None: no rotation)."""
+    to_goal = goal - position
     square = to_goal * to_goal
     distance = np.sqrt(square[0] + square[1])
-    v_pref = np.asarray(v_pref, dtype=np.float64)
     slow = distance > v_pref  # CrowdNav: unit speed beyond 1 m, distance / 1 s inside
-    scale = np.where(slow, v_pref / np.where(slow, distance, 1.0), 1.0)
-    pref = to_goal * scale
-    if tie_break_angle:
-        cos, sin = math.cos(tie_break_angle), math.sin(tie_break_angle)
-        pref = np.array([[cos, -sin], [sin, cos]]) @ pref
+    slows = np.count_nonzero(slow)
+    if slows == slow.size:
+        pref = to_goal * (v_pref / distance)
+    elif slows:
+        scale = np.empty(distance.shape)
+        scale.fill(1.0)
+        np.divide(v_pref, distance, out=scale, where=slow)
+        pref = to_goal * scale
+    else:
+        pref = to_goal  # * 1
+    if rotation is not None:
+        pref = rotation @ pref
     return pref
+
+
+@cache
+def _rotation(angle: float) -> FloatArray | None:
+    """The (2, 2) matrix turning a vector counter-clockwise by ``angle`` rad (None for 0)."""
+    if not angle:
+        return None
+    cos, sin = math.cos(angle), math.sin(angle)
+    return np.array([[cos, -sin], [sin, cos]])
 
 
 def _check_positive(name: str, value: float) -> None:
@@ -707,6 +1027,32 @@ def _check_positive(name: str, value: float) -> None:
 def _is_real(value: object) -> bool:
     """True for int/float (numpy scalars included) but not bool."""
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+
+
+def _checked_line_parameters(
+    time_step: float,
+    time_horizon: float,
+    neighbor_dist: float,
+    max_neighbors: int,
+    dtype: type[np.floating],
+) -> _LineParameters:
+    """Validate the line builder's parameters and return their :class:`_LineParameters`.
+
+    Raises:
+        ValueError: naming the bad parameter.
+    """
+    _check_positive("time_step", time_step)
+    _check_positive("time_horizon", time_horizon)
+    _check_positive("neighbor_dist", neighbor_dist)
+    if isinstance(max_neighbors, bool) or not isinstance(max_neighbors, (int, np.integer)):
+        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
+    if max_neighbors < 0:
+        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be np.float32 or np.float64, got {dtype!r}")
+    return _line_parameters(
+        dtype, float(time_step), float(time_horizon), float(neighbor_dist), int(max_neighbors)
+    )
 
 
 def _check_line_inputs(
@@ -743,6 +1089,18 @@ def _check_line_inputs(
 _OBSERVATION_FORM = (
     "rows [px, py, vx, vy, r, gx, gy, v_pref, theta] + [px, py, vx, vy, r] per other agent"
 )
+
+
+class _PolicySetup(NamedTuple):
+    """An :class:`ORCAPolicy`'s parameters prepared once for its hot path."""
+
+    lines: _LineParameters
+    radius_margin: FloatArray
+    """0-d float64 ``RADIUS_MARGIN``, added first (CrowdNav's order)."""
+    safety_space: FloatArray | None
+    """0-d float64 ``safety_space``, added second; None when 0 (adding 0 changes nothing)."""
+    rotation: FloatArray | None
+    """Tie-break rotation matrix, None when the angle is 0."""
 
 
 @dataclass(frozen=True)
@@ -796,6 +1154,22 @@ class ORCAPolicy:
         if not _is_real(angle) or not 0 <= angle <= 1e-3:
             raise ValueError(f"tie_break_angle must be in [0, 1e-3] (rad), got {angle!r}")
 
+    @cached_property
+    def _setup(self) -> _PolicySetup:
+        """The parameters in the form the hot path uses (computed on first use)."""
+        return _PolicySetup(
+            lines=_checked_line_parameters(
+                self.time_step,
+                self.time_horizon,
+                self.neighbor_dist,
+                self.max_neighbors,
+                np.float32,
+            ),
+            radius_margin=np.array(RADIUS_MARGIN),
+            safety_space=np.array(float(self.safety_space)) if self.safety_space else None,
+            rotation=_rotation(float(self.tie_break_angle)),
+        )
+
     def act(self, observation: ArrayLike) -> NDArray[np.float32]:
         """Velocity for one agent.
 
@@ -830,8 +1204,8 @@ class ORCAPolicy:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
-        velocity = self.solve(observations).velocity
-        return np.ascontiguousarray(velocity, dtype=np.float32)
+        velocity, _, _ = self._solve(observations)
+        return np.ascontiguousarray(velocity.T)
 
     def solve(self, observations: ArrayLike) -> OrcaSolution:
         """The full ORCA solution for ``B`` observations, with the branch each one took.
@@ -848,39 +1222,55 @@ class ORCAPolicy:
         Raises:
             ValueError: as :meth:`act_batch`.
         """
-        columns = _observation_columns(observations)  # (9 + 5k, B) float32
+        velocity, fail_line, used_lp3 = self._solve(observations)
+        return OrcaSolution(velocity=velocity.T, lp2_fail_line=fail_line, used_lp3=used_lp3)
+
+    def _solve(self, observations: ArrayLike) -> tuple[FloatArray, IntArray, BoolArray]:
+        """:meth:`solve` as ``(velocity (2, B) float32, lp2_fail_line, used_lp3)``."""
+        columns, checked = _observation_columns(observations)  # (9 + 5k, B) float32
+        setup = self._setup
         count = (columns.shape[0] - OBSERVATION_OWN_SIZE) // OBSERVATION_OTHER_SIZE
-        others = columns[OBSERVATION_OWN_SIZE:].reshape(
-            count, OBSERVATION_OTHER_SIZE, columns.shape[1]
-        )
-        # CrowdNav adds the margins in double precision; RVO2 then stores float32.
-        radius = (columns[4].astype(np.float64) + RADIUS_MARGIN + self.safety_space).astype(
-            np.float32
-        )
-        neighbor_radius = (
-            others[:, 4].astype(np.float64) + RADIUS_MARGIN + self.safety_space
-        ).astype(np.float32)
-        lines = agent_orca_lines(
+        batch = columns.shape[1]
+        if not batch:
+            return (
+                np.zeros((2, 0), dtype=np.float32),
+                np.zeros(0, dtype=np.intp),
+                np.zeros(0, dtype=bool),
+            )
+        others = columns[OBSERVATION_OWN_SIZE:].reshape(count, OBSERVATION_OTHER_SIZE, batch)
+        # CrowdNav adds the margins in double precision; RVO2 then stores float32. ``checked``
+        # holds the own radius, v_pref (unused here) and every other agent's radius.
+        radii = checked.astype(np.float64)
+        radii += setup.radius_margin
+        if setup.safety_space is not None:
+            radii += setup.safety_space
+        radii = radii.astype(np.float32)
+        max_speed = columns[7]
+        lines, active = _agent_lines(
             columns[0:2],
             columns[2:4],
-            radius,
+            radii[0],
             others[:, 0:2].transpose(1, 0, 2),
             others[:, 2:4].transpose(1, 0, 2),
-            neighbor_radius,
-            time_step=self.time_step,
-            time_horizon=self.time_horizon,
-            neighbor_dist=self.neighbor_dist,
-            max_neighbors=self.max_neighbors,
+            radii[2:],
+            None,
+            setup.lines,
         )
-        pref = preferred_velocity(columns[0:2], columns[5:7], columns[7], self.tie_break_angle)
-        return solve_orca_program(lines, columns[7], pref)
+        own = columns[:8].astype(np.float64)  # CrowdNav works in double precision
+        pref = _preferred_velocity(own[0:2], own[5:7], own[7], setup.rotation)
+        return _solve(lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0)
 
 
-_CHECKED_COLUMNS: dict[int, IntArray] = {}
+_CHECKED_ROWS: dict[int, IntArray] = {}
+_REAL_DTYPES: dict[np.dtype, bool] = {}
 
 
-def _observation_columns(observations: ArrayLike) -> NDArray[np.float32]:
+def _observation_columns(observations: ArrayLike) -> tuple[NDArray[np.float32], FloatArray]:
     """Validate a (B, 9 + 5k) observation array and return it as (9 + 5k, B) float32.
+
+    Returns:
+        ``(columns, checked)``: the (9 + 5k, B) float32 columns and the (2 + k, B) rows of
+        them that must be >= 0: the own radius, ``v_pref``, then every other agent's radius.
 
     Raises:
         ValueError: naming the bad value and the accepted form.
@@ -896,28 +1286,34 @@ def _observation_columns(observations: ArrayLike) -> NDArray[np.float32]:
         raise ValueError(
             f"observations must have width 9 + 5k ({_OBSERVATION_FORM}), got width {width}"
         )
-    if not np.issubdtype(obs.dtype, np.number) or np.issubdtype(obs.dtype, np.complexfloating):
+    real = _REAL_DTYPES.get(obs.dtype)
+    if real is None:
+        real = np.issubdtype(obs.dtype, np.number) and not np.issubdtype(
+            obs.dtype, np.complexfloating
+        )
+        _REAL_DTYPES[obs.dtype] = real
+    if not real:
         raise ValueError(f"observations must be real numbers, got dtype {obs.dtype}")
     columns = np.ascontiguousarray(obs.T, dtype=np.float32)
+    rows = _CHECKED_ROWS.get(width)
+    if rows is None:  # own radius and v_pref, then every other agent's radius
+        rows = np.r_[4, 7, OBSERVATION_OWN_SIZE + 4 : width : OBSERVATION_OTHER_SIZE]
+        _CHECKED_ROWS[width] = rows
+    checked = columns.take(rows, axis=0)
     if not obs.shape[0]:
-        return columns
+        return columns, checked
     if not np.isfinite(columns).all():
         column, row = np.argwhere(~np.isfinite(columns))[0]
         raise ValueError(
             f"observations must be finite in float32, got {obs[row, column]} at observation "
             f"{row}, index {column}"
         )
-    checked = _CHECKED_COLUMNS.get(width)
-    if checked is None:  # own radius and v_pref, then every other agent's radius
-        checked = np.r_[4, 7, OBSERVATION_OWN_SIZE + 4 : width : OBSERVATION_OTHER_SIZE]
-        _CHECKED_COLUMNS[width] = checked
-    values = columns[checked]
-    if values.min() < 0:
-        index, row = np.argwhere(values < 0)[0]
-        column = int(checked[index])
+    if checked.min() < 0:
+        index, row = np.argwhere(checked < 0)[0]
+        column = int(rows[index])
         name = "v_pref (index 7)" if column == 7 else f"radius (index {column})"
         raise ValueError(
-            f"{name} must be >= 0, got {values[index, row]} at observation {row}; "
+            f"{name} must be >= 0, got {checked[index, row]} at observation {row}; "
             f"observations are {_OBSERVATION_FORM}"
         )
-    return columns
+    return columns, checked

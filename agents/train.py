@@ -521,11 +521,12 @@ class Trainer:
         )
 
     def _lookahead_shaping(
-        self, observation: np.ndarray, next_observations: np.ndarray
+        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
     ) -> np.ndarray:
         """``F = gamma Phi(s') - Phi(s)`` of candidate next states, from the shaper's state."""
         now = self.shaper.potential(observation)
-        return self.config.step_discount * self.shaper.potential_batch(next_observations) - now
+        after = self.shaper.potential_batch(next_observations, terminal=terminal)
+        return self.config.step_discount * after - now
 
     def _request_stop(self) -> None:
         self._stop_requested = True

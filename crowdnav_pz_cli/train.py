@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from agents.episodes import Shaper
 from agents.runfiles import read_json
 from agents.train import (
     EPSILON_SCHEDULES,
@@ -19,6 +20,7 @@ from agents.train import (
     load_run,
 )
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
+from shaping import SHAPING_METHODS, SHAPING_OPTION_HELP, make_shaper, resolve_options
 
 # option name -> (TrainConfig field, type, help); defaults come from TrainConfig
 _SETTINGS: dict[str, tuple[str, type, str]] = {
@@ -32,6 +34,15 @@ _SETTINGS: dict[str, tuple[str, type, str]] = {
     "--checkpoint-every": ("checkpoint_every", int, "episodes between checkpoints (default 20)"),
     "--capacity": ("capacity", int, "replay memory capacity (default 100000)"),
 }
+# shaping option flags -> (option name, type, methods that take it)
+_SHAPING_FLAGS: dict[str, tuple[str, type, str]] = {
+    "--dta-alpha-v": ("alpha_v", float, "dta"),
+    "--dta-gamma-v": ("gamma_v", float, "dta"),
+    "--dta-update-on-failure": ("update_on_failure", bool, "dta"),
+    "--nrs-eta": ("eta", float, "nrs"),
+    "--zero-terminal-potential": ("zero_terminal_potential", bool, "dta, nrs"),
+    "--shape-lookahead": ("shape_lookahead", bool, "dta, nrs"),
+}
 _WORLD: dict[str, tuple[str, type, str]] = {
     "--num-humans": ("num_humans", int, "number of humans (default 1)"),
 }
@@ -43,7 +54,15 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     for option, (_, kind, text) in {**_SETTINGS, **_WORLD}.items():
         parser.add_argument(option, type=kind, default=None, help=text)
-    parser.add_argument("--shaping", choices=("none",), default=None, help="default none")
+    parser.add_argument(
+        "--shaping", choices=SHAPING_METHODS, default=None, help="reward shaping (default none)"
+    )
+    for option, (name, kind, _) in _SHAPING_FLAGS.items():
+        text = SHAPING_OPTION_HELP[name]
+        if kind is bool:
+            parser.add_argument(option, action="store_const", const=True, default=None, help=text)
+        else:
+            parser.add_argument(option, type=kind, default=None, help=text)
     parser.add_argument("--human", choices=HUMAN_POLICIES, default=None, help="default orca")
     parser.add_argument(
         "--human-model",
@@ -100,6 +119,15 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
     for name in ("constrained_actions", "store_timeouts"):
         if getattr(namespace, name) is not None:
             given[name] = True
+    options = {
+        name: getattr(namespace, flag[2:].replace("-", "_"))
+        for flag, (name, _, _) in _SHAPING_FLAGS.items()
+        if getattr(namespace, flag[2:].replace("-", "_")) is not None
+    }
+    method = given.get("shaping", base.shaping)
+    if options or "shaping" in given:
+        stored = base.shaping_options if method == base.shaping else {}
+        given["shaping_options"] = resolve_options(method, {**stored, **options})
     world: dict[str, Any] = {}
     if namespace.num_humans is not None:
         world["num_humans"] = namespace.num_humans
@@ -124,10 +152,22 @@ def format_evaluation(metrics: dict[str, Any]) -> str:
     )
 
 
+def build_shaper(config: TrainConfig) -> Shaper:
+    """The shaper a run's settings name (``none`` gives the no-op shaper)."""
+    return make_shaper(
+        config.shaping,
+        gamma=config.step_discount,
+        num_humans=config.world.num_humans,
+        **config.shaping_options,
+    )
+
+
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
-    trainer = Trainer(config, namespace.out, progress=not namespace.no_progress)
+    trainer = Trainer(
+        config, namespace.out, shaper=build_shaper(config), progress=not namespace.no_progress
+    )
     try:
         metrics = trainer.run(resume=namespace.resume)
     except TrainingInterrupted as stop:

@@ -195,3 +195,31 @@ def test_learner_reduces_the_loss_on_a_small_set():
     for _ in range(300):
         last = learner.train_batch(states, targets)
     assert last < 0.2 * first
+
+
+def test_lookahead_shaping_is_added_to_each_candidates_score():
+    env = parallel_env()
+    observations, _ = env.reset(seed=0)
+    observation = observations["robot_0"]
+    seen = {}
+
+    def shaping(obs, next_observations, terminal):
+        seen["next"] = next_observations
+        bonus = np.zeros(len(next_observations))
+        bonus[7] = 100.0  # makes candidate 7 the best by far
+        return bonus
+
+    plain = CADRLPolicy(network=_random_network(3))
+    shaped = CADRLPolicy(network=plain.network, lookahead_shaping=shaping)
+    velocities, plain_scores = plain.scores(observation)
+    _, shaped_scores = shaped.scores(observation)
+    np.testing.assert_allclose(shaped_scores - plain_scores, np.eye(81)[7] * 100.0)
+    np.testing.assert_allclose(shaped.act(observation), velocities[7], atol=1e-7)
+    # the candidates' next observations are in the env's layout: moved robot, moved human
+    next_observations = seen["next"]
+    np.testing.assert_allclose(
+        next_observations[:, 0:2], observation[0:2] + velocities * 0.25, atol=1e-6
+    )
+    np.testing.assert_allclose(
+        next_observations[:, 9:14], np.tile(observation[9:14], (81, 1)), atol=1e-6
+    )

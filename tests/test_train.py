@@ -14,6 +14,7 @@ import torch
 
 from agents.train import TrainConfig, Trainer
 from crowdnav_pz_cli.main import main
+from crowdnav_pz_cli.train import build_shaper
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -75,7 +76,8 @@ def test_run_directory_holds_every_file_and_column(reference):
 
 def test_same_seed_same_bytes(reference, tmp_path):
     again = tmp_path / "again"
-    Trainer(_tiny_config(3), again, progress=False).run()
+    config = _tiny_config(3)
+    Trainer(config, again, shaper=build_shaper(config), progress=False).run()
     _same_run(reference, again)
 
 
@@ -213,3 +215,63 @@ def test_evaluate_bad_directories(tmp_path, capsys):
 def test_training_uses_one_thread_by_default(tmp_path):
     Trainer(_tiny_config(0), tmp_path / "unused", progress=False)
     assert torch.get_num_threads() == 1
+
+
+def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
+    shaped = ["--shaping", "dta", "--dta-alpha-v", "0.5", "--seed", "4"]
+    whole = tmp_path / "whole"
+    assert _cli("train", *TINY, *shaped, "--out", str(whole), "--no-progress").returncode == 0
+    rows = (whole / "episodes.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    assert {"shaping_return", "subgoals", "potentials"} <= set(header)
+    assert any(float(r.split(",")[header.index("shaping_return")]) != 0.0 for r in rows[1:])
+    config = json.loads((whole / "config.json").read_text())["train"]
+    assert config["shaping"] == "dta" and config["shaping_options"]["alpha_v"] == 0.5
+    assert config["shaping_options"]["update_on_failure"] is False  # every option recorded
+    killed = tmp_path / "killed"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "crowdnav_pz_cli.main", "train", *TINY, *shaped,
+         "--out", str(killed), "--no-progress"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    _wait_for_rows(killed, 7, process)
+    process.kill()
+    process.wait()
+    result = _cli("train", "--out", str(killed), "--resume", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    _same_run(whole, killed)
+
+
+def test_shaping_never_changes_the_reported_reward():
+    from agents.episodes import play_episode
+    from agents.linear import LinearPolicy
+    from agents.orca import ORCAPolicy
+    from crowdnav_pz import parallel_env
+    from shaping import make_shaper
+
+    env = parallel_env()
+    robot = LinearPolicy()
+    humans = ORCAPolicy()  # the human steps aside and the robot passes behind it
+    shaper = make_shaper("nrs", gamma=0.9**0.25, num_humans=1)
+    plain = play_episode(env, lambda o, w: robot.act(o), humans, seed=0)
+    shaped = play_episode(env, lambda o, w: robot.act(o), humans, seed=0, shaper=shaper)
+    assert (plain.rewards == shaped.rewards).all() and plain.outcome == shaped.outcome
+    assert not plain.shaping.any() and shaped.shaping.any()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (
+            ["--shaping", "dta", "--nrs-eta", "2"],
+            "shaping option 'eta' is unknown for method 'dta'",
+        ),
+        (["--shaping", "dta", "--dta-alpha-v", "0"], "alpha_v"),
+        (["--shaping", "nrs", "--nrs-eta", "nan"], "eta"),
+    ],
+)
+def test_bad_shaping_options_exit_2_and_write_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "bad"
+    assert main(["train", *args, "--out", str(out)]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()

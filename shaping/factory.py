@@ -1,0 +1,138 @@
+"""Building a shaper by method name, and the table of every method's options and defaults.
+
+The defaults are the paper's choices (SPEC "Shaping"); a CLI exposes :data:`SHAPING_OPTIONS`
+and a run's config records :func:`resolve_options`' result.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from shaping.base import NoShaper, SeriesShaper
+from shaping.dta import DTAShaper
+from shaping.nrs import NRSShaper
+from shaping.potential import check_finite, check_flag, check_unit_interval
+from shaping.series import SubgoalSeries, default_series
+
+SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
+"""The shaping methods: plain CADRL, SARSA-RS with DTA, naive reward shaping."""
+
+SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
+    {
+        "none": MappingProxyType({}),
+        "dta": MappingProxyType(
+            {
+                "alpha_v": 0.001,
+                "gamma_v": 0.9,
+                "update_on_failure": False,
+                "zero_terminal_potential": False,
+                "shape_lookahead": False,
+            }
+        ),
+        "nrs": MappingProxyType(
+            {
+                "eta": 1.0,
+                "zero_terminal_potential": False,
+                "shape_lookahead": False,
+            }
+        ),
+    }
+)
+"""Each method's options and their defaults (read-only)."""
+
+SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
+    {
+        "alpha_v": "learning rate of DTA's abstract value table V(z), in (0, 1]",
+        "gamma_v": "per-step discount of DTA's abstract SMDP, in (0, 1]",
+        "update_on_failure": "DTA: update V(z) towards r_h (terminal value 0) on collision/timeout",
+        "zero_terminal_potential": "the potential of a terminal state is 0 (so F = -Phi(s))",
+        "shape_lookahead": "the learner adds F to its action lookahead (via potential_batch)",
+        "eta": "NRS: the potential of a subgoal state, a finite number",
+    }
+)
+"""One line of help per option name, for a CLI."""
+
+_CHECKS = MappingProxyType(
+    {
+        "alpha_v": check_unit_interval,
+        "gamma_v": check_unit_interval,
+        "eta": check_finite,
+        "update_on_failure": check_flag,
+        "zero_terminal_potential": check_flag,
+        "shape_lookahead": check_flag,
+    }
+)
+
+_CLASSES: Mapping[str, type[SeriesShaper]] = MappingProxyType(
+    {"none": NoShaper, "dta": DTAShaper, "nrs": NRSShaper}
+)
+
+
+def _check_method(method: object) -> str:
+    if not isinstance(method, str) or method not in SHAPING_METHODS:
+        raise ValueError(
+            f"shaping method {method!r} is unknown; accepted: {', '.join(SHAPING_METHODS)}"
+        )
+    return method
+
+
+def resolve_options(method: str, options: Mapping[str, object] | None = None) -> dict[str, object]:
+    """The full option set of ``method``: the defaults overridden by ``options``, checked.
+
+    Returns:
+        a new dict of plain Python values (floats and bools), in :data:`SHAPING_OPTIONS`'
+        order, fit for a run's config record.
+
+    Raises:
+        ValueError: on an unknown method, an option the method does not take (naming it and
+            listing the accepted ones), or a value out of its range.
+    """
+    method = _check_method(method)
+    accepted = SHAPING_OPTIONS[method]
+    options = dict(options or {})
+    for name in options:
+        if name not in accepted:
+            listing = ", ".join(accepted) if accepted else "none"
+            raise ValueError(
+                f"shaping option {name!r} is unknown for method {method!r}; accepted: {listing}"
+            )
+    merged = {**accepted, **options}
+    return {name: _CHECKS[name](name, merged[name]) for name in accepted}
+
+
+def make_shaper(
+    method: str,
+    *,
+    gamma: float,
+    num_humans: int,
+    series: SubgoalSeries | None = None,
+    **options: object,
+) -> SeriesShaper:
+    """A shaper for ``method`` (``none``, ``dta`` or ``nrs``).
+
+    Args:
+        method: one of :data:`SHAPING_METHODS`.
+        gamma: the learner's per-step discount, ``0.9 ** (dt v_pref)``, in ``(0, 1]``.
+        num_humans: number of humans in the robot's observation, >= 1; fixes the default
+            series (:func:`shaping.series.default_series`).
+        series: a custom subgoal series instead of the default one.
+        **options: the method's options (:data:`SHAPING_OPTIONS`); missing ones take the
+            defaults.
+
+    Returns:
+        a :class:`NoShaper`, :class:`DTAShaper` or :class:`NRSShaper`; its ``options`` give
+        the resolved values.
+
+    Raises:
+        ValueError: on an unknown method or option, or a bad value (naming it and the range).
+    """
+    resolved = resolve_options(method, options)
+    gamma = check_unit_interval("gamma", gamma)
+    if series is None:
+        series = default_series(num_humans)
+    elif not isinstance(series, SubgoalSeries):
+        raise ValueError(f"series={series!r} must be a SubgoalSeries or None")
+    elif isinstance(num_humans, bool) or not isinstance(num_humans, int) or num_humans < 1:
+        raise ValueError(f"num_humans={num_humans!r} must be an integer >= 1")
+    return _CLASSES[method](series, gamma=gamma, **resolved)  # type: ignore[arg-type]

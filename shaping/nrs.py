@@ -1,0 +1,103 @@
+"""NRS: naive reward shaping with a fixed potential on subgoal states (the paper's baseline).
+
+``Phi(s) = eta`` when ``s`` is a subgoal state, 0 otherwise, and ``F = gamma Phi(s') - Phi(s)``
+every step. "Subgoal state" means: ``s`` satisfies at least one predicate of the series (for
+the default series, the robot is in the behind-cone of some human); the order of the series
+and what was achieved before play no part, so ``Phi`` is a function of ``s`` alone. The
+series' progress is still tracked for ``summary()["subgoals"]``.
+
+The paper sets ``eta = 1`` (the goal reward) and does not zero the potential of terminal
+states; a terminal ``s'`` in the cone then earns ``gamma eta`` that no later ``-eta`` takes
+back, which breaks Ng et al.'s policy invariance. ``zero_terminal_potential`` restores it.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from shaping.base import SeriesShaper, _check_batch, _check_observation
+from shaping.potential import check_finite, check_flag
+from shaping.series import SubgoalSeries
+
+
+class NRSShaper(SeriesShaper):
+    """Naive reward shaping (see the module docstring).
+
+    Args:
+        series: the subgoal series whose predicates define the subgoal states.
+        gamma: the learner's per-step discount in ``(0, 1]``.
+        eta: the potential of a subgoal state, a finite number (paper: 1).
+        zero_terminal_potential: the potential of a terminal ``s'`` is 0 (paper: no).
+        shape_lookahead: the learner adds ``F`` to its action lookahead through
+            :meth:`potential_batch` (paper: no); stored and reported only.
+
+    Raises:
+        ValueError: naming the bad argument, its value and the accepted range.
+    """
+
+    method: ClassVar[str] = "nrs"
+
+    def __init__(
+        self,
+        series: SubgoalSeries,
+        *,
+        gamma: float,
+        eta: float = 1.0,
+        zero_terminal_potential: bool = False,
+        shape_lookahead: bool = False,
+    ) -> None:
+        if not isinstance(series, SubgoalSeries):
+            raise ValueError(f"series={series!r} must be a SubgoalSeries")
+        super().__init__(series, gamma=gamma)
+        self._eta = check_finite("eta", eta)
+        self._zero_terminal = check_flag("zero_terminal_potential", zero_terminal_potential)
+        self._lookahead = check_flag("shape_lookahead", shape_lookahead)
+
+    @property
+    def options(self) -> dict[str, object]:
+        """``eta``, ``zero_terminal_potential``, ``shape_lookahead``."""
+        return {
+            "eta": self._eta,
+            "zero_terminal_potential": self._zero_terminal,
+            "shape_lookahead": self._lookahead,
+        }
+
+    @property
+    def shape_lookahead(self) -> bool:
+        """Whether the learner should add ``F`` to its action lookahead."""
+        return self._lookahead
+
+    def potential(self, observation: np.ndarray) -> float:
+        """``Phi(s)``: ``eta`` if ``s`` (shape ``(D,)``) is a subgoal state, else 0."""
+        _check_observation("observation", observation)
+        assert self._series is not None
+        return self._eta if bool(self._series.any_satisfied(observation)) else 0.0
+
+    def potential_batch(
+        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``Phi(s'_b)`` for candidate next states ``(B, D)``; terminal candidates get 0 under
+        ``zero_terminal_potential`` when ``terminal`` (bool ``(B,)``) is given.
+
+        Returns:
+            float64 ``(B,)``.
+        """
+        observations, terminal = _check_batch(next_observations, terminal)
+        assert self._series is not None
+        inside = self._series.any_satisfied(observations)
+        if self._zero_terminal and terminal is not None:
+            inside = inside & ~terminal
+        return np.where(inside, self._eta, 0.0)
+
+    def _transition(
+        self,
+        observation: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        done: bool,
+        z_next: int,
+    ) -> float:
+        next_potential = 0.0 if done and self._zero_terminal else self.potential(next_observation)
+        return self._gamma * next_potential - self.potential(observation)
