@@ -246,7 +246,13 @@ def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
 
 
 class Trainer:
-    """One learning in one run directory: ``Trainer(config, out).run(resume=...)``."""
+    """One learning in one run directory: ``Trainer(config, out).run(resume=...)``.
+
+    ``shaper`` is the plug-in that adds ``F`` to the learner's targets; without one,
+    :class:`~agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the CSV's
+    ``subgoals`` column is 0). The CLI passes ``shaping.make_shaper(config.shaping, ...)``,
+    whose ``none`` method also counts the subgoals that plain CADRL happens to achieve.
+    """
 
     def __init__(
         self,
