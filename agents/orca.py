@@ -54,6 +54,19 @@ does with a few ``(B,)``-wide operations per line; ``linearProgram3`` likewise
 solves all its projected programs as one batch and only scans the lines in order; so the
 only Python loops run over line indices, never over decisions.
 
+Small batches (the env asks for one decision per step) cost what their numpy calls cost,
+about half a microsecond each whatever their size, so the one implementation is written to
+make few and cheap calls without changing a single operation: x and y go through one call
+where both operands are (2, ...) arrays; constants are 0-d arrays of the working dtype
+(cheaper operands than Python or NumPy scalars); work that cannot change the result is
+skipped: the cut-off-circle or the leg formulas when no line takes them, the horizon choice
+when no pair overlaps, the neighbour sort with one candidate, ``linearProgram1`` when the
+preferred velocity satisfies every line, ``linearProgram3`` when ``linearProgram2``
+succeeded; and with up to 16 decisions the walks of ``linearProgram2`` and ``3`` test the
+remaining lines as one block and jump to the next line where anything changes, instead of
+stepping through the lines where nothing does. Observations are validated in one vectorised
+pass.
+
 Parameters (fields of :class:`ORCAPolicy`, CrowdNav's values)
 
 =================== ======== ====================================================
@@ -167,28 +180,26 @@ class OrcaSolution(NamedTuple):
 #
 # Internally a line set is one (4, L, B) array ``lines`` holding ``[dx, dy, px, py]`` (so
 # ``lines[0:2]`` are the directions and ``lines[2:4]`` the points) plus the (L, B) ``active``
-# mask; vectors are (2, ...) arrays, x first. Stacking the two components lets one numpy call
-# do the x and the y operation, which halves the calls on the small batches where call
-# overhead, not arithmetic, is the cost. Every stacked operation is the same float operation
-# on each component as the unstacked formula quoted next to it, so the results are unchanged.
+# mask; vectors are (2, ...) arrays, x first. At small B a numpy call costs about the same
+# whatever its size, so what counts is the number of calls and how cheap each one is: two
+# components are handled by one call where both operands are such (2, ...) arrays (or 0-d),
+# component by component where a scalar field would have to be broadcast against them (a
+# broadcasting call costs about two plain ones). Either way each element gets the very float
+# operation of RVO2's formula, quoted next to the code, so the results are unchanged.
 
 
 class _Constants(NamedTuple):
-    """0-d arrays of one float dtype: as cheap as array operands in numpy calls, and they
-    keep every operation in that dtype (like Python scalars, unlike NumPy scalars)."""
+    """0-d arrays of one float dtype. As operands they cost no more than arrays of the same
+    shape (a Python or NumPy scalar costs about 1.5 times a numpy call's overhead), and
+    they keep every operation in that dtype, as Python scalars do."""
 
     zero: FloatArray
     half: FloatArray
     one: FloatArray
-    minus_one: FloatArray
     epsilon: FloatArray
     minus_epsilon: FloatArray
     inf: FloatArray
     minus_inf: FloatArray
-    perp: FloatArray
-    """(2, 1, 1) ``[1, -1]``: ``v[::-1] * perp`` is ``(vy, -vx)``, ``v`` turned clockwise."""
-    turn: FloatArray
-    """(2, 1, 1) ``[-1, 1]``: ``v[::-1] * turn`` is ``(-vy, vx)``, ``v`` turned anticlockwise."""
 
 
 def _make_constants(dtype: type[np.floating]) -> _Constants:
@@ -201,13 +212,10 @@ def _make_constants(dtype: type[np.floating]) -> _Constants:
         zero=scalar(0.0),
         half=scalar(0.5),
         one=scalar(1.0),
-        minus_one=scalar(-1.0),
         epsilon=scalar(RVO_EPSILON),
         minus_epsilon=scalar(-RVO_EPSILON),
         inf=scalar(np.inf),
         minus_inf=scalar(-np.inf),
-        perp=np.array([1.0, -1.0], dtype=dtype)[:, None, None],
-        turn=np.array([-1.0, 1.0], dtype=dtype)[:, None, None],
     )
 
 
@@ -254,23 +262,33 @@ def _index_helper(kind: str, size: int) -> NDArray[np.generic]:
     """Cached index grids, shaped to broadcast against ``(..., B)``.
 
     ``"j_before_i"``: (L, L, 1) bool, ``[j, i] = j < i``; ``"line"``: (L, 1) intp,
-    ``[i, 0] = i``; ``"arange"``: (B,) intp, ``0 .. B - 1``; ``"gather6"``: (6, 1, 1) intp,
-    ``[k] = k * size`` (offsets of the six planes of a flattened (6, N, B) array whose planes
-    hold ``size = N * B`` values).
+    ``[i, 0] = i``.
     """
     key = (kind, size)
     helper = _INDEX_CACHE.get(key)
     if helper is None:
         if kind == "j_before_i":
             helper = np.tri(size, size, -1, dtype=bool).T[:, :, None].copy()
-        elif kind == "line":
-            helper = np.arange(size)[:, None]
-        elif kind == "arange":
-            helper = np.arange(size)
         else:
-            helper = (np.arange(6) * size)[:, None, None]
+            helper = np.arange(size)[:, None]
         _INDEX_CACHE[key] = helper
     return helper
+
+
+_GATHER_CACHE: dict[tuple[int, int], IntArray] = {}
+
+
+def _gather_offsets(candidates: int, batch: int) -> IntArray:
+    """(6, 1, B) intp ``[k, 0, b] = k * N * B + b``: added to ``candidate * B`` it gives the
+    flat index of plane ``k``, candidate, decision ``b`` in a C-ordered (6, N, B) array.
+    Cached for small batches (the only ones where building it is a noticeable cost)."""
+    key = (candidates, batch)
+    offsets = _GATHER_CACHE.get(key)
+    if offsets is None:
+        offsets = np.arange(6)[:, None, None] * (candidates * batch) + np.arange(batch)
+        if batch <= 64:
+            _GATHER_CACHE[key] = offsets
+    return offsets
 
 
 def _stack_lines(lines: OrcaLines) -> FloatArray:
@@ -309,45 +327,36 @@ def select_neighbors(
         which slots hold real neighbours (the others come last).
     """
     radius = dist_sq.dtype.type(neighbor_dist)
-    reach_sq = np.array(radius * radius, dtype=dist_sq.dtype)
-    in_range = dist_sq < reach_sq
+    in_range = dist_sq < radius * radius
     if neighbor_mask is not None:
         in_range &= neighbor_mask
     count = min(max_neighbors, dist_sq.shape[0])
-    order, _, selected = _select_neighbors(dist_sq, in_range, count, _CONSTANTS[dist_sq.dtype.type])
-    if order is None:
-        return np.zeros((count, dist_sq.shape[1]), dtype=np.intp), selected
-    return order, selected
+    if dist_sq.shape[0] <= 1:
+        return np.zeros((count, dist_sq.shape[1]), dtype=np.intp), in_range[:count]
+    order, everyone = _sort_neighbors(dist_sq, in_range, count, np.inf)
+    if everyone:  # the first ``count`` slots are all neighbours
+        return order, in_range[:count]
+    return order, in_range[order, np.arange(dist_sq.shape[1])]
 
 
-def _select_neighbors(
-    dist_sq: FloatArray, in_range: BoolArray, count: int, const: _Constants
-) -> tuple[IntArray | None, IntArray | None, BoolArray]:
+def _sort_neighbors(
+    dist_sq: FloatArray, in_range: BoolArray, count: int, inf: FloatArray | float
+) -> tuple[IntArray, bool]:
     """The ``count`` nearest in-range candidates of each decision, in distance order.
 
     Args:
         dist_sq: (N, B) squared distances.
         in_range: (N, B) bool, which candidates are neighbours (in range and existing).
         count: ``min(max_neighbors, N)``.
-        const: constants of ``dist_sq``'s dtype.
+        inf: infinity (in ``dist_sq``'s dtype), the sort key of the others.
 
     Returns:
-        ``(order, flat, selected)``: ``order`` (K, B) holds the indices of the ``K = count``
-        nearest candidates (ties in input order) and ``flat`` the same as flat indices into
-        an (N, B) array (``candidate * B + decision``); both are None when no reordering is
-        needed (``N <= 1``: the first ``count`` candidates). ``selected`` (K, B) tells which
-        of them are neighbours (these come first).
+        ``(order, everyone)``: (K, B) indices of the ``K = count`` nearest candidates, in
+        range first (ties in input order), and whether every candidate is in range.
     """
-    candidates, batch = dist_sq.shape
-    if candidates <= 1:
-        return None, None, in_range[:count]
     everyone = np.count_nonzero(in_range) == in_range.size
-    key = dist_sq if everyone else np.where(in_range, dist_sq, const.inf)
-    order = np.argsort(key, axis=0, kind="stable")[:count]
-    flat = order * batch
-    flat += _index_helper("arange", batch)
-    # Everyone in range: the first ``count`` slots are all neighbours.
-    return order, flat, in_range[:count] if everyone else np.take(in_range, flat)
+    key = dist_sq if everyone else np.where(in_range, dist_sq, inf)
+    return np.argsort(key, axis=0, kind="stable")[:count], everyone
 
 
 def agent_orca_lines(
@@ -431,7 +440,8 @@ def _agent_lines(
     neighbor_mask: BoolArray | None,
     params: _LineParameters,
 ) -> tuple[FloatArray, BoolArray]:
-    """:func:`agent_orca_lines` on validated arrays of one dtype.
+    """:func:`agent_orca_lines` on validated arrays of one dtype (``radius`` may also be
+    (1, B), which saves a broadcast when N = 1).
 
     Returns:
         ``(lines, active)``: the (4, K, B) ``[dx, dy, px, py]`` line array and its (K, B)
@@ -443,29 +453,31 @@ def _agent_lines(
     count = min(params.max_neighbors, candidates)
     if count == 0:
         return np.zeros((4, 0, batch), dtype=dtype), np.zeros((0, batch), dtype=bool)
-    # Per candidate, in one (8, N, B) array: w (filled in below), relative position p_rel
-    # (neighbour minus agent), relative velocity v_rel (agent minus neighbour), squared
-    # distance, combined radius.
-    state = np.empty((8, candidates, batch), dtype=dtype)
-    relative_position = state[2:4]
-    np.subtract(neighbor_position, position[:, None], out=relative_position)
-    np.subtract(velocity[:, None], neighbor_velocity, out=state[4:6])
+    # Per candidate: relative position p_rel (neighbour minus agent), relative velocity v_rel
+    # (agent minus neighbour), squared distance, combined radius. With several candidates
+    # they go into one (6, N, B) array, so that one gather sorts them all.
+    if candidates > 1:
+        state = np.empty((6, candidates, batch), dtype=dtype)
+        outs = state[0:2], state[2:4], state[4], state[5]
+    else:  # nothing to sort (outputs passed positionally: None allocates, and is cheapest)
+        outs = None, None, None, None
+    relative_position = np.subtract(neighbor_position, position[:, None], outs[0])
+    relative_velocity = np.subtract(velocity[:, None], neighbor_velocity, outs[1])
     square = relative_position * relative_position
-    np.add(square[0], square[1], out=state[6])  # RVO2: dx * dx + dy * dy
-    np.add(radius, neighbor_radius, out=state[7])
-    in_range = state[6] < params.reach_sq
+    dist_sq = np.add(square[0], square[1], outs[2])
+    combined_radius = np.add(radius, neighbor_radius, outs[3])
+    in_range = dist_sq < params.reach_sq
     if neighbor_mask is not None:
         in_range &= neighbor_mask
-    _, flat, selected = _select_neighbors(state[6], in_range, count, const)
-    if flat is None:
-        state = state[:, :count]
-    else:  # gather the chosen neighbours into distance order, all six planes at once
-        gathered = np.empty((8, count, batch), dtype=dtype)
-        offsets = _index_helper("gather6", candidates * batch)
-        np.take(state[2:], flat + offsets, out=gathered[2:], mode="clip")
-        state = gathered
-    w, relative_position, relative_velocity = state[0:2], state[2:4], state[4:6]
-    dist_sq, combined_radius = state[6], state[7]
+    if candidates > 1:  # gather the chosen neighbours into distance order, all at once
+        order, everyone = _sort_neighbors(dist_sq, in_range, count, const.inf)
+        index = order * batch + _gather_offsets(candidates, batch)  # (6, K, B) flat indices
+        selected = in_range[:count] if everyone else np.take(in_range, index[0])
+        state = np.take(state, index, mode="clip")
+        relative_position, relative_velocity = state[0:2], state[2:4]
+        dist_sq, combined_radius = state[4], state[5]
+    else:
+        selected = in_range
 
     # Each expression keeps RVO2's operation order (bit-identical results in float32).
     combined_sq = combined_radius * combined_radius
@@ -478,20 +490,22 @@ def _agent_lines(
         inv_horizon = params.inv_time_step
     else:
         inv_horizon = np.where(collision, params.inv_time_step, params.inv_time_horizon)
-    np.subtract(relative_velocity, inv_horizon * relative_position, out=w)  # v_rel - p_rel / h
-    # (w . w, w . p_rel) at once: w times the (2, 2, K, B) view [w, p_rel] of the state.
-    products = w * state[0:4].reshape(2, 2, count, batch)
-    w_sq, w_dot_p = products[:, 0] + products[:, 1]
+    w = relative_velocity - inv_horizon * relative_position  # w = v_rel - p_rel / horizon
+    wx, wy = w[0], w[1]
+    products = w * w
+    w_sq = products[0] + products[1]
     if collisions == collision.size:
         circle = collision
     else:
+        products = w * relative_position
+        w_dot_p = products[0] + products[1]
         circle = (w_dot_p < const.zero) & (w_dot_p * w_dot_p > combined_sq * w_sq)
         if collisions:
             circle |= collision
     circles = np.count_nonzero(circle)
 
     lines = np.empty((4, count, batch), dtype=dtype)
-    direction, point = lines[0:2], lines[2:4]
+    point = lines[2:4]
     if circles < circle.size:
         # Legs: tangents of the velocity-obstacle cone, the left one when det(p, w) > 0.
         if circles:
@@ -501,18 +515,20 @@ def _agent_lines(
         else:  # no overlap: dist_sq > combined_sq >= 0, so both guards are no-ops
             leg = np.sqrt(dist_sq - combined_sq)
             inv_dist_sq = const.one / dist_sq
-        products = relative_position * w[::-1]
-        side = np.where(products[0] - products[1] > const.zero, const.one, const.minus_one)
-        # (rpx * leg - side * rpy * r, side * rpx * r + rpy * leg) * inv_dist_sq * side
-        # (side is +-1, so multiplying by it in any order is exact).
-        across = relative_position[::-1] * combined_radius
-        across *= side * const.turn
-        across += relative_position * leg
-        across *= inv_dist_sq
-        np.multiply(across, side, out=direction)
-        products = relative_velocity * direction
+        # RVO2: (rpx * leg - side * rpy * r, side * rpx * r + rpy * leg) * inv_dist_sq * side
+        # with side = +1 (left leg) or -1. Multiplying by -1 is exact and commutes with
+        # rounding, so that is (rpx * side_leg - rpy * r, rpx * r + rpy * side_leg) * inv_dist_sq
+        # with side_leg = side * leg: the very same bits. side_leg is +leg where det > 0, else
+        # -leg: stepping det one float down first turns +0 negative and keeps every other
+        # sign (a NaN det, which only overflowing states give, keeps the NaN's sign).
+        rpx, rpy = relative_position[0], relative_position[1]
+        det = rpx * wy - rpy * wx  # det(p_rel, w)
+        side_leg = np.copysign(leg, np.nextafter(det, const.minus_inf))
+        np.multiply(rpx * side_leg - rpy * combined_radius, inv_dist_sq, out=lines[0])
+        np.multiply(rpx * combined_radius + rpy * side_leg, inv_dist_sq, out=lines[1])
+        products = relative_velocity * lines[0:2]
         v_dot_leg = products[0] + products[1]
-        np.subtract(v_dot_leg * direction, relative_velocity, out=point)
+        np.subtract(v_dot_leg * lines[0:2], relative_velocity, out=point)
     degenerate = None
     if circles:
         # Cut-off circle (also the collision case): the line is perpendicular to w.
@@ -522,16 +538,18 @@ def _agent_lines(
         if np.count_nonzero(zero_length):
             degenerate = circle & zero_length
             divisor = np.where(zero_length, const.one, w_len)  # w_len + (w_len == 0)
-        unit = w * (const.one / divisor)  # RVO2 divides a vector this way
+        inv_len = const.one / divisor  # RVO2 divides a vector this way
         scale = combined_radius * inv_horizon - w_len
         target = lines if circles == circle.size else np.empty_like(lines)
-        np.multiply(unit[::-1], const.perp, out=target[0:2])  # (uy, -ux)
-        np.multiply(scale, unit, out=target[2:4])
+        ux = wx * inv_len
+        uy = np.multiply(wy, inv_len, out=target[0])  # direction (uy, -ux)
+        np.negative(ux, out=target[1])
+        np.multiply(scale, ux, out=target[2])
+        np.multiply(scale, uy, out=target[3])
         if target is not lines:
             np.copyto(lines, target, where=circle)
     # point = v + 0.5 * (the circle's or the leg's offset)
-    np.multiply(const.half, point, out=point)
-    np.add(velocity[:, None], point, out=point)
+    np.add(velocity[:, None], const.half * point, out=point)
 
     active = selected if degenerate is None else selected & ~degenerate
     if np.count_nonzero(active) < active.size:
@@ -540,6 +558,11 @@ def _agent_lines(
 
 
 # --- the linear programs ---------------------------------------------------------------------
+#
+# A result (one velocity per decision) is a (2, B) array; its components are read through
+# (1, B) views, so that with one line (L = 1) every operation between a result and a line's
+# (1, B) slice, or a line plane, has operands of one shape: numpy's cheapest path, which is
+# what counts at small B.
 
 
 def linear_program1(
@@ -562,33 +585,26 @@ def linear_program1(
         ``(x, y, feasible)``, each (L, B): the candidate result of line ``i`` and whether
         line ``i`` has any admissible point (RVO2 returns false otherwise).
     """
+    radius = np.asarray(radius)
     candidate, feasible = _linear_program1(
-        _stack_lines(lines), np.asarray(radius), np.asarray(optimum), direction_opt
+        _stack_lines(lines), radius * radius, np.asarray(optimum), direction_opt
     )
     return candidate[0], candidate[1], feasible
 
 
 def _linear_program1(
-    lines: FloatArray,
-    radius: FloatArray,
-    optimum: FloatArray,
-    direction_opt: bool,
-    radius_sq: FloatArray | None = None,
+    lines: FloatArray, radius_sq: FloatArray, optimum: FloatArray, direction_opt: bool
 ) -> tuple[FloatArray, BoolArray]:
-    """:func:`linear_program1` on a (4, L, B) line array.
-
-    Returns:
-        ``(candidate, feasible)``: (2, L, B) candidate results and (L, B) feasibility.
-    """
+    """:func:`linear_program1` on a (4, L, B) line array, the squared radius and the (2, B)
+    optimum; returns the (2, L, B) candidates and the (L, B) feasibility."""
     const = _CONSTANTS[lines.dtype.type]
-    size = lines.shape[1]
+    size, batch = lines.shape[1:]
+    dx, dy, px, py = lines[0], lines[1], lines[2], lines[3]
     direction, point = lines[0:2], lines[2:4]
-    # [p . d, p . p]: (px * dx + py * dy, px * px + py * py)
-    products = point * lines.reshape(2, 2, *lines.shape[1:])
-    dot, point_sq = products[:, 0] + products[:, 1]
-    if radius_sq is None:
-        radius_sq = radius * radius
-    discriminant = dot * dot + radius_sq - point_sq
+    products = point * direction
+    dot = products[0] + products[1]  # px * dx + py * dy
+    products = point * point
+    discriminant = dot * dot + radius_sq - (products[0] + products[1])
     feasible = discriminant >= const.zero
     root = np.sqrt(np.maximum(discriminant, const.zero))
     minus_dot = -dot
@@ -597,12 +613,9 @@ def _linear_program1(
     if size > 1:
         # Pair grid [j, i, b]: how line j bounds line i (only j < i counts).
         before = _index_helper("j_before_i", size)
-        swapped_j = lines[1::-1, :, None]  # (dy_j, dx_j)
-        # (dx_i * dy_j, dy_i * dx_j) and (dy_j * (px_i - px_j), dx_j * (py_i - py_j))
-        products = direction[:, None] * swapped_j
-        denominator = products[0] - products[1]
-        products = swapped_j * (point[:, None] - point[:, :, None])
-        numerator = products[1] - products[0]
+        dx_j, dy_j = dx[:, None], dy[:, None]
+        denominator = dx[None] * dy_j - dy[None] * dx_j
+        numerator = dx_j * (py[None] - py[:, None]) - dy_j * (px[None] - px[:, None])
         parallel = np.abs(denominator) <= const.epsilon
         # A parallel line j with the feasible side away from line i empties line i.
         feasible &= ~(parallel & (numerator < const.zero) & before).any(axis=0)
@@ -612,13 +625,16 @@ def _linear_program1(
         t_right = np.minimum(t_right, np.where(right, t, const.inf).min(axis=0))
         t_left = np.maximum(t_left, np.where(left, t, const.minus_inf).max(axis=0))
         feasible &= t_left <= t_right
+    optimum_x, optimum_y = optimum[0:1], optimum[1:2]
     if direction_opt:
-        products = optimum[:, None] * direction
-        t_best = np.where(products[0] + products[1] > const.zero, t_right, t_left)
+        t_best = np.where(optimum_x * dx + optimum_y * dy > const.zero, t_right, t_left)
     else:
-        products = direction * (optimum[:, None] - point)  # d . (optimum - p)
-        t_best = np.minimum(np.maximum(products[0] + products[1], t_left), t_right)
-    return point + t_best * direction, feasible
+        t_best = dx * (optimum_x - px) + dy * (optimum_y - py)
+        t_best = np.minimum(np.maximum(t_best, t_left), t_right)
+    candidate = np.empty((2, size, batch), dtype=lines.dtype)
+    np.add(px, t_best * dx, out=candidate[0])
+    np.add(py, t_best * dy, out=candidate[1])
+    return candidate, feasible
 
 
 def linear_program2(
@@ -628,9 +644,11 @@ def linear_program2(
 
     RVO2 walks the lines in order and, whenever the running result violates line ``i``,
     replaces it by ``linearProgram1`` on line ``i`` (stopping with failure if that is
-    infeasible). Every ``linearProgram1`` is solved up front (:func:`linear_program1`, at the
-    first violation: none is needed while the optimum satisfies every line), so the walk
-    itself is a loop over the lines of a few vectorised operations on ``(B,)`` arrays.
+    infeasible). Every ``linearProgram1`` is solved up front (:func:`linear_program1`), so the
+    walk itself is a loop over the lines of a few vectorised operations on ``(B,)`` arrays.
+    The walk starts at the first line that the start violates in some decision (before it,
+    the walk changes nothing), and no ``linearProgram1`` is solved when the start satisfies
+    every line.
 
     Args:
         lines: (L, B) line set.
@@ -643,55 +661,106 @@ def linear_program2(
         every line is satisfied. On failure the result is the one before the failing line,
         as in RVO2.
     """
+    size, batch = lines.direction_x.shape
     result, fail_line = _linear_program2(
-        _stack_lines(lines), np.asarray(radius), np.asarray(optimum), direction_opt
+        _stack_lines(lines), np.asarray(radius)[None], np.asarray(optimum), direction_opt
     )
-    return np.array(result), fail_line  # never a view of ``optimum``
+    return np.array(result), _fail_lines(fail_line, size, batch)
+
+
+def _fail_lines(fail_line: IntArray | None, size: int, batch: int) -> IntArray:
+    """``fail_line`` as returned to users: None (nothing failed) becomes ``L`` everywhere."""
+    if fail_line is None:
+        fail_line = np.empty(batch, dtype=np.intp)
+        fail_line.fill(size)
+    return fail_line
 
 
 def _linear_program2(
     lines: FloatArray, radius: FloatArray, optimum: FloatArray, direction_opt: bool
-) -> tuple[FloatArray, IntArray]:
-    """:func:`linear_program2` on a (4, L, B) line array (the result may be ``optimum``)."""
+) -> tuple[FloatArray, IntArray | None]:
+    """:func:`linear_program2` on a (4, L, B) line array, the (1, B) radius and the (2, B)
+    optimum.
+
+    Returns:
+        ``(result, fail_line)``: the (2, B) result (possibly ``optimum`` itself) and the (B,)
+        failing lines, or None when no decision failed.
+    """
     const = _CONSTANTS[lines.dtype.type]
     size, batch = lines.shape[1:]
-    radius_sq = None
+    radius_sq = radius * radius
     if direction_opt:
         result = optimum * radius
     else:
         square = optimum * optimum
-        norm_sq = square[0] + square[1]
-        radius_sq = radius * radius
+        norm_sq = square[0:1] + square[1:2]
         outside = norm_sq > radius_sq
         result = optimum
         if np.count_nonzero(outside):  # the optimum scaled back onto the disc
             inv_norm = const.one / np.sqrt(np.where(outside, norm_sq, const.one))
             result = np.where(outside, (optimum * inv_norm) * radius, optimum)
-    fail_line = np.empty(batch, dtype=np.intp)
-    fail_line.fill(size)
     if size == 0:
-        return result, fail_line
-    swapped, point = lines[1::-1], lines[2:4]  # (dy, dx) and (px, py)
-    candidate = feasible = running = None
-    for i in range(size):
-        # det(d_i, p_i - result) > 0: dx * (py - ry) - dy * (px - rx)
-        products = swapped[:, i] * (point[:, i] - result)
-        violated = products[1] - products[0] > const.zero
+        return result, None
+    dx, dy, px, py = lines[0], lines[1], lines[2], lines[3]
+    x, y = result[0:1], result[1:2]
+    # det(d, p - result) > 0: the result violates the line. Every line against the start:
+    violated = dx * (py - y) - dy * (px - x) > const.zero
+    if not np.count_nonzero(violated):
+        return result, None
+    candidate, feasible = _linear_program1(lines, radius_sq, optimum, direction_opt)
+    # The walk: ``violated`` holds the violations of lines ``begin ..`` under the current
+    # result. The first of them violated in some decision is the next line where anything
+    # happens (the walk leaves the result alone on the lines before it).
+    window = _lookahead(size, batch)
+    begin = 0
+    fail_line = running = None
+    while True:
+        if np.count_nonzero(violated):
+            row = int(violated.argmax()) // batch if len(violated) > 1 else 0
+            i = begin + row
+            violated = violated[row : row + 1]
+            take = violated & feasible[i : i + 1]
+            if np.count_nonzero(take):
+                result = np.where(take, candidate[:, i], result)
+                x, y = result[0:1], result[1:2]
+            stop = violated ^ take  # violated but infeasible: RVO2 returns i, result unchanged
+            if np.count_nonzero(stop):
+                if fail_line is None:
+                    fail_line = np.empty(batch, dtype=np.intp)
+                    fail_line.fill(size)
+                    running = ~stop
+                else:
+                    running ^= stop
+                fail_line[stop[0]] = i
+                if not np.count_nonzero(running):
+                    break
+            begin = i + 1
+        else:
+            begin += len(violated)
+        if begin >= size:
+            break
+        j = slice(begin, min(size, begin + window))
+        violated = dx[j] * (py[j] - y) - dy[j] * (px[j] - x) > const.zero
         if running is not None:
             violated &= running
-        if not np.count_nonzero(violated):
-            continue
-        if candidate is None:
-            candidate, feasible = _linear_program1(lines, radius, optimum, direction_opt, radius_sq)
-        take = violated & feasible[i]
-        result = np.where(take, candidate[:, i], result)
-        stop = violated ^ take  # violated but infeasible: RVO2 returns i, result unchanged
-        if np.count_nonzero(stop):
-            fail_line[stop] = i
-            running = ~stop if running is None else running ^ stop
-            if not np.count_nonzero(running):
-                break
     return result, fail_line
+
+
+_LOOKAHEAD_MAX_BATCH = 16
+"""Largest batch for which the walks check all remaining lines at once (see _lookahead)."""
+
+
+def _lookahead(size: int, batch: int) -> int:
+    """How many lines the walks of ``linearProgram2`` and ``3`` test per step, for ``size``
+    lines and ``batch`` decisions.
+
+    Between two lines where something happens (the result or the worst violation changes)
+    the walks change nothing, so testing the following lines as one block and jumping to
+    the first one that matters is the same walk. With few decisions few lines matter and
+    the block saves a step per skipped line; with many, nearly every line matters in some
+    decision and one line per step is cheapest.
+    """
+    return size if batch <= _LOOKAHEAD_MAX_BATCH else 1
 
 
 def linear_program3(
@@ -740,40 +809,42 @@ def _linear_program3(
     radius: FloatArray,
     start: FloatArray,
 ) -> FloatArray:
-    """:func:`linear_program3` on a (4, L, B) line array and its (L, B) active mask."""
+    """:func:`linear_program3` on a (4, L, B) line array, its (L, B) active mask, the (B,)
+    radius and the (2, B) start; returns the (2, B) result (possibly ``start`` itself)."""
     const = _CONSTANTS[lines.dtype.type]
     size, batch = active.shape
+    dx, dy, px, py = lines[0], lines[1], lines[2], lines[3]
     pending = active & (_index_helper("line", size) >= begin_line)
     base, column = np.nonzero(pending)
-    direction_i = lines[0:2, base, column]  # (2, P): line i of every pending pair
+    dx_i, dy_i = dx[base, column], dy[base, column]  # (P,): line i of every pending pair
     pair_radius = radius[column]
+    # The direction to optimise: (-dy_i, dx_i), into line i's side.
+    optimum = np.empty((2, base.size), dtype=lines.dtype)
+    np.negative(dy_i, out=optimum[0])
+    optimum[1] = dx_i
     # Projected lines come from lines j < i (so j <= L - 2), plus every obstacle line.
     width = max(size - 1, num_obstacle_lines)
     if width == 0:
         # Nothing to project: the furthest point of the disc into line i's side.
-        candidate, ok_pairs = direction_i[::-1] * const.turn[:, 0] * pair_radius, True
+        candidate, ok_pairs = optimum * pair_radius, True
     else:
-        point_i = lines[2:4, base, column]
+        px_i, py_i = px[base, column], py[base, column]
         lines_j = lines[:, :width, column]  # (4, W, P)
-        direction_j, point_j = lines_j[0:2], lines_j[2:4]
-        swapped_j = lines_j[1::-1]  # (dy_j, dx_j)
-        direction_i, point_i = direction_i[:, None], point_i[:, None]
-        products = direction_i * swapped_j  # det(d_i, d_j) = dx_i * dy_j - dy_i * dx_j
-        determinant = products[0] - products[1]
+        dx_j, dy_j, px_j, py_j = lines_j[0], lines_j[1], lines_j[2], lines_j[3]
+        determinant = dx_i * dy_j - dy_i * dx_j  # det(d_i, d_j), grid [j, pair]
         parallel = np.abs(determinant) <= const.epsilon
-        products = direction_i * direction_j
-        same_direction = parallel & (products[0] + products[1] > const.zero)
-        # (dx_j * (py_i - py_j) - dy_j * (px_i - px_j)) / det
-        products = swapped_j * (point_i - point_j)
-        along = (products[1] - products[0]) / (determinant + parallel)
+        same_direction = parallel & (dx_i * dx_j + dy_i * dy_j > const.zero)
+        along = (dx_j * (py_i - py_j) - dy_j * (px_i - px_j)) / (determinant + parallel)
         projected = np.empty_like(lines_j)
-        np.add(point_i, along * direction_i, out=projected[2:4])
-        np.copyto(projected[2:4], const.half * (point_i + point_j), where=parallel)
-        difference = direction_j - direction_i
-        square = difference * difference
-        norm = np.sqrt(square[0] + square[1])
+        np.add(px_i, along * dx_i, out=projected[2])
+        np.add(py_i, along * dy_i, out=projected[3])
+        np.copyto(projected[2], const.half * (px_i + px_j), where=parallel)
+        np.copyto(projected[3], const.half * (py_i + py_j), where=parallel)
+        difference_x, difference_y = dx_j - dx_i, dy_j - dy_i
+        norm = np.sqrt(difference_x * difference_x + difference_y * difference_y)
         inv_norm = const.one / np.where(norm > const.zero, norm, const.one)
-        np.multiply(difference, inv_norm, out=projected[0:2])
+        np.multiply(difference_x, inv_norm, out=projected[0])
+        np.multiply(difference_y, inv_norm, out=projected[1])
         line_j = _index_helper("line", width)
         proj_active = active[:width, column] & (line_j < base) & ~same_direction
         if num_obstacle_lines:
@@ -781,27 +852,36 @@ def _linear_program3(
             np.copyto(projected, lines_j, where=obstacle)
             proj_active = np.where(obstacle, active[:width, column], proj_active)
         projected = np.where(proj_active, projected, const.zero)
-        optimum = direction_i[::-1, 0] * const.turn[:, 0]  # (-dy_i, dx_i)
-        candidate, fail = _linear_program2(projected, pair_radius, optimum, True)
-        ok_pairs = fail == width
+        candidate, fail = _linear_program2(projected, pair_radius[None], optimum, True)
+        ok_pairs = True if fail is None else fail == width
     ok = np.zeros((size, batch), dtype=bool)
     ok[base, column] = ok_pairs
     candidates = np.zeros((2, size, batch), dtype=lines.dtype)
     candidates[:, base, column] = candidate
 
-    swapped, point = lines[1::-1], lines[2:4]
     result = start
-    distance = np.zeros(batch, dtype=lines.dtype)
-    for i in range(int(begin_line.min()), size):
-        products = swapped[:, i] * (point[:, i] - result)
+    x, y = result[0:1], result[1:2]
+    distance = np.zeros((1, batch), dtype=lines.dtype)
+    window = _lookahead(size, batch)
+    begin = int(begin_line.min())
+    while begin < size:
+        j = slice(begin, min(size, begin + window))
+        violation = dx[j] * (py[j] - y) - dy[j] * (px[j] - x)
         # The worst violation can be negative, so skipped lines need the pending mask here.
-        worse = (products[1] - products[0] > distance) & pending[i]
+        worse = (violation > distance) & pending[j]
         if not np.count_nonzero(worse):
+            begin = j.stop
             continue
-        take = worse & ok[i]
+        row = int(worse.argmax()) // batch if len(worse) > 1 else 0
+        i = begin + row
+        worse = worse[row : row + 1]
+        take = worse & ok[i : i + 1]
         result = np.where(take, candidates[:, i], result)
-        products = swapped[:, i] * (point[:, i] - result)
-        distance = np.where(worse, products[1] - products[0], distance)
+        x, y = result[0:1], result[1:2]
+        j = slice(i, i + 1)
+        violation = dx[j] * (py[j] - y) - dy[j] * (px[j] - x)
+        distance = np.where(worse, violation, distance)
+        begin = i + 1
     return result
 
 
@@ -841,9 +921,25 @@ def solve_orca_program(
             f"num_obstacle_lines must be in [0, {size}] (the line count), got {num_obstacle_lines}"
         )
     velocity, fail_line, used_lp3 = _solve(
-        _stack_lines(lines), np.asarray(lines.active), max_speed, pref_velocity, num_obstacle_lines
+        _stack_lines(lines),
+        np.asarray(lines.active),
+        max_speed,
+        pref_velocity,
+        num_obstacle_lines,
     )
-    return OrcaSolution(velocity=velocity.T, lp2_fail_line=fail_line, used_lp3=used_lp3)
+    return _solution(velocity, fail_line, used_lp3, size)
+
+
+def _solution(
+    velocity: FloatArray, fail_line: IntArray | None, used_lp3: BoolArray | None, size: int
+) -> OrcaSolution:
+    """The public :class:`OrcaSolution` of :func:`_solve`'s results for ``size`` lines."""
+    batch = velocity.shape[1]
+    if used_lp3 is None:
+        used_lp3 = np.zeros(batch, dtype=bool)
+    return OrcaSolution(
+        velocity=velocity.T, lp2_fail_line=_fail_lines(fail_line, size, batch), used_lp3=used_lp3
+    )
 
 
 def _solve(
@@ -852,16 +948,17 @@ def _solve(
     max_speed: FloatArray,
     pref_velocity: FloatArray,
     num_obstacle_lines: int,
-) -> tuple[FloatArray, IntArray, BoolArray]:
-    """:func:`solve_orca_program` on a (4, L, B) line array: ``(velocity (2, B), fail_line,
-    used_lp3)``; ``velocity`` may be ``pref_velocity`` itself."""
-    velocity, fail_line = _linear_program2(lines, max_speed, pref_velocity, direction_opt=False)
+) -> tuple[FloatArray, IntArray | None, BoolArray | None]:
+    """:func:`solve_orca_program` on a (4, L, B) line array, the (B,) ``max_speed`` and the
+    (2, B) preferred velocities: ``(velocity, fail_line, used_lp3)`` with the (2, B) new
+    velocity (possibly ``pref_velocity`` itself); ``fail_line`` and ``used_lp3`` are None
+    when ``linearProgram2`` succeeded everywhere."""
+    velocity, fail_line = _linear_program2(lines, max_speed[None], pref_velocity, False)
+    if fail_line is None:
+        return velocity, None, None
     used_lp3 = fail_line < lines.shape[1]
-    if np.count_nonzero(used_lp3):
-        # Decisions whose lp2 succeeded have begin line L: lp3 leaves their result alone.
-        velocity = _linear_program3(
-            lines, active, num_obstacle_lines, fail_line, max_speed, velocity
-        )
+    # Decisions whose lp2 succeeded have begin line L: lp3 leaves their result alone.
+    velocity = _linear_program3(lines, active, num_obstacle_lines, fail_line, max_speed, velocity)
     return velocity, fail_line, used_lp3
 
 
@@ -1204,7 +1301,7 @@ class ORCAPolicy:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
-        velocity, _, _ = self._solve(observations)
+        velocity, _, _, _ = self._solve(observations)
         return np.ascontiguousarray(velocity.T)
 
     def solve(self, observations: ArrayLike) -> OrcaSolution:
@@ -1222,55 +1319,75 @@ class ORCAPolicy:
         Raises:
             ValueError: as :meth:`act_batch`.
         """
-        velocity, fail_line, used_lp3 = self._solve(observations)
-        return OrcaSolution(velocity=velocity.T, lp2_fail_line=fail_line, used_lp3=used_lp3)
+        return _solution(*self._solve(observations))
 
-    def _solve(self, observations: ArrayLike) -> tuple[FloatArray, IntArray, BoolArray]:
-        """:meth:`solve` as ``(velocity (2, B) float32, lp2_fail_line, used_lp3)``."""
-        columns, checked = _observation_columns(observations)  # (9 + 5k, B) float32
+    def _solve(
+        self, observations: ArrayLike
+    ) -> tuple[FloatArray, IntArray | None, BoolArray | None, int]:
+        """:meth:`solve` as :func:`_solve` returns it, plus the line count ``L``: the float32
+        (2, B) velocities, ``lp2_fail_line`` and ``used_lp3`` (None when ``linearProgram2``
+        never failed), ``L``."""
+        columns = _observation_columns(observations)  # (9 + 5k, B) float32
         setup = self._setup
-        count = (columns.shape[0] - OBSERVATION_OWN_SIZE) // OBSERVATION_OTHER_SIZE
-        batch = columns.shape[1]
+        width, batch = columns.shape
+        count = (width - OBSERVATION_OWN_SIZE) // OBSERVATION_OTHER_SIZE
         if not batch:
-            return (
-                np.zeros((2, 0), dtype=np.float32),
-                np.zeros(0, dtype=np.intp),
-                np.zeros(0, dtype=bool),
-            )
+            return np.zeros((2, 0), dtype=np.float32), None, None, 0
         others = columns[OBSERVATION_OWN_SIZE:].reshape(count, OBSERVATION_OTHER_SIZE, batch)
-        # CrowdNav adds the margins in double precision; RVO2 then stores float32. ``checked``
-        # holds the own radius, v_pref (unused here) and every other agent's radius.
-        radii = checked.astype(np.float64)
-        radii += setup.radius_margin
+        others = others.transpose(1, 0, 2)  # (5, k, B): px, py, vx, vy, r of every other
+        # CrowdNav works in double precision (the radius margins, the preferred velocity);
+        # RVO2 then stores float32.
+        wide = columns.astype(np.float64)
+        radius_rows = (_OBSERVATION_ROWS.get(width) or _observation_rows(width))[1]
+        radii = wide.take(radius_rows, axis=0) + setup.radius_margin
         if setup.safety_space is not None:
-            radii += setup.safety_space
-        radii = radii.astype(np.float32)
-        max_speed = columns[7]
+            radii = radii + setup.safety_space
+        radii = radii.astype(np.float32)  # own radius, then every other agent's
         lines, active = _agent_lines(
             columns[0:2],
             columns[2:4],
-            radii[0],
-            others[:, 0:2].transpose(1, 0, 2),
-            others[:, 2:4].transpose(1, 0, 2),
-            radii[2:],
+            radii[0:1],
+            others[0:2],
+            others[2:4],
+            radii[1:],
             None,
             setup.lines,
         )
-        own = columns[:8].astype(np.float64)  # CrowdNav works in double precision
-        pref = _preferred_velocity(own[0:2], own[5:7], own[7], setup.rotation)
-        return _solve(lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0)
+        max_speed = columns[7]
+        pref = _preferred_velocity(wide[0:2], wide[5:7], wide[7], setup.rotation)
+        velocity, fail_line, used_lp3 = _solve(
+            lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0
+        )
+        return velocity, fail_line, used_lp3, lines.shape[1]
 
 
-_CHECKED_ROWS: dict[int, IntArray] = {}
+_OBSERVATION_ROWS: dict[int, tuple[FloatArray, IntArray, IntArray]] = {}
 _REAL_DTYPES: dict[np.dtype, bool] = {}
+_FLOAT32_MAX = np.array(np.finfo(np.float32).max)
 
 
-def _observation_columns(observations: ArrayLike) -> tuple[NDArray[np.float32], FloatArray]:
+def _observation_rows(width: int) -> tuple[FloatArray, IntArray, IntArray]:
+    """Row helpers of observations of ``width`` (cached): ``(lower, radius_rows,
+    checked_rows)``.
+
+    ``lower`` (width, 1) float32 is each row's smallest admissible value: 0 for the own
+    radius, ``v_pref`` and every other agent's radius, ``-float32 max`` elsewhere;
+    ``radius_rows`` are the own radius's row then every other agent's; ``checked_rows`` are
+    the rows that must be >= 0 (the own radius, ``v_pref``, the others' radii).
+    """
+    rows = _OBSERVATION_ROWS.get(width)
+    if rows is None:
+        others = np.arange(OBSERVATION_OWN_SIZE + 4, width, OBSERVATION_OTHER_SIZE)
+        checked = np.r_[4, 7, others]
+        lower = np.full((width, 1), -_FLOAT32_MAX, dtype=np.float32)
+        lower[checked] = 0.0
+        rows = (lower, np.r_[4, others], checked)
+        _OBSERVATION_ROWS[width] = rows
+    return rows
+
+
+def _observation_columns(observations: ArrayLike) -> NDArray[np.float32]:
     """Validate a (B, 9 + 5k) observation array and return it as (9 + 5k, B) float32.
-
-    Returns:
-        ``(columns, checked)``: the (9 + 5k, B) float32 columns and the (2 + k, B) rows of
-        them that must be >= 0: the own radius, ``v_pref``, then every other agent's radius.
 
     Raises:
         ValueError: naming the bad value and the accepted form.
@@ -1295,25 +1412,29 @@ def _observation_columns(observations: ArrayLike) -> tuple[NDArray[np.float32], 
     if not real:
         raise ValueError(f"observations must be real numbers, got dtype {obs.dtype}")
     columns = np.ascontiguousarray(obs.T, dtype=np.float32)
-    rows = _CHECKED_ROWS.get(width)
-    if rows is None:  # own radius and v_pref, then every other agent's radius
-        rows = np.r_[4, 7, OBSERVATION_OWN_SIZE + 4 : width : OBSERVATION_OTHER_SIZE]
-        _CHECKED_ROWS[width] = rows
-    checked = columns.take(rows, axis=0)
-    if not obs.shape[0]:
-        return columns, checked
+    rows = _OBSERVATION_ROWS.get(width) or _observation_rows(width)
+    lower = rows[0]
+    # One pass over everything: finite (NaN fails every comparison) and >= 0 where required.
+    good = (columns >= lower) & (columns <= _FLOAT32_MAX)
+    if np.count_nonzero(good) < good.size:
+        _raise_bad_observation(obs, columns)
+    return columns
+
+
+def _raise_bad_observation(obs: NDArray[np.generic], columns: NDArray[np.float32]) -> None:
+    """Raise the ValueError that names the first bad value of ``obs`` (as float32 columns)."""
     if not np.isfinite(columns).all():
         column, row = np.argwhere(~np.isfinite(columns))[0]
         raise ValueError(
             f"observations must be finite in float32, got {obs[row, column]} at observation "
             f"{row}, index {column}"
         )
-    if checked.min() < 0:
-        index, row = np.argwhere(checked < 0)[0]
-        column = int(rows[index])
-        name = "v_pref (index 7)" if column == 7 else f"radius (index {column})"
-        raise ValueError(
-            f"{name} must be >= 0, got {checked[index, row]} at observation {row}; "
-            f"observations are {_OBSERVATION_FORM}"
-        )
-    return columns, checked
+    rows = _observation_rows(obs.shape[1])[2]
+    checked = columns[rows]
+    index, row = np.argwhere(checked < 0)[0]
+    column = int(rows[index])
+    name = "v_pref (index 7)" if column == 7 else f"radius (index {column})"
+    raise ValueError(
+        f"{name} must be >= 0, got {checked[index, row]} at observation {row}; "
+        f"observations are {_OBSERVATION_FORM}"
+    )

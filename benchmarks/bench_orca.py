@@ -105,14 +105,24 @@ class Row:
     lp3_share: float
 
 
-def measure(case: str, observations: np.ndarray, batched: bool, number: int) -> Row:
-    """Time ``observations`` (B decisions) both ways; per-decision microseconds."""
+def measure(case: str, observations: np.ndarray, batch: int | None, number: int) -> Row:
+    """Time ``observations`` both ways; per-decision microseconds.
+
+    ``batch`` None calls ``act`` once per row; otherwise ``act_batch`` runs on consecutive
+    chunks of ``batch`` rows (``len(observations)`` for one call on everything).
+    """
     obs64 = observations.astype(np.float64)
     prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
     decisions = len(observations)
 
+    chunks = (
+        []
+        if batch is None
+        else [observations[start : start + batch] for start in range(0, decisions, batch)]
+    )
+
     def ours_batched() -> np.ndarray:
-        return POLICY.act_batch(observations)
+        return np.concatenate([POLICY.act_batch(chunk) for chunk in chunks])
 
     def ours_single() -> np.ndarray:
         return np.array([POLICY.act(row) for row in observations])
@@ -121,11 +131,11 @@ def measure(case: str, observations: np.ndarray, batched: bool, number: int) -> 
         pairs = zip(observations, prefs, strict=True)
         return np.array([pyrvo_decision(row, tuple(pref)) for row, pref in pairs])
 
-    ours = ours_batched if batched else ours_single
+    ours = ours_single if batch is None else ours_batched
     difference = float(np.abs(ours() - rvo2()).max())
     ours_s = best_time(ours, 7, number) / decisions
     rvo2_s = best_time(rvo2, 7, number) / decisions
-    form = f"act_batch(B={decisions})" if batched else "act() per decision"
+    form = "act() per decision" if batch is None else f"act_batch(B={batch})"
     share = float(POLICY.solve(observations).used_lp3.mean())
     return Row(case, form, ours_s * 1e6, rvo2_s * 1e6, difference, share)
 
@@ -139,12 +149,17 @@ def main() -> None:
     cadrl = np.repeat(pairs[:1], 81, axis=0)
     cadrl[:, 2:4] = rng.uniform(-1, 1, (81, 2))  # 81 hypothetical robot replies
     rows = [
-        measure("1 decision, 1 neighbour", pairs[:8], batched=False, number=50),
-        measure("1 decision, 10 neighbours", groups[:8], batched=False, number=30),
-        measure("64 decisions, 1 neighbour each", pairs, batched=True, number=40),
-        measure("81 decisions, 1 neighbour (CADRL)", cadrl, batched=True, number=40),
-        measure("64 decisions, 10 neighbours each", groups, batched=True, number=10),
-        measure("crowd of 64, 63 neighbours each", crowd, batched=True, number=3),
+        measure("1 decision, 1 neighbour", pairs[:8], batch=None, number=50),
+        measure("1 decision, 1 neighbour", pairs[:8], batch=1, number=50),
+        measure("2 decisions, 1 neighbour each", pairs[:8], batch=2, number=50),
+        measure("4 decisions, 1 neighbour each", pairs[:8], batch=4, number=50),
+        measure("1 decision, 10 neighbours", groups[:8], batch=None, number=30),
+        measure("1 decision, 10 neighbours", groups[:8], batch=1, number=30),
+        measure("4 decisions, 10 neighbours each", groups[:8], batch=4, number=30),
+        measure("64 decisions, 1 neighbour each", pairs, batch=64, number=40),
+        measure("81 decisions, 1 neighbour (CADRL)", cadrl, batch=81, number=40),
+        measure("64 decisions, 10 neighbours each", groups, batch=64, number=10),
+        measure("crowd of 64, 63 neighbours each", crowd, batch=64, number=3),
     ]
     obs64 = crowd.astype(np.float64)
     prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()

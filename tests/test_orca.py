@@ -13,7 +13,7 @@ import hypothesis.extra.numpy as hnp
 import numpy as np
 import pyrvo
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from agents.orca import (
@@ -21,8 +21,12 @@ from agents.orca import (
     OrcaLines,
     ORCAPolicy,
     agent_orca_lines,
+    linear_program1,
+    linear_program2,
+    linear_program3,
     orca_velocities,
     preferred_velocity,
+    select_neighbors,
     solve_orca_program,
 )
 
@@ -209,6 +213,60 @@ def test_bit_identical_to_rvo2_without_tie_break(
     for group in [two_agent, *crowds]:
         reference = rvo2_batch(group, policy, our_pref(group))
         np.testing.assert_array_equal(policy.act_batch(group), reference.astype(np.float32))
+
+
+def test_small_batches_are_bit_identical_to_rvo2(
+    two_agent: np.ndarray, crowds: list[np.ndarray]
+) -> None:
+    """The env's calls (B = 1..4) skip work and walk the lines in blocks: still RVO2's bits.
+
+    Batches of 1 and 3 take every shortcut (pure leg, pure cut-off circle, all or no pairs
+    overlapping, neighbours out of range, lp1 skipped, block walks); 16 and 17 sit on both
+    sides of the block-walk limit.
+    """
+    policy = ORCAPolicy(tie_break_angle=0.0)
+    cases = [(two_agent, (1, 4)), *((group, (1, 3, 16, 17)) for group in crowds)]
+    for group, chunks in cases:
+        reference = rvo2_batch(group, policy, our_pref(group)).astype(np.float32)
+        for size in chunks:
+            parts = [policy.act_batch(group[i : i + size]) for i in range(0, len(group), size)]
+            np.testing.assert_array_equal(np.concatenate(parts), reference)
+    used_lp3 = np.concatenate([policy.solve(row[None]).used_lp3 for row in crowds[2]])
+    assert used_lp3.any() and not used_lp3.all()  # single decisions also reach lp3
+
+
+def test_public_linear_programs_agree_with_the_solver(crowds: list[np.ndarray]) -> None:
+    """linear_program1/2/3 and select_neighbors, as exported, tell the solver's story."""
+    group = crowds[5].astype(np.float64)  # 8 agents: the decider and 7 others
+    others = group[:, OWN:].reshape(len(group), -1, OTHER).transpose(2, 1, 0)  # (5, N, B)
+    kwargs = {"time_step": 0.25, "time_horizon": 5.0, "neighbor_dist": 10.0, "max_neighbors": 10}
+    lines = agent_orca_lines(
+        group[:, 0:2].T, group[:, 2:4].T, group[:, 4] + RADIUS_MARGIN, others[0:2],
+        others[2:4], others[4] + RADIUS_MARGIN, **kwargs,
+    )  # fmt: skip
+    speed = group[:, 7].astype(np.float32)
+    pref = our_pref(group).T.astype(np.float32)
+    solution = solve_orca_program(lines, speed, pref)
+    result, fail_line = linear_program2(lines, speed, pref, False)
+    np.testing.assert_array_equal(fail_line, solution.lp2_fail_line)
+    lp2_only = ~solution.used_lp3
+    assert lp2_only.any() and solution.used_lp3.any()
+    np.testing.assert_array_equal(result.T[lp2_only], solution.velocity[lp2_only])
+    final = linear_program3(lines, 0, fail_line, speed, result)
+    np.testing.assert_array_equal(final.T, solution.velocity)
+    x, y, feasible = linear_program1(lines, speed, pref, False)
+    assert x.shape == y.shape == feasible.shape == lines.active.shape and feasible.any()
+    # A feasible candidate lies on its line and inside the disc (up to float32 rounding).
+    on_line = lines.direction_x * (lines.point_y - y) - lines.direction_y * (lines.point_x - x)
+    assert np.abs(on_line[feasible & lines.active]).max() < 1e-4
+    assert (np.hypot(x, y)[feasible] <= speed[None].repeat(len(x), 0)[feasible] + 1e-4).all()
+    # Neighbours come nearest first, ties and the max_neighbors cut-off in input order.
+    rpx, rpy = (others[0:2] - group[:, 0:2].T[:, None]).astype(np.float32)
+    dist_sq = rpx * rpx + rpy * rpy
+    order, selected = select_neighbors(dist_sq, None, neighbor_dist=1.5, max_neighbors=4)
+    key = np.where(dist_sq < np.float32(1.5) ** 2, dist_sq, np.inf)
+    np.testing.assert_array_equal(order, np.argsort(key, axis=0, kind="stable")[:4])
+    np.testing.assert_array_equal(selected, np.isfinite(np.take_along_axis(key, order, 0)))
 
 
 def test_other_parameters_match_rvo2(crowds: list[np.ndarray]) -> None:
@@ -426,8 +484,17 @@ crowd_arrays = st.integers(0, 5).flatmap(
 )
 
 
+# Two coincident zero-radius neighbours make linearProgram3 project onto parallel lines:
+# RVO2 itself then leaves the 0.005 m/s disc by 1.8e-6 m/s (float32 rounding, amplified).
+RVO2_LEAVES_THE_DISC = np.array(
+    [[-1.21, 0, -0.01, 0.68, 0.47, 0, 0, 0.01, 0] + [0] * 10 + [-1.73, 1.89, 0.74, -2.58, 1.69]],
+    dtype=np.float32,
+)
+
+
 @settings(max_examples=300, deadline=None)
 @given(crowd_arrays)
+@example(RVO2_LEAVES_THE_DISC)
 def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
     obs = raw.copy()
     obs[:, 4] = np.abs(obs[:, 4]) / 6.0  # radii 0..0.5 m
@@ -437,9 +504,12 @@ def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
     velocity = policy.act_batch(obs).astype(np.float64)
     speed = np.hypot(velocity[:, 0], velocity[:, 1])
     assert np.isfinite(velocity).all()
-    assert (speed <= obs[:, 7] * (1 + 1e-6) + 1e-6).all()
     prefs = np.array([crowdnav_pref_velocity(row) for row in obs])
-    assert np.abs(velocity - rvo2_batch(obs, policy, prefs)).max() <= 1e-4
+    reference = rvo2_batch(obs, policy, prefs)
+    assert np.abs(velocity - reference).max() <= 1e-4
+    # At most v_pref up to rounding, except where RVO2's own float32 result is faster too.
+    bound = np.maximum(obs[:, 7] * (1 + 1e-6), np.hypot(reference[:, 0], reference[:, 1]))
+    assert (speed <= bound + 1e-6).all()
 
 
 # --- bad input -------------------------------------------------------------------------------
