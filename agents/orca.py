@@ -189,9 +189,10 @@ class OrcaSolution(NamedTuple):
 
 
 class _Constants(NamedTuple):
-    """0-d arrays of one float dtype. As operands they cost no more than arrays of the same
-    shape (a Python or NumPy scalar costs about 1.5 times a numpy call's overhead), and
-    they keep every operation in that dtype, as Python scalars do."""
+    """0-d arrays of one float dtype. As operands they cost no more than arrays of the
+    other operand's shape (a Python or NumPy scalar operand makes a small call about 1.5
+    times as expensive), and they keep every operation in that dtype, as Python scalars
+    do."""
 
     zero: FloatArray
     half: FloatArray
@@ -598,7 +599,7 @@ def _linear_program1(
     """:func:`linear_program1` on a (4, L, B) line array, the squared radius and the (2, B)
     optimum; returns the (2, L, B) candidates and the (L, B) feasibility."""
     const = _CONSTANTS[lines.dtype.type]
-    size, batch = lines.shape[1:]
+    size = lines.shape[1]
     dx, dy, px, py = lines[0], lines[1], lines[2], lines[3]
     direction, point = lines[0:2], lines[2:4]
     products = point * direction
@@ -625,16 +626,13 @@ def _linear_program1(
         t_right = np.minimum(t_right, np.where(right, t, const.inf).min(axis=0))
         t_left = np.maximum(t_left, np.where(left, t, const.minus_inf).max(axis=0))
         feasible &= t_left <= t_right
-    optimum_x, optimum_y = optimum[0:1], optimum[1:2]
     if direction_opt:
-        t_best = np.where(optimum_x * dx + optimum_y * dy > const.zero, t_right, t_left)
+        products = optimum[:, None] * direction
+        t_best = np.where(products[0] + products[1] > const.zero, t_right, t_left)
     else:
-        t_best = dx * (optimum_x - px) + dy * (optimum_y - py)
-        t_best = np.minimum(np.maximum(t_best, t_left), t_right)
-    candidate = np.empty((2, size, batch), dtype=lines.dtype)
-    np.add(px, t_best * dx, out=candidate[0])
-    np.add(py, t_best * dy, out=candidate[1])
-    return candidate, feasible
+        products = direction * (optimum[:, None] - point)  # d . (optimum - p)
+        t_best = np.minimum(np.maximum(products[0] + products[1], t_left), t_right)
+    return point + t_best * direction, feasible
 
 
 def linear_program2(
@@ -646,9 +644,11 @@ def linear_program2(
     replaces it by ``linearProgram1`` on line ``i`` (stopping with failure if that is
     infeasible). Every ``linearProgram1`` is solved up front (:func:`linear_program1`), so the
     walk itself is a loop over the lines of a few vectorised operations on ``(B,)`` arrays.
-    The walk starts at the first line that the start violates in some decision (before it,
-    the walk changes nothing), and no ``linearProgram1`` is solved when the start satisfies
-    every line.
+    No ``linearProgram1`` is solved when the start satisfies every line, and the walk only
+    stops at lines where something happens: it starts at the first line that the start
+    violates in some decision, and with few decisions it tests the lines after each change
+    as one block (see :func:`_lookahead`); on the lines it jumps over it would change
+    nothing.
 
     Args:
         lines: (L, B) line set.
@@ -705,7 +705,8 @@ def _linear_program2(
     x, y = result[0:1], result[1:2]
     # det(d, p - result) > 0: the result violates the line. Every line against the start:
     violated = dx * (py - y) - dy * (px - x) > const.zero
-    if not np.count_nonzero(violated):
+    violations = np.count_nonzero(violated)
+    if not violations:
         return result, None
     candidate, feasible = _linear_program1(lines, radius_sq, optimum, direction_opt)
     # The walk: ``violated`` holds the violations of lines ``begin ..`` under the current
@@ -715,16 +716,21 @@ def _linear_program2(
     begin = 0
     fail_line = running = None
     while True:
-        if np.count_nonzero(violated):
-            row = int(violated.argmax()) // batch if len(violated) > 1 else 0
+        if violations:
+            if len(violated) > 1:
+                row = int(violated.argmax()) // batch
+                violated = violated[row : row + 1]
+                violations = np.count_nonzero(violated)
+            else:
+                row = 0
             i = begin + row
-            violated = violated[row : row + 1]
             take = violated & feasible[i : i + 1]
-            if np.count_nonzero(take):
+            takes = np.count_nonzero(take)
+            if takes:
                 result = np.where(take, candidate[:, i], result)
                 x, y = result[0:1], result[1:2]
-            stop = violated ^ take  # violated but infeasible: RVO2 returns i, result unchanged
-            if np.count_nonzero(stop):
+            if takes < violations:  # violated but infeasible: RVO2 returns i, result unchanged
+                stop = violated ^ take
                 if fail_line is None:
                     fail_line = np.empty(batch, dtype=np.intp)
                     fail_line.fill(size)
@@ -743,6 +749,7 @@ def _linear_program2(
         violated = dx[j] * (py[j] - y) - dy[j] * (px[j] - x) > const.zero
         if running is not None:
             violated &= running
+        violations = np.count_nonzero(violated)
     return result, fail_line
 
 
