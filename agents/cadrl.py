@@ -276,6 +276,9 @@ class CADRLPolicy:
 
             self.orca = ORCAPolicy(time_step=self.time_step)
         self._velocities: dict[float, np.ndarray] = {}
+        self.last_value = math.nan
+        """The lookahead score of the last greedy action of :meth:`act` (NaN after a random
+        exploratory one): what a recording shows as the chosen action's value."""
 
     def step_discount(self, v_pref: float) -> float:
         """``gamma^(dt v_pref)``: the discount of one step."""
@@ -408,9 +411,12 @@ class CADRLPolicy:
                 raise ValueError("epsilon > 0 needs a seeded rng (numpy Generator)")
             if rng.random() < epsilon:
                 velocities = self.candidate_velocities(own)
+                self.last_value = math.nan
                 return self.to_action(velocities[rng.integers(len(velocities))], own)
         velocities, score = self.scores(observation, world_state, agent_index)
-        return self.to_action(velocities[int(np.argmax(score))], own)
+        best = int(np.argmax(score))
+        self.last_value = float(score[best])
+        return self.to_action(velocities[best], own)
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """Greedy actions ``(B, 2)`` for a batch of observations ``(B, 9 + 5 H)``."""

@@ -131,14 +131,24 @@ class Episode:
         return len(self.rewards)
 
 
+Annotate = Callable[[dict[str, float]], None]
+"""Receives, after each step, what the learner knows of it: ``shaping`` (F), ``potential``
+(Phi of the state after the step) and ``abstract_state`` (z after it), when shaping."""
+
+
 def play_episode(
     env: CrowdNavEnv,
     robot: RobotActor,
     humans: HumanPolicy,
     seed: int,
     shaper: Shaper | None = None,
+    annotate: Annotate | None = None,
 ) -> Episode:
-    """Play one episode from ``env.reset(seed=seed)`` until the robot's episode ends."""
+    """Play one episode from ``env.reset(seed=seed)`` until the robot's episode ends.
+
+    ``env`` may be any parallel wrapper of the env (e.g. :class:`viz.recorder.RecordingWrapper`);
+    ``annotate``, when given, is called after every step (see :data:`Annotate`).
+    """
     observations, _ = env.reset(seed=seed)
     if shaper is not None:
         shaper.reset(observations[ROBOT])
@@ -164,6 +174,8 @@ def play_episode(
             shaping.append(
                 shaper.step(robot_observation, reward, next_observation, done, outcome=outcome)
             )
+        if annotate is not None:
+            annotate(_annotations(shaper, shaping, observations[ROBOT]))
     if shaper is not None:
         shaper.end_episode(outcome)
     return Episode(
@@ -174,6 +186,18 @@ def play_episode(
         d_min=np.array(d_min),
         outcome=outcome,
     )
+
+
+def _annotations(
+    shaper: Shaper | None, shaping: list[float], observation: np.ndarray
+) -> dict[str, float]:
+    if shaper is None:
+        return {}
+    values = {"shaping": shaping[-1], "potential": float(shaper.potential(observation))}
+    abstract_state = getattr(shaper, "abstract_state", None)
+    if abstract_state is not None:
+        values["abstract_state"] = float(abstract_state)
+    return values
 
 
 def discounted(values: np.ndarray, discount: float) -> float:

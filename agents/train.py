@@ -37,6 +37,7 @@ import json
 import signal
 import sys
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -262,8 +263,10 @@ class Trainer:
         shaper: Shaper | None = None,
         progress: bool = True,
         threads: int | None = 1,
+        record: Callable[[Any, int], AbstractContextManager[Any] | None] | None = None,
     ) -> None:
         self.config = config
+        self.record = record
         self.out = Path(out)
         if shaper is None and config.shaping != "none":
             raise ValueError(
@@ -461,13 +464,7 @@ class Trainer:
                     observation, epsilon=eps, rng=self.rng, world_state=world_state
                 )
 
-            played = play_episode(
-                self.env,
-                robot,
-                self.humans,
-                episode_seed(config.seed, _PHASE_RL, episode),
-                self.shaper,
-            )
+            played = self._play_rl(robot, episode)
             if played.outcome in ("success", "collision") or config.store_timeouts:
                 self._store_td(played)
             losses = (
@@ -497,6 +494,22 @@ class Trainer:
                     f"stopped after RL episode {finished} of {config.episodes}; a checkpoint is in "
                     f"{self.paths['checkpoint.pt']}: continue with --resume"
                 )
+
+    def _play_rl(
+        self, robot: Callable[[np.ndarray, np.ndarray], np.ndarray], episode: int
+    ) -> Episode:
+        """One RL episode, through the recorder when it asks for this one."""
+        seed = episode_seed(self.config.seed, _PHASE_RL, episode)
+        recording = self.record(self.env, episode) if self.record is not None else None
+        if recording is None:
+            return play_episode(self.env, robot, self.humans, seed, self.shaper)
+        with recording as env:
+            policy = self.policy
+
+            def annotate(values: dict[str, float]) -> None:
+                env.annotate(**values, value=policy.last_value)
+
+            return play_episode(env, robot, self.humans, seed, self.shaper, annotate)
 
     def test(self, episodes: int | None = None) -> dict[str, Any]:
         """Greedy evaluation episodes, no learning; SPEC's metrics."""

@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from crowdnav_pz_cli import rollout, train
+from crowdnav_pz_cli import record, rollout, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,6 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_evaluate_arguments(
         commands.add_parser("evaluate", help="greedy test episodes of a trained run")
     )
+    record.add_record_arguments(
+        commands.add_parser(
+            "record",
+            help="replay a trained run's greedy policy into a rerun .rrd recording",
+            description="Record greedy episodes of a trained run to a headless .rrd file.",
+        )
+    )
+    record.add_inspect_arguments(
+        commands.add_parser(
+            "inspect", help="print the episodes of a .rrd recording (steps, outcome, ...)"
+        )
+    )
     return parser
 
 
@@ -45,7 +57,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (default ``sys.argv[1:]``), run the subcommand, return the exit status."""
     parser = build_parser()
     namespace = parser.parse_args(argv)
-    handlers = {"rollout": rollout.main, "train": train.train_main, "evaluate": train.evaluate_main}
+    handlers = {
+        "rollout": rollout.main,
+        "train": train.train_main,
+        "evaluate": train.evaluate_main,
+        "record": record.record_main,
+        "inspect": record.inspect_main,
+    }
     try:
         return handlers[namespace.command](namespace)
     except ValueError as error:

@@ -89,6 +89,13 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--scenario", choices=SCENARIOS, default=None, help="default paper")
     parser.add_argument("--reward", choices=REWARD_PRESETS, default=None, help="default paper")
+    parser.add_argument(
+        "--record-every",
+        type=int,
+        default=None,
+        metavar="K",
+        help="record RL episodes 0, K, 2K, ... to OUT/recordings/*.rrd (not a run setting)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -165,8 +172,17 @@ def build_shaper(config: TrainConfig) -> Shaper:
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
+    record = None
+    if namespace.record_every is not None:
+        from crowdnav_pz_cli.record import training_recorder
+
+        record = training_recorder(namespace.out, namespace.record_every)
     trainer = Trainer(
-        config, namespace.out, shaper=build_shaper(config), progress=not namespace.no_progress
+        config,
+        namespace.out,
+        shaper=build_shaper(config),
+        progress=not namespace.no_progress,
+        record=record,
     )
     try:
         metrics = trainer.run(resume=namespace.resume)

@@ -1,0 +1,253 @@
+"""``.rrd`` files: open one for writing (atomically), read one back, summarise its episodes.
+
+Writing goes to ``<name>.partial`` next to the target and is renamed over it when the
+recording closes. When it closes because of an exception (Ctrl-C), the partial file replaces
+the target only if it holds at least one episode (the ones sent before), else it is removed
+and the target stays as it was. A killed writer leaves only the ``.partial`` file, which
+rerun and :class:`rerun.chunk.RrdReader` read up to its last complete message; an existing
+target is never touched before the rename.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import uuid
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rerun as rr
+
+from viz.blueprint import EPISODES, METRICS, default_blueprint
+
+APPLICATION_ID = "crowdnav-pz"
+"""The rerun application id of every crowdnav-pz recording."""
+VIEWERS = ("none", "spawn", "serve")
+"""Live viewers besides the file: ``spawn`` starts a local viewer and streams to it,
+``serve`` runs a gRPC server in this process that viewers connect to."""
+
+
+def _check_output(path: Path) -> None:
+    if path.suffix != ".rrd":
+        raise ValueError(f"{path}: a recording's file name must end in .rrd")
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory; give a file name ending in .rrd")
+    parent = path.parent
+    if not parent.is_dir():
+        raise ValueError(f"{path}: the directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ValueError(f"{path}: the directory {parent} is not writable")
+
+
+@contextmanager
+def recording_file(
+    path: str | Path,
+    *,
+    recording_id: str | None = None,
+    viewer: str = "none",
+) -> Iterator[rr.RecordingStream]:
+    """An explicit rerun stream writing to ``path`` (``.rrd``), with the default blueprint.
+
+    Args:
+        path: the target file; its directory must exist and be writable.
+        recording_id: the recording's id (default: a random UUID).
+        viewer: one of :data:`VIEWERS`.
+
+    Yields:
+        The :class:`rerun.RecordingStream`; on exit it is flushed and the file renamed into
+        place (on an exception only if it holds an episode, see the module docstring).
+
+    Raises:
+        ValueError: on a path that cannot be written or an unknown viewer.
+    """
+    path = Path(path)
+    _check_output(path)
+    if viewer not in VIEWERS:
+        raise ValueError(f"viewer={viewer!r} is unknown; accepted: {', '.join(VIEWERS)}")
+    partial = path.with_name(path.name + ".partial")
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+    stream.set_log_time_enabled(False)  # steps and sim_time are the clocks that matter
+    blueprint = default_blueprint()
+    sinks: list[Any] = [rr.FileSink(str(partial))]
+    if viewer == "spawn":
+        stream.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    elif viewer == "serve":
+        sinks.append(rr.GrpcServerSink())
+    try:
+        stream.set_sinks(*sinks, default_blueprint=blueprint)
+    except (OSError, RuntimeError) as error:
+        raise ValueError(f"{path}: cannot open for writing ({error})") from None
+    try:
+        yield stream
+    except BaseException:
+        _close(stream)
+        if partial.exists() and _holds_episodes(partial):
+            os.replace(partial, path)  # an interrupted recording keeps what it finished
+        else:
+            partial.unlink(missing_ok=True)  # nothing worth keeping: the target stays as it was
+        raise
+    _close(stream)
+    os.replace(partial, path)
+
+
+def _close(stream: rr.RecordingStream) -> None:
+    stream.flush()
+    stream.disconnect()
+
+
+def _holds_episodes(path: Path) -> bool:
+    try:
+        return EPISODES in read_columns(path)
+    except ValueError:
+        return False
+
+
+@dataclass(frozen=True)
+class EpisodeSummary:
+    """One recorded episode as :func:`inspect_recording` reads it back."""
+
+    episode: int
+    """The episode's number (the ``episode`` timeline)."""
+    steps: int
+    """Env steps recorded (rows of ``metrics/d_min``)."""
+    outcome: str
+    """``success``, ``collision``, ``timeout``, ``abandoned`` or ``interrupted``."""
+    min_separation: float | None
+    """Smallest ``d_min`` over the steps (m); None without steps."""
+    subgoals_achieved: int
+    """Humans the robot passed behind (entered the subgoal cone of)."""
+
+
+def read_columns(path: str | Path) -> dict[str, list[dict[str, list[Any]]]]:
+    """Every chunk of the file's recording, as ``{entity path: [columns of one chunk]}``.
+
+    Each chunk's columns map a column name (``step``, ``episode``, ``Points2D:positions``, ...)
+    to its Python values, one per row. ``log_time`` and row ids are left out.
+
+    Raises:
+        ValueError: on a missing or unreadable file, or one that is not a rerun recording
+            (naming the file).
+    """
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: no such recording file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a truncated file warns and reads what is whole
+            reader = RrdReader(str(path))
+            recordings = reader.recordings()
+            if not recordings:
+                raise ValueError(f"{path}: holds no rerun recording")
+            chunks = reader.stream(store=recordings[0]).to_chunks()
+    except ValueError:
+        raise
+    except Exception as error:  # rerun raises its own error types on a foreign file
+        raise ValueError(f"{path}: not a readable rerun recording ({error})") from None
+    entities: dict[str, list[dict[str, list[Any]]]] = {}
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        columns = {
+            name: batch.column(index).to_pylist()
+            for index, name in enumerate(batch.schema.names)
+            if name not in ("log_time", "rerun.controls.RowId")
+        }
+        entities.setdefault(str(chunk.entity_path).lstrip("/"), []).append(columns)
+    return entities
+
+
+def column(entities: dict[str, list[dict[str, list[Any]]]], entity: str, name: str) -> list[Any]:
+    """One column of one entity over all its chunks (in file order); [] when absent."""
+    values: list[Any] = []
+    for chunk in entities.get(entity, []):
+        values.extend(chunk.get(name, []))
+    return values
+
+
+def inspect_recording(path: str | Path) -> list[EpisodeSummary]:
+    """Per-episode steps, outcome, minimum separation and subgoals of a crowdnav-pz file.
+
+    Steps and the minimum separation come from the ``metrics/d_min`` stream, the outcome and
+    the subgoals from each episode's ``episodes`` summary row.
+
+    Raises:
+        ValueError: on a file that is not a crowdnav-pz recording (naming it).
+    """
+    entities = read_columns(path)
+    if EPISODES not in entities:
+        raise ValueError(f"{path}: not a crowdnav-pz recording (no {EPISODES!r} entity)")
+    separations: dict[int, list[float]] = {}
+    for episode, value in zip(
+        column(entities, f"{METRICS}/d_min", "episode"),
+        column(entities, f"{METRICS}/d_min", "Scalars:scalars"),
+        strict=True,
+    ):
+        separations.setdefault(int(episode), []).append(float(value[0]))
+    summaries = []
+    for episode, outcome, subgoals in zip(
+        column(entities, EPISODES, "episode"),
+        column(entities, EPISODES, "outcome"),
+        column(entities, EPISODES, "subgoals_achieved"),
+        strict=True,
+    ):
+        number = int(episode)
+        values = [v for v in separations.get(number, []) if math.isfinite(v)]
+        summaries.append(
+            EpisodeSummary(
+                episode=number,
+                steps=len(separations.get(number, [])),
+                outcome=str(outcome[0]),
+                min_separation=min(values) if values else None,
+                subgoals_achieved=int(subgoals[0]),
+            )
+        )
+    return summaries
+
+
+def format_summaries(summaries: list[EpisodeSummary]) -> str:
+    """A plain-text table of :func:`inspect_recording`'s rows, with a total line."""
+    lines = [f"{'episode':>7}  {'steps':>5}  {'outcome':<11}  {'min sep (m)':>11}  subgoals"]
+    for s in summaries:
+        separation = f"{s.min_separation:.3f}" if s.min_separation is not None else "-"
+        lines.append(
+            f"{s.episode:>7}  {s.steps:>5}  {s.outcome:<11}  {separation:>11}  "
+            f"{s.subgoals_achieved:>8}"
+        )
+    outcomes = [s.outcome for s in summaries]
+    counts = ", ".join(f"{name} {outcomes.count(name)}" for name in sorted(set(outcomes)))
+    lines.append(f"{len(summaries)} episode(s): {counts}" if summaries else "0 episodes")
+    return "\n".join(lines)
+
+
+@contextmanager
+def recorded_env(
+    env: Any,
+    path: str | Path,
+    *,
+    episode: int = 0,
+    viewer: str = "none",
+    recording_id: str | None = None,
+    learned: tuple[str, ...] = (),
+) -> Iterator[Any]:
+    """``env`` wrapped in a :class:`viz.recorder.RecordingWrapper` writing to ``path``.
+
+    On exit the buffered episode is sent (see ``RecordingWrapper.finish``) and the file is
+    renamed into place; ``env`` itself stays open (the caller owns it).
+
+    Raises:
+        ValueError: as :func:`recording_file` and :class:`~viz.recorder.RecordingWrapper`.
+    """
+    from viz.recorder import RecordingWrapper
+
+    with recording_file(path, recording_id=recording_id, viewer=viewer) as stream:
+        wrapper = RecordingWrapper(env, stream, episode=episode, learned=learned)
+        try:
+            yield wrapper
+        finally:
+            wrapper.finish()
