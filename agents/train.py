@@ -562,8 +562,17 @@ def evaluate_policy(
     progress: bool = False,
     humans: ORCAPolicy | LinearPolicy | None = None,
     env: Any = None,
+    *,
+    reuse: bool = True,
 ) -> dict[str, Any]:
-    """``episodes`` greedy test episodes of ``policy`` in ``config.world``; SPEC's metrics."""
+    """``episodes`` greedy test episodes of ``policy`` in ``config.world``; SPEC's metrics.
+
+    Greedy CADRL, the humans' policy and the env are deterministic and memoryless, so an
+    episode is a function of its start state: with ``reuse`` (default), an episode whose
+    start (the env's full state after ``reset``) equals an earlier one's is not replayed but
+    counted again. In the paper's fixed world all 500 test episodes are one episode played
+    once; the metrics are identical to replaying every one (``reuse=False``, tested).
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
     env = env if env is not None else parallel_env(config.world)
@@ -572,10 +581,20 @@ def evaluate_policy(
     def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
         return policy.act(observation, world_state=world_state)
 
-    played = [
-        play_episode(env, robot, humans, episode_seed(config.seed, _PHASE_TEST, k))
-        for k in _bar(range(episodes), progress, "test episodes")
-    ]
+    played: list[Episode] = []
+    seen: dict[bytes, Episode] = {}
+    for k in _bar(range(episodes), progress, "test episodes"):
+        seed = episode_seed(config.seed, _PHASE_TEST, k)
+        if reuse:
+            env.reset(seed=seed)
+            start = env.world_state.tobytes()
+            if start in seen:
+                played.append(seen[start])
+                continue
+        episode = play_episode(env, robot, humans, seed)
+        if reuse:
+            seen[start] = episode
+        played.append(episode)
     return summarise(
         played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
     )

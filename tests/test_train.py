@@ -12,7 +12,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from agents.train import TrainConfig, Trainer
+from agents.cadrl import ValueNetwork
+from agents.train import TrainConfig, Trainer, evaluate_policy, make_policy
+from crowdnav_pz import CrowdNavConfig
 from crowdnav_pz_cli.main import main
 from crowdnav_pz_cli.train import build_shaper
 
@@ -275,3 +277,14 @@ def test_bad_shaping_options_exit_2_and_write_nothing(tmp_path, capsys, args, me
     assert main(["train", *args, "--out", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize(("scenario", "humans"), [("paper", 1), ("circle_crossing", 2)])
+def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
+    world = CrowdNavConfig(scenario=scenario, num_humans=humans)
+    config = TrainConfig(world=world, seed=3)
+    network = ValueNetwork(torch.Generator().manual_seed(5))
+    policy = make_policy(config, network)
+    reused = evaluate_policy(policy, config, 6)
+    replayed = evaluate_policy(policy, config, 6, reuse=False)
+    assert reused == replayed
