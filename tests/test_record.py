@@ -344,3 +344,12 @@ def _record(path: Path, env, seeds: tuple[int, ...]) -> Path:
         for seed in seeds:
             play_episode(recording, orca_robot, ORCA, seed)
     return path
+
+
+def test_default_blueprint_is_stored(two_episodes: dict) -> None:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(two_episodes["path"]))
+    assert len(reader.blueprints()) == 1
+    (recording,) = reader.recordings()
+    assert recording.application_id == "crowdnav-pz"
