@@ -94,7 +94,12 @@ Arguments
 * ``overrides``: any ``CrowdNavConfig`` field by name, e.g. ``num_humans=5,
   scenario="circle_crossing", reward="crowdnav", robot_kinematics="unicycle"``.
 * ``max_cycles``: steps before truncation; sets ``time_limit = max_cycles * time_step``.
-* ``render_mode``: ``None`` (rendering arrives with the recording issue).
+* ``render_mode``: ``None`` (default; ``render()`` warns and returns ``None``) or ``"rgb_array"``:
+  ``render()`` returns a top-down uint8 frame ``(480, 480, 3)`` (``CrowdNavEnv.FRAME_SIZE``) of
+  the square ``+-(scenario extent + 1 m + max radius)``, rounded up to whole metres
+  (``render_bounds``): white, a light grid every 1 m, robot blue and humans orange as discs of
+  their radii, velocity lines, goal crosses and this episode's trails (``crowdnav_pz.render``).
+  Rendering draws no random number and changes nothing in the episode.
 
 Version history
 ---------------
@@ -114,12 +119,13 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
+from crowdnav_pz import render as rendering
 from crowdnav_pz.config import ROBOT, CrowdNavConfig
 from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.observation import SELF_SIZE, build_observations
 from crowdnav_pz.rewards import reward_terms
-from crowdnav_pz.scenarios import sample_scenario
+from crowdnav_pz.scenarios import sample_scenario, scenario_extent
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 """The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
@@ -136,10 +142,13 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
 
     metadata = {  # noqa: RUF012 - PettingZoo reads metadata as a class attribute
         "name": "crowdnav_v0",
-        "render_modes": [],
+        "render_modes": ["rgb_array"],
         "is_parallelizable": True,
         "render_fps": 4,
     }
+
+    FRAME_SIZE: tuple[int, int] = rendering.FRAME_SIZE
+    """``render()`` frame ``(height, width)`` (pixels), 480 x 480."""
 
     def __init__(
         self,
@@ -157,6 +166,8 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
             accepted = ", ".join(map(repr, [None, *self.metadata["render_modes"]]))
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: {accepted}")
         self.render_mode = render_mode
+        # the instance's own copy: frames per second follow this world's time step
+        self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.time_step}
         config = self.config
 
         self.possible_agents = list(config.agent_names)
@@ -201,6 +212,12 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         self._outcome: str | None = None
         self._has_reset = False
         self.np_random, self._np_random_seed = seeding.np_random(None)
+        # rendering only: past positions of this episode and the empty grid, fixed per env
+        self._trail: list[np.ndarray] = []
+        self.render_bounds = _render_bounds(config)
+        self._background: np.ndarray | None = None
+        if render_mode is not None:
+            self._background = rendering.grid_image(self.render_bounds, self.FRAME_SIZE)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -241,6 +258,8 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         self._outcome = None
         self._has_reset = True
         self.agents = self.possible_agents[:]
+        if self.render_mode is not None:
+            self._trail = [state[:, _PX : _PY + 1].copy()]
 
         separation = closest_separation(
             np.subtract.outer(self._position, self._position), 0j, self._radius_sum, 0.0
@@ -304,6 +323,8 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         self._velocity[:] = moving
         state[:, _THETA] = theta
         self._steps += 1
+        if self.render_mode is not None:
+            self._trail.append(state[:, _PX : _PY + 1].copy())
 
         d_list = d_min.tolist()
         arrived_list = arrived.tolist()
@@ -363,9 +384,36 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         """Every agent's full state ``[px, py, vx, vy, r, gx, gy, v_pref, theta]``, flat float32."""
         return self._state.reshape(-1).astype(np.float32)
 
-    def render(self) -> None:
-        """No render mode yet (``render_mode`` must be ``None``)."""
-        return None
+    def render(self) -> np.ndarray | None:
+        """The current frame, uint8 ``(height, width, 3)`` = ``(*FRAME_SIZE, 3)``, a new array.
+
+        With ``render_mode="rgb_array"``: top-down over ``render_bounds`` (m); the mapping from
+        world to pixels is ``crowdnav_pz.render.world_to_pixel``. Finished agents are drawn where
+        they stopped; after the episode ends the last frame can still be rendered. With
+        ``render_mode=None`` it warns and returns ``None`` (PettingZoo's convention).
+
+        Raises:
+            ValueError: when called before ``reset()`` (with a render mode).
+        """
+        if self.render_mode is None:
+            gymnasium.logger.warn(
+                "render() was called with render_mode=None; create the env with "
+                'render_mode="rgb_array" to get frames'
+            )
+            return None
+        if not self._has_reset:
+            raise ValueError("render() was called before reset(); call reset() first")
+        state = self._state
+        return rendering.render_frame(
+            state[:, _PX : _PY + 1],
+            state[:, _VX : _VY + 1],
+            state[:, _R],
+            state[:, _GX : _GY + 1],
+            self.render_bounds,
+            trails=np.stack(self._trail) if self._trail else None,
+            size=self.FRAME_SIZE,
+            background=self._background,
+        )
 
     def close(self) -> None:
         """Nothing to release."""
@@ -523,6 +571,17 @@ def _build_config(
         step = overrides.get("time_step", base.time_step)
         overrides = {**overrides, "time_limit": max_cycles * step}
     return dataclasses.replace(base, **overrides) if overrides else base
+
+
+def _render_bounds(config: CrowdNavConfig) -> tuple[float, float, float, float]:
+    """The square ``render()`` shows (m): every start and goal ``reset()`` accepts, whole discs.
+
+    Half-width: the scenario extent + 1 m (the reach of custom layouts) + the largest radius,
+    rounded up to a whole metre so that the frame's edges fall on grid lines.
+    """
+    reach = scenario_extent(config) + 1.0 + max(config.robot_radius, config.human_radius)
+    half = float(np.ceil(reach))
+    return (-half, half, -half, half)
 
 
 def _observation_space(config: CrowdNavConfig) -> gymnasium.spaces.Box:
