@@ -28,6 +28,7 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
     )
     try:
+        os.chmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; a run file is a normal file
         with os.fdopen(
             descriptor, mode, **({} if "b" in mode else {"encoding": "utf-8", "newline": ""})
         ) as handle:

@@ -288,3 +288,16 @@ def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
     reused = evaluate_policy(policy, config, 6)
     replayed = evaluate_policy(policy, config, 6, reuse=False)
     assert reused == replayed
+
+
+def test_run_files_get_normal_permissions(tmp_path):
+    import os
+
+    from agents.runfiles import write_json
+
+    mask = os.umask(0o022)
+    try:
+        write_json(tmp_path / "x.json", {"a": 1})
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o644
