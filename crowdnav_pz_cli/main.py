@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from crowdnav_pz_cli import record, rollout, train
+from crowdnav_pz_cli import record, reproduce, rollout, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -38,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_evaluate_arguments(
         commands.add_parser("evaluate", help="greedy test episodes of a trained run")
     )
+    reproduce.add_parser(commands)
     record.add_record_arguments(
         commands.add_parser(
             "record",
@@ -63,6 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "evaluate": train.evaluate_main,
         "record": record.record_main,
         "inspect": record.inspect_main,
+        "reproduce": reproduce.reproduce_main,
     }
     try:
         return handlers[namespace.command](namespace)

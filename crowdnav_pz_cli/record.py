@@ -21,10 +21,11 @@ from agents.episodes import play_episode
 from agents.runfiles import read_torch
 from agents.train import _PHASE_TEST, _check_checkpoint, episode_seed, human_policy, load_run
 from crowdnav_pz import parallel_env
-from viz.rrd import VIEWERS, format_summaries, inspect_recording, recorded_env
 
 RECORDINGS = "recordings"
 """Subdirectory of a run directory that ``train --record-every`` writes to."""
+VIEWERS = ("none", "spawn", "serve")
+"""``viz.rrd.VIEWERS``, repeated so that building the parser does not import rerun (tested)."""
 
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,6 +50,8 @@ def record_main(namespace: argparse.Namespace) -> int:
     episodes = namespace.episodes
     if isinstance(episodes, bool) or episodes < 1:
         raise ValueError(f"--episodes {episodes} must be >= 1")
+    from viz.rrd import recorded_env
+
     config, policy = load_run(namespace.run)
     shaper = _trained_shaper(namespace.run, config)
     env = parallel_env(config.world)
@@ -77,6 +80,8 @@ def record_main(namespace: argparse.Namespace) -> int:
 
 def inspect_main(namespace: argparse.Namespace) -> int:
     """Run ``inspect``: one line per recorded episode."""
+    from viz.rrd import format_summaries, inspect_recording
+
     print(format_summaries(inspect_recording(namespace.recording)))
     return 0
 
@@ -94,6 +99,8 @@ def training_recorder(
     """
     if isinstance(every, bool) or not isinstance(every, int) or every < 1:
         raise ValueError(f"--record-every {every!r} must be an integer >= 1")
+    from viz.rrd import recorded_env
+
     folder = Path(run_dir) / RECORDINGS
 
     def record(env: Any, episode: int) -> AbstractContextManager[Any] | None:

@@ -353,3 +353,10 @@ def test_default_blueprint_is_stored(two_episodes: dict) -> None:
     assert len(reader.blueprints()) == 1
     (recording,) = reader.recordings()
     assert recording.application_id == "crowdnav-pz"
+
+
+def test_cli_viewer_choices_are_the_recorders() -> None:
+    from crowdnav_pz_cli import record
+    from viz import rrd
+
+    assert record.VIEWERS == rrd.VIEWERS

@@ -3,9 +3,10 @@
 ``RecordingWrapper(env, stream)`` behaves exactly like ``env`` (it only reads the env's state
 after ``reset`` and ``step``; it never draws randomness, never changes an action). It buffers
 each episode in plain lists and sends it in a few columnar ``send_columns`` calls at the next
-``reset``, ``finish`` or ``close``: cheap enough to record every training episode. What a learner knows and the env does not (the shaping term ``F``,
-the potential, the abstract state ``z``, the value of the chosen action) is attached to the
-step just taken with :meth:`RecordingWrapper.annotate`.
+``reset``, ``finish`` or ``close``: cheap enough to record every training episode. What a
+learner knows and the env does not (the shaping term ``F``, the potential, the abstract state
+``z``, the value of the chosen action) is attached to the step just taken with
+:meth:`RecordingWrapper.annotate`.
 
 Entity paths (SPEC, STYLE "rerun"):
 

@@ -1,0 +1,359 @@
+"""``crowdnav-pz reproduce``: outputs, aggregation by hand, resume, backends, bad input, Ctrl-C.
+
+Tiny budgets throughout (5 imitation, 6 RL, 2 test episodes; running mean over 3 episodes).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from agents.train import Trainer
+from crowdnav_pz_cli.main import build_parser, main
+from crowdnav_pz_cli.reproduce import (
+    ABLATION_METHODS,
+    CURVE_COLUMNS,
+    OUTPUT_FILES,
+    PAPER_METHODS,
+    QUICK,
+    ExperimentConfig,
+    ReproduceArgs,
+    aggregate,
+    args_from_namespace,
+    first_reach,
+    mean_and_standard_error,
+    results_record,
+    run_experiment,
+    running_mean,
+    table_csv,
+    table_markdown,
+    write_outputs,
+)
+from crowdnav_pz_cli.train import build_shaper, config_from_arguments
+from viz.plots import PNG_SIGNATURE
+
+BUDGET = {"il_episodes": 5, "episodes": 6, "test_episodes": 2}
+TINY = ["--il-episodes", "5", "--episodes", "6", "--test-episodes", "2"]
+RUN_FILES = ("config.json", "episodes.csv", "evaluation.json", "model.pt", "checkpoint.pt")
+
+
+def _reproduce(out: Path, *options: str) -> int:
+    return main(["reproduce", "--out", str(out), *options, "--no-progress"])
+
+
+def _snapshot(root: Path) -> dict[str, tuple[bytes, int]]:
+    """Every file under ``root``: its bytes and modification time (ns)."""
+    if not root.exists():
+        return {}
+    return {
+        str(path.relative_to(root)): (path.read_bytes(), path.stat().st_mtime_ns)
+        for path in sorted(root.rglob("*"))
+        if path.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory) -> Path:
+    """A finished tiny experiment: 3 methods x 2 learnings on the local backend, 2 workers."""
+    out = tmp_path_factory.mktemp("experiment") / "exp"
+    assert _reproduce(out, "--learnings", "2", *TINY, "--window", "3", "--workers", "2") == 0
+    return out
+
+
+# ---------------------------------------------------------------------- end to end
+def test_end_to_end_writes_every_output(experiment, capsys):
+    for name in (*OUTPUT_FILES, "experiment.json"):
+        assert (experiment / name).is_file(), name
+    for name in ("curves_total_reward.png", "curves_navigation_time.png"):
+        assert (experiment / name).read_bytes()[:8] == PNG_SIGNATURE
+    runs = sorted(path.name for path in (experiment / "runs").iterdir())
+    assert runs == sorted(f"{m}_seed{s}" for m in PAPER_METHODS for s in (0, 1))
+    for run in runs:
+        assert all((experiment / "runs" / run / name).is_file() for name in RUN_FILES)
+
+    record = json.loads((experiment / "experiment.json").read_text())
+    assert record["experiment"] == {"methods": list(PAPER_METHODS), "learnings": 2, **BUDGET}
+    assert "crowdnav_pz_version" in record
+
+    curves = list(csv.DictReader(io.StringIO((experiment / "curves.csv").read_text())))
+    assert tuple(curves[0]) == CURVE_COLUMNS
+    assert {row["method"] for row in curves} == set(PAPER_METHODS)
+    assert sorted({int(row["episode"]) for row in curves}) == [2, 3, 4, 5]  # window 3 of 6
+
+    table = list(csv.DictReader(io.StringIO((experiment / "table.csv").read_text())))
+    assert [row["method"] for row in table] == list(PAPER_METHODS)
+    columns = {"success_rate_mean", "success_rate_se", "success_rate_paper", "first_reach_reached"}
+    assert columns <= set(table[0])
+    assert table[1]["navigation_time_paper"] == "17.2"
+
+    results = json.loads((experiment / "results.json").read_text())
+    assert {"window", "threshold", "standard_error", "methods"} <= set(results)
+    assert results["window"] == 3 and results["threshold"] == 0.08
+    dta = results["methods"]["dta"]
+    assert dta["label"] == "CADRL+DTA" and dta["runs"] == ["runs/dta_seed0", "runs/dta_seed1"]
+    assert {"success_rate", "navigation_time", "collision_rate", "total_reward"} <= set(
+        dta["metrics"]
+    )
+    assert dta["metrics"]["success_rate"]["paper"] == 0.5
+    assert {"reached", "mean", "standard_error", "episodes"} <= set(dta["first_reach"])
+    for method in PAPER_METHODS:  # the table's numbers are the runs' evaluation.json means
+        values = [
+            json.loads((experiment / "runs" / f"{method}_seed{s}" / "evaluation.json").read_text())
+            for s in (0, 1)
+        ]
+        metric = results["methods"][method]["metrics"]["navigation_time"]
+        assert metric["values"] == [v["navigation_time"] for v in values]
+
+    markdown = (experiment / "table.md").read_text()
+    header = markdown.splitlines()[0]
+    assert header.count("| paper |") == 4 and "first episode with total reward >= 0.08" in header
+    for number in ("17.2", "18.4", "22.7", "0.19", "0.17", "0.04"):
+        assert number in markdown
+    assert "CADRL+NRS" in markdown and "reached in" in markdown
+
+
+def test_local_backend_equals_direct_trainer_and_train_command(experiment, tmp_path):
+    args = ["train", "--shaping", "dta", "--seed", "1", *TINY, "--out", str(tmp_path / "direct")]
+    config = config_from_arguments(build_parser().parse_args(args))
+    assert config == ExperimentConfig(learnings=2, **BUDGET).train_config("dta", 1)
+    Trainer(config, tmp_path / "direct", shaper=build_shaper(config), progress=False).run()
+    ours = experiment / "runs" / "dta_seed1"
+    for name in ("config.json", "episodes.csv", "evaluation.json"):
+        assert (ours / name).read_bytes() == (tmp_path / "direct" / name).read_bytes(), name
+    theirs = torch.load(tmp_path / "direct" / "model.pt", weights_only=True)
+    for key, tensor in torch.load(ours / "model.pt", weights_only=True).items():
+        assert torch.equal(tensor, theirs[key]), key
+
+
+# ---------------------------------------------------------------------- resume
+def test_resume_runs_only_what_is_missing_then_only_aggregates(experiment, tmp_path):
+    out = tmp_path / "exp"
+    shutil.copytree(experiment, out)
+    original = _snapshot(out)
+    (out / "runs" / "dta_seed0" / "evaluation.json").unlink()  # half-finished: tests only
+    shutil.rmtree(out / "runs" / "none_seed1")  # never started
+    (out / "table.md").unlink()
+    kept = {k: v for k, v in _snapshot(out).items() if k.startswith("runs/")}
+
+    assert _reproduce(out, "--resume") == 0  # every setting (and the window) from the record
+    after = _snapshot(out)
+    for name, (content, mtime) in kept.items():  # finished runs were not touched
+        if not name.startswith(("runs/dta_seed0/", "runs/none_seed1/")):
+            assert after[name] == (content, mtime), name
+    for run in ("dta_seed0", "none_seed1"):
+        for name in ("config.json", "episodes.csv", "evaluation.json"):
+            key = f"runs/{run}/{name}"
+            assert after[key][0] == original[key][0], key  # the same bytes as uninterrupted
+
+    runs_before = {k: v for k, v in after.items() if k.startswith("runs/")}
+    for name in ("table.md", "table.csv", "curves.csv", "results.json"):
+        assert after[name][0] == original[name][0], name
+    assert _reproduce(out, "--resume", "--window", "2") == 0  # finished: aggregation only
+    again = _snapshot(out)
+    assert {k: v for k, v in again.items() if k.startswith("runs/")} == runs_before
+    assert json.loads((out / "results.json").read_text())["window"] == 2
+
+
+# ---------------------------------------------------------------------- aggregation
+def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
+    path.mkdir(parents=True)
+    rows = ["episode,outcome,steps,navigation_time,return"]
+    pairs = zip(returns, times, strict=True)
+    rows += [f"{k},timeout,1,{t!r},{r!r}" for k, (r, t) in enumerate(pairs)]
+    (path / "episodes.csv").write_text("\n".join(rows) + "\n")
+    (path / "evaluation.json").write_text(json.dumps(evaluation))
+    return path
+
+
+def _evaluation(success: float, time_s: float, collision: float, reward: float) -> dict:
+    return {
+        "success_rate": success,
+        "navigation_time": time_s,
+        "collision_rate": collision,
+        "total_reward": reward,
+        "timeout_rate": 1 - success - collision,
+        "navigation_time_success": 10.0 if success else None,
+        "discomfort_frequency": 0.0,
+    }
+
+
+def test_aggregation_of_hand_made_runs(tmp_path):
+    a0 = _hand_made_run(tmp_path / "a0", [0.0, 0.1, 0.2, 0.3], [25.0, 20.0, 15.0, 10.0],
+                        _evaluation(1.0, 10.0, 0.0, 0.3))  # fmt: skip
+    a1 = _hand_made_run(tmp_path / "a1", [0.0, 0.0, 0.0, 0.0], [25.0, 25.0, 25.0, 25.0],
+                        _evaluation(0.0, 25.0, 0.0, 0.0))  # fmt: skip
+    b0 = _hand_made_run(tmp_path / "b0", [0.08, 0.08, 0.0], [5.0, 5.0, 5.0],
+                        _evaluation(0.0, 5.0, 1.0, -0.25))  # fmt: skip
+    result = aggregate({"dta": [a0, a1], "b": [b0]}, window=2, threshold=0.08)
+
+    dta, b = result.summaries
+    assert dta.label == "CADRL+DTA" and b.label == "b" and b.paper is None
+    success = dta.metrics["success_rate"]  # values 1, 0: mean 0.5, sd 0.7071, se 0.5
+    assert (success.mean, success.standard_error) == pytest.approx((0.5, 0.5))
+    time_s = dta.metrics["navigation_time"]  # 10, 25: mean 17.5, se 7.5
+    assert (time_s.mean, time_s.standard_error) == pytest.approx((17.5, 7.5))
+    assert dta.metrics["navigation_time_success"].values == (10.0,)  # None is left out
+    # running means of a0: 0.05, 0.15, 0.25 -> first >= 0.08 at episode 2; a1 never
+    assert dta.first_reach == (2, None)
+    assert dta.reach.count == 1 and dta.reach.mean == 2 and math.isnan(dta.reach.standard_error)
+    assert b.first_reach == (1,)  # (0.08 + 0.08) / 2 = 0.08 exactly counts as reached
+    assert math.isnan(b.metrics["total_reward"].standard_error)  # n = 1: NaN
+
+    curve = result.curves[0]
+    assert list(curve.episodes) == [1, 2, 3] and list(curve.learnings) == [2, 2, 2]
+    assert curve.total_reward[0] == pytest.approx([0.025, 0.075, 0.125])
+    assert curve.total_reward[1] == pytest.approx([0.025, 0.075, 0.125])  # |x - y| / 2
+    assert curve.navigation_time[0] == pytest.approx([23.75, 21.25, 18.75])
+    assert curve.navigation_time[1] == pytest.approx([1.25, 3.75, 6.25])
+
+    record = results_record(result)
+    assert record["methods"]["b"]["metrics"]["total_reward"]["standard_error"] is None
+    assert record["methods"]["dta"]["first_reach"]["episodes"] == [2, None]
+    assert "| CADRL+DTA | 2 | 0.50 ± 0.50 | 0.5 | 17.5 ± 7.5 | 17.2 |" in table_markdown(result)
+    assert "reached in 1/2: 2 ± n/a" in table_markdown(result)
+    rows = list(csv.DictReader(io.StringIO(table_csv(result))))
+    assert rows[1]["total_reward_se"] == "" and rows[1]["success_rate_paper"] == ""
+    write_outputs(result, tmp_path)
+    assert all((tmp_path / name).is_file() for name in OUTPUT_FILES)
+    assert not list(tmp_path.glob(".*.tmp"))  # no temporary file left behind
+
+
+def test_statistics_helpers():
+    assert list(running_mean([1.0, 2.0, 3.0, 4.0], 3)) == [2.0, 3.0]
+    assert len(running_mean([1.0, 2.0], 3)) == 0
+    mean, error, count = mean_and_standard_error([[1.0, 2.0], [3.0, math.nan]])
+    assert list(mean) == [2.0, 2.0] and list(count) == [2, 1]
+    assert error[0] == pytest.approx(math.sqrt(2.0) / math.sqrt(2.0)) and math.isnan(error[1])
+    assert first_reach([0.0, 0.0, 0.1], 2, 0.08) is None
+    assert first_reach([0.0, 0.2, 0.1], 2, 0.08) == 1
+
+
+# ---------------------------------------------------------------------- settings
+def _parse(*argv: str) -> ReproduceArgs:
+    return args_from_namespace(build_parser().parse_args(["reproduce", *argv]))
+
+
+def test_defaults_quick_and_ablation_parse_to_their_settings(tmp_path):
+    out = str(tmp_path / "new")
+    paper = _parse("--out", out).experiment
+    assert paper == ExperimentConfig()
+    assert (paper.methods, paper.learnings) == (PAPER_METHODS, 10)
+    assert (paper.il_episodes, paper.episodes, paper.test_episodes) == (300, 1001, 500)
+    assert _parse("--out", out, "--quick").experiment == QUICK
+    assert QUICK.learnings == 2 and QUICK.episodes <= 100 and QUICK.il_episodes <= 50
+    given = _parse("--out", out, "--quick", "--learnings", "3", "--episodes", "7").experiment
+    assert (given.learnings, given.episodes, given.il_episodes) == (3, 7, QUICK.il_episodes)
+    ablation = _parse("--out", out, "--ablation", "--methods", "dta").experiment
+    assert ablation.methods == ("dta", *ABLATION_METHODS)
+    options = ablation.train_config("dta+shape_lookahead", 0).shaping_options
+    assert options["shape_lookahead"] is True and options["update_on_failure"] is False
+    assert _parse("--out", out, "--workers", "3").workers == 3
+    assert not (tmp_path / "new").exists()  # parsing writes nothing
+
+
+@pytest.mark.parametrize(
+    ("state", "argv", "message"),
+    [
+        ("missing", ["--methods", "none,cadrl"], "method 'cadrl' is unknown"),
+        ("missing", ["--methods", "dta+eta"], "'eta' is not a boolean option of 'dta'"),
+        ("missing", ["--methods", "dta,dta"], "method 'dta' is listed twice"),
+        ("missing", ["--learnings", "0"], "learnings=0 must be an integer >= 1"),
+        ("missing", ["--test-episodes", "0"], "test_episodes=0 must be an integer >= 1"),
+        ("missing", ["--workers", "0"], "workers=0 must be an integer >= 1"),
+        ("missing", ["--ray-address", "auto"], "--ray-address needs --backend ray"),
+        ("other", [], "holds another experiment's settings (learnings: 2 there, 10 here"),
+        ("other", ["--resume", "--learnings", "3"], "holds another experiment's settings"),
+        ("other", ["--resume", "--methods", "dta"], "methods: none,dta,nrs there, dta here"),
+        ("same", ["--learnings", "2", *TINY], "already holds this experiment; pass --resume"),
+        ("junk", [], "is not empty and holds no experiment.json"),
+        ("junk", ["--resume"], "it is not an experiment directory"),
+        ("broken", ["--resume"], "not a readable JSON file"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_touches_nothing(
+    tmp_path, capsys, state, argv, message
+):
+    out = tmp_path / "exp"
+    if state == "junk":
+        out.mkdir()
+        (out / "notes.txt").write_text("mine")
+    elif state in ("other", "same"):
+        out.mkdir()
+        record = {"experiment": ExperimentConfig(learnings=2, **BUDGET).to_dict()}
+        (out / "experiment.json").write_text(json.dumps(record))
+        (out / "runs").mkdir()
+        (out / "runs" / "keep.txt").write_text("keep")
+    elif state == "broken":
+        out.mkdir()
+        (out / "experiment.json").write_text("{not json")
+    before = _snapshot(tmp_path)
+    assert _reproduce(out, *argv) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("crowdnav-pz reproduce: error: ") and error.count("\n") == 1
+    assert message in error
+    assert _snapshot(tmp_path) == before
+    assert out.exists() == (state != "missing")
+
+
+# ---------------------------------------------------------------------- ray
+def test_ray_backend_is_byte_identical_to_local(experiment, tmp_path):
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        config = ExperimentConfig(methods=("none", "dta"), learnings=1, **BUDGET)
+        args = ReproduceArgs(tmp_path / "ray", config, backend="ray", window=3, progress=False)
+        report, result = run_experiment(args)
+        assert sorted(report.finished) == ["dta_seed0", "none_seed0"] and result is not None
+        assert ray.is_initialized()  # an instance the caller started is left running
+    finally:
+        ray.shutdown()
+    for run in ("none_seed0", "dta_seed0"):
+        for name in ("config.json", "episodes.csv", "evaluation.json"):
+            ours = (tmp_path / "ray" / "runs" / run / name).read_bytes()
+            assert ours == (experiment / "runs" / run / name).read_bytes(), (run, name)
+
+
+# ---------------------------------------------------------------------- Ctrl-C
+def test_ctrl_c_stops_at_a_checkpoint_exit_130_and_says_resume(tmp_path):
+    out = tmp_path / "exp"
+    command = [
+        sys.executable, "-m", "crowdnav_pz_cli.main", "reproduce", "--out", str(out),
+        "--methods", "none", "--learnings", "1", "--il-episodes", "5", "--episodes", "2000",
+        "--test-episodes", "2", "--workers", "1", "--no-progress",
+    ]  # fmt: skip
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    checkpoint = out / "runs" / "none_seed0" / "checkpoint.pt"
+    deadline = time.monotonic() + 60
+    while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    process.send_signal(signal.SIGINT)  # to the main process only: it stops the workers
+    _, error = process.communicate(timeout=60)
+    assert process.returncode == 130, error
+    assert "interrupted" in error and f"crowdnav-pz reproduce --out {out} --resume" in error
+    assert checkpoint.exists()
+    assert not (out / "runs" / "none_seed0" / "evaluation.json").exists()
+    assert not (out / "table.md").exists()
+
+
+def test_a_failing_learning_is_reported_with_exit_1_and_no_tables(tmp_path, capsys):
+    out = tmp_path / "exp"
+    (out / "runs" / "none_seed0").mkdir(parents=True)
+    record = {"experiment": ExperimentConfig(methods=("none",), learnings=1, **BUDGET).to_dict()}
+    (out / "experiment.json").write_text(json.dumps(record))
+    (out / "runs" / "none_seed0" / "config.json").write_text('{"train": {"seed": 7}}')
+    assert _reproduce(out, "--resume") == 1
+    error = capsys.readouterr().err
+    assert "learning none_seed0 failed: ValueError:" in error and "holds another run" in error
+    assert "--resume" in error.splitlines()[-1]
+    assert not (out / "table.md").exists()

@@ -1,0 +1,141 @@
+"""Learning-curve plots as PNG files (matplotlib's Agg backend, no display, no pyplot).
+
+One figure per quantity, one line per method with a shaded band (mean +- standard error over
+learnings), as the paper's learning-curve figures. The figure is built with matplotlib's
+object API on an explicit Agg canvas, so nothing here touches pyplot's global state or needs a
+display, and the PNG is written atomically (a temporary sibling file, then ``os.replace``)::
+
+    from viz.plots import CurveBand, plot_curves
+    band = CurveBand("CADRL+DTA", episodes, mean, standard_error)
+    plot_curves("curves_total_reward.png", [band], ylabel="total reward")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+"""The first eight bytes of every PNG file."""
+
+
+@dataclass(frozen=True)
+class CurveBand:
+    """One method's curve: a line (mean) and a shaded band (mean +- standard error)."""
+
+    label: str
+    """Legend text (the method's name)."""
+    episodes: np.ndarray
+    """x values: training episode numbers (0-based, as in ``episodes.csv``)."""
+    mean: np.ndarray
+    """y values: the mean over learnings, same length as ``episodes``."""
+    standard_error: np.ndarray
+    """Half-width of the band, same length; NaN where undefined (no band drawn there)."""
+
+    def __post_init__(self) -> None:
+        lengths = {len(self.episodes), len(self.mean), len(self.standard_error)}
+        if len(lengths) != 1:
+            raise ValueError(
+                f"curve {self.label!r}: episodes, mean and standard_error differ in length "
+                f"({len(self.episodes)}, {len(self.mean)}, {len(self.standard_error)})"
+            )
+
+
+def plot_curves(
+    path: str | os.PathLike[str],
+    bands: Sequence[CurveBand],
+    *,
+    ylabel: str,
+    title: str = "",
+    xlabel: str = "episode",
+    reference: float | None = None,
+    note: str = "",
+    size: tuple[float, float] = (6.4, 4.0),
+    dpi: int = 120,
+) -> Path:
+    """Draw ``bands`` into one PNG at ``path`` (written atomically); return the path.
+
+    Args:
+        path: the PNG file to (over)write; its folder must exist.
+        bands: one curve per method, drawn in order with matplotlib's default colour cycle.
+        ylabel: y-axis label (with its unit, e.g. ``"navigation time (s)"``).
+        title: figure title.
+        xlabel: x-axis label.
+        reference: a horizontal dotted line at this y value (e.g. a threshold), or None.
+        note: small text under the plot (e.g. how the band is computed), or empty.
+        size: figure size (inches).
+        dpi: resolution (dots per inch).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=size, dpi=dpi, layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    drawn = 0
+    for index, band in enumerate(bands):
+        color = f"C{index % 10}"
+        episodes = np.asarray(band.episodes, dtype=float)
+        mean = np.asarray(band.mean, dtype=float)
+        error = np.asarray(band.standard_error, dtype=float)
+        if len(episodes) == 0:
+            axes.plot([], [], color=color, label=f"{band.label} (no data)")
+            continue
+        axes.plot(episodes, mean, color=color, linewidth=1.5, label=band.label)
+        finite = np.isfinite(error)
+        if finite.any():
+            axes.fill_between(
+                episodes,
+                mean - np.where(finite, error, 0.0),
+                mean + np.where(finite, error, 0.0),
+                where=finite,
+                color=color,
+                alpha=0.25,
+                linewidth=0,
+            )
+        drawn += 1
+    if reference is not None:
+        axes.axhline(reference, color="0.4", linestyle=":", linewidth=1)
+    if drawn == 0:
+        axes.text(0.5, 0.5, "no data", transform=axes.transAxes, ha="center", va="center")
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    if title:
+        axes.set_title(title)
+    if note:
+        figure.supxlabel(note, fontsize="small")
+    if bands:
+        axes.legend(loc="best", fontsize="small")
+    axes.grid(True, alpha=0.3)
+    return _save_atomically(figure, Path(path))
+
+
+def _save_atomically(figure: Figure, path: Path) -> Path:
+    """``figure`` as PNG at ``path``: a temporary sibling, fsync, then ``os.replace``."""
+    descriptor, temporary = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
+    )
+    try:
+        with os.fdopen(descriptor, "wb") as handle:
+            figure.savefig(handle, format="png", metadata={"Software": None})
+            handle.flush()
+            os.fsync(handle.fileno())
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; give the usual permissions
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+    return path
