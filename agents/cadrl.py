@@ -32,9 +32,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from crowdnav_pz.geometry import as_complex
+from crowdnav_pz.geometry import _TINY, as_complex
 from crowdnav_pz.observation import SELF_SIZE, build_observations, split_observation
-from crowdnav_pz.rewards import RewardConfig
+from crowdnav_pz.rewards import RewardConfig, reward_terms
 from crowdnav_pz.transition import step_outcome
 
 if TYPE_CHECKING:
@@ -226,6 +226,110 @@ def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
     return hidden.numpy().astype(np.float64).reshape(rotated.shape[:-1])
 
 
+def _forward(network: ValueNetwork, rotated: torch.Tensor) -> torch.Tensor:
+    """Values ``(N, 1)`` of rotated states ``(N, 13)`` into buffers cached on the network.
+
+    The same ``addmm`` and in-place ReLU calls as :func:`evaluate` (so the same bits), with
+    every output preallocated per row count. The result is a buffer: read it before the
+    next call with the same row count.
+    """
+    views = network.__dict__.get("_detached")
+    if views is None:
+        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
+        network.__dict__["_detached"] = views
+    rows = rotated.shape[0]
+    cache = network.__dict__.setdefault("_forward_buffers", {})
+    outs = cache.get(rows)
+    if outs is None:
+        outs = cache[rows] = [torch.empty(rows, weight_t.shape[1]) for weight_t, _ in views]
+    hidden = rotated
+    last = len(views) - 1
+    for index, (weight_t, bias) in enumerate(views):
+        hidden = torch.addmm(bias, hidden, weight_t, out=outs[index])
+        if index < last:
+            hidden.relu_()
+    return hidden
+
+
+@dataclass
+class _Actions:
+    """The candidate velocities of one decision with what depends on them alone."""
+
+    velocities: np.ndarray
+    """Candidate velocities (m/s), float64 ``(81, 2)``."""
+    v_pref: float
+    """The agent's preferred speed these are for (m/s)."""
+    moving: np.ndarray
+    """The velocities as complex ``(81,)`` (a view)."""
+    moving_column: np.ndarray
+    """``moving[:, None]`` ``(81, 1)``."""
+    moving_dt: np.ndarray
+    """``moving * dt``: the displacement of each candidate during a step (m), ``(81,)``."""
+    discount: float
+    """``gamma^(dt v_pref)``."""
+    key: tuple[float, float, float]
+    """``(v_pref, time_step, gamma)`` these were computed for."""
+    quiet: dict[RewardConfig, float] = field(default_factory=dict)
+    """Reward of a candidate that neither collides, arrives nor comes near, per config."""
+
+    @classmethod
+    def build(
+        cls, velocities: np.ndarray, v_pref: float, time_step: float, gamma: float
+    ) -> _Actions:
+        moving = as_complex(velocities)
+        discount = gamma ** (time_step * v_pref)  # CADRLPolicy.step_discount
+        key = (v_pref, time_step, gamma)
+        return cls(velocities, v_pref, moving, moving[:, None], moving * time_step, discount, key)
+
+    def quiet_reward(self, reward: RewardConfig) -> float:
+        """``reward_terms(...).total`` of a quiet candidate (``d_min >= discomfort_dist``)."""
+        value = self.quiet.get(reward)
+        if value is None:
+            v_pref, time_step, _ = self.key
+            terms = reward_terms(
+                np.array([np.inf]), np.array([False]), None, v_pref, time_step, reward
+            )
+            value = self.quiet[reward] = float(terms.total[0])
+        return value
+
+
+class _LookaheadWork:
+    """Preallocated arrays of one lookahead over ``actions`` candidates and ``humans`` others."""
+
+    def __init__(self, actions: int, humans: int) -> None:
+        self.actions = actions
+        self.humans = humans
+        pair = (actions, humans)
+        self.relative_velocity = np.empty(pair, dtype=np.complex128)
+        self.complex_a = np.empty(pair, dtype=np.complex128)
+        self.real_a = np.empty(pair)
+        self.relative = np.empty(pair, dtype=np.complex128)
+        self.position = np.empty(actions, dtype=np.complex128)
+        self.to_goal = np.empty(actions, dtype=np.complex128)
+        self.unit = np.empty(actions, dtype=np.complex128)
+        self.dg = np.empty(actions)
+        self.dg_floor = np.empty(actions)
+        self.arrived = np.empty(actions, dtype=bool)
+        self.rotated64 = np.zeros((*pair, ROTATED_SIZE))
+        """The rotated states in float64, cast once into :attr:`rotated32`."""
+        self.own_velocity = self.rotated64[..., 4:6].view(np.complex128)[..., 0]
+        self.other_relative = self.rotated64[..., 6:8].view(np.complex128)[..., 0]
+        self.other_velocity = self.rotated64[..., 8:10].view(np.complex128)[..., 0]
+        self.rotated32 = np.empty((*pair, ROTATED_SIZE), dtype=np.float32)
+        self.rotated_tensor = torch.from_numpy(self.rotated32).view(-1, ROTATED_SIZE)
+        """:attr:`rotated32` as a ``(actions * humans, 13)`` tensor (shared memory)."""
+        self.constants: tuple[object, ...] | None = None
+        """``(v_pref, radius, unicycle, other radii)`` of the constant columns written."""
+
+    def __deepcopy__(self, memo: dict[int, object]) -> _LookaheadWork:
+        # scratch space: a copy gets fresh buffers (a copied tensor would stop sharing memory
+        # with the copied numpy array)
+        return _LookaheadWork(self.actions, self.humans)
+
+    def __reduce__(self) -> tuple[type, tuple[int, int]]:
+        return (_LookaheadWork, (self.actions, self.humans))
+
+
 # ---------------------------------------------------------------------------- policy
 
 
@@ -329,7 +433,120 @@ class CADRLPolicy:
         world_state: np.ndarray | None = None,
         agent_index: int = 0,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Lookahead scores of the candidates: ``(velocities (81, 2), scores (81,))``."""
+        """Lookahead scores of the candidates: ``(velocities (81, 2), scores (81,))``.
+
+        Without ``lookahead_shaping`` this runs :meth:`_scores_fast` (the same floating-point
+        operations on preallocated buffers, fewer numpy calls); with it, the reference
+        composition :meth:`_scores_reference` of the env's pure functions. Both give the same
+        bits (``tests/test_cadrl.py``).
+        """
+        if self.lookahead_shaping is None:
+            return self._scores_fast(observation, world_state, agent_index)
+        return self._scores_reference(observation, world_state, agent_index)
+
+    def _actions(self, own: np.ndarray) -> _Actions:
+        """The candidate actions of an own state ``(9,)`` with their per-action constants."""
+        key = (float(own[7]), self.time_step, self.gamma)
+        if not self.constrained:
+            cached = self.__dict__.get("_actions_cache")
+            if cached is not None and cached.key == key:
+                return cached
+        actions = _Actions.build(self.candidate_velocities(own), *key)
+        if not self.constrained:
+            self.__dict__["_actions_cache"] = actions
+        return actions
+
+    def _scores_fast(
+        self, observation: np.ndarray, world_state: np.ndarray | None, agent_index: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_scores_reference` without shaping, op for op, on cached buffers.
+
+        Every array below is computed by the same numpy ufunc on the same operands as in
+        :func:`~crowdnav_pz.transition.step_outcome` and :func:`rotated_state` (so the same
+        bits); what is saved is allocation, repeated conversions and the reward terms of a
+        "quiet" step (no candidate collides, arrives or comes within the discomfort distance:
+        then every reward is the same constant, computed once by
+        :func:`~crowdnav_pz.rewards.reward_terms`).
+        """
+        observation = np.ascontiguousarray(observation, dtype=np.float64)
+        own, others = split_observation(observation)
+        actions = self._actions(own)
+        humans = others.shape[0]
+        work = self.__dict__.get("_lookahead_work")
+        if work is None or work.humans != humans:
+            work = self.__dict__["_lookahead_work"] = _LookaheadWork(len(actions.moving), humans)
+        dt = self.time_step
+        radius = float(own[4])
+        unicycle = self.kinematics == "unicycle"
+        if self.human_model == "constant_velocity":
+            others_moving = others[:, 2:4].view(np.complex128)[:, 0]
+        else:
+            others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
+        others_position = others[:, 0:2].view(np.complex128)[:, 0]
+        here = own[0:2].view(np.complex128)[0]
+        moving = actions.moving_column  # (81, 1)
+        # closest approach during the step (geometry.closest_separation), (81, H)
+        relative_velocity = np.subtract(others_moving, moving, out=work.relative_velocity)
+        offset = np.add(relative_velocity, _TINY, out=work.complex_a)
+        relative_position = others_position - here  # (H,)
+        quotient = np.divide(relative_position, offset, out=work.complex_a)
+        s = np.maximum(quotient.real, -dt, out=work.real_a)
+        np.minimum(s, 0.0, out=s)
+        closest = np.multiply(relative_velocity, s, out=work.complex_a)
+        np.subtract(relative_position, closest, out=closest)
+        separation = np.abs(closest, out=work.real_a)
+        np.subtract(separation, radius + others[:, 4], out=separation)
+        d_min = separation[:, 0] if humans == 1 else separation.min(axis=-1)
+        # s': the agent moved by each candidate (dynamics.advance), the others by the model
+        position = np.add(here, actions.moving_dt, out=work.position)
+        to_goal = np.subtract(complex(own[5], own[6]), position, out=work.to_goal)
+        rotated = work.rotated64
+        dg = np.abs(to_goal, out=work.dg)  # = |position - goal| of geometry.reached_goal
+        arrived = np.less(dg, radius, out=work.arrived)
+        unit = np.divide(
+            np.conj(to_goal, out=work.unit), np.maximum(dg, 1e-12, out=work.dg_floor), out=work.unit
+        )
+        unit_column = unit[:, None]
+        other_next = others_position + others_moving * dt
+        relative = np.subtract(other_next, position[:, None], out=work.relative)
+        rotated[..., 0] = dg[:, None]
+        if unicycle:
+            theta = np.where(moving != 0, np.angle(moving), float(own[8]))
+            rotated[..., 2] = theta - np.angle(to_goal[:, None])
+        np.multiply(moving, unit_column, out=work.own_velocity)
+        np.multiply(relative, unit_column, out=work.other_relative)
+        np.multiply(others_moving, unit_column, out=work.other_velocity)
+        np.abs(relative, out=rotated[..., 11])
+        constants = (float(own[7]), radius, unicycle, others[:, 4].tobytes())
+        if work.constants != constants:
+            rotated[..., 1] = constants[0]
+            if not unicycle:
+                rotated[..., 2] = 0.0
+            rotated[..., 3] = radius
+            rotated[..., 10] = others[:, 4]
+            rotated[..., 12] = radius + others[:, 4]
+            work.constants = constants
+        np.copyto(work.rotated32, rotated)
+        values = _forward(self.network, work.rotated_tensor).numpy()  # float32 (81 H, 1)
+        value = values[:, 0] if humans == 1 else values.reshape(-1, humans).min(axis=1)
+        discounted = np.multiply(value, actions.discount, dtype=np.float64)
+        quiet = not arrived.any() and float(d_min.min()) >= self.reward.discomfort_dist
+        if quiet and self.reward.preset != "scr":
+            # every candidate's reward is the quiet constant and none ends the episode
+            quiet_reward = actions.quiet_reward(self.reward)
+            return actions.velocities, np.add(quiet_reward, discounted, out=discounted)
+        speed = np.abs(actions.moving) if self.reward.preset == "scr" else None
+        terms = reward_terms(d_min, arrived, speed, float(own[7]), dt, self.reward)
+        done = (d_min < 0.0) | arrived
+        return actions.velocities, terms.total + discounted * ~done
+
+    def _scores_reference(
+        self,
+        observation: np.ndarray,
+        world_state: np.ndarray | None = None,
+        agent_index: int = 0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`scores` composed from the env's pure functions (and ``lookahead_shaping``)."""
         observation = np.asarray(observation, dtype=np.float64)
         own, others = split_observation(observation)
         velocities = self.candidate_velocities(own)

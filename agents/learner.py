@@ -7,6 +7,15 @@ exactly what ``MSELoss`` + ``loss.backward()`` + ``torch.optim.SGD(momentum=0.9)
 gradients written out, no autograd graph and in-place updates of the network's own
 parameters. ``tests/test_cadrl.py`` checks it against autograd + ``torch.optim.SGD``.
 
+Speed (one core, batch 100): every intermediate lives in a workspace preallocated per batch
+shape and every kernel writes into it (``out=``), the gradients of all parameters are views
+of one flat vector and so are the momentum buffers, so the momentum update is two flat
+element-wise kernels and the parameter update one ``_foreach`` kernel. Each kernel is the one
+autograd calls (``addmm`` forward, ``mm`` backward, ``threshold_backward`` for ReLU), so the
+results are the same bits as before these buffers were introduced; the only substitution is
+the last layer's input gradient, an outer product ``(B, 1) x (1, 100)`` computed as a
+broadcast product (one rounding per element either way, hence identical).
+
 With several humans the value of a joint state is the minimum over the pairwise values
 (CADRL's rule); the gradient then flows through the minimising pair only, as autograd's.
 """
@@ -17,6 +26,35 @@ import numpy as np
 import torch
 
 from agents.cadrl import ROTATED_SIZE, ValueNetwork
+
+_threshold_backward_out = torch.ops.aten.threshold_backward.grad_input
+"""``threshold_backward(grad, activation, 0, grad_input=out)``: ReLU's backward, into ``out``."""
+
+
+class _Workspace:
+    """Preallocated intermediates of one SGD step for batches of ``batch`` states of ``humans``.
+
+    Shapes: ``rows = batch * humans`` pairwise states; ``hidden[k]`` the activations entering
+    layer ``k`` (``hidden[0]`` is filled by the caller's states), ``(rows, width_k)``;
+    ``grads[k]`` the loss gradient with respect to the output of layer ``k``.
+    """
+
+    def __init__(self, widths: tuple[int, ...], batch: int, humans: int) -> None:
+        rows = batch * humans
+        self.scale = 2.0 / batch
+        """``d mean((v - t)^2) / d v = (2 / B) (v - t)``."""
+        self.hidden = [torch.empty(rows, width) for width in widths]
+        """Layer inputs ``(rows, widths[k])`` (index 0 unused: the states are a view)."""
+        self.grads = [torch.empty(rows, width) for width in widths[1:]]
+        """Gradient at each layer's output ``(rows, widths[k + 1])``."""
+        self.error = torch.empty(batch)
+        """``prediction - target`` ``(batch,)``."""
+        self.square = torch.empty(batch)
+        """``error^2`` ``(batch,)``."""
+        self.index = torch.empty(batch, 1, dtype=torch.int64)
+        """The minimising human of each state ``(batch, 1)`` (several humans only)."""
+        self.minimum = torch.empty(batch)
+        """The minimum pairwise value ``(batch,)`` (several humans only)."""
 
 
 class ValueLearner:
@@ -33,8 +71,33 @@ class ValueLearner:
         linears = network.linears
         self._weights = [layer.weight.detach() for layer in linears]  # (out, in), shared storage
         self._biases = [layer.bias.detach() for layer in linears]
-        self._weight_buffers = [torch.zeros_like(w) for w in self._weights]
-        self._bias_buffers = [torch.zeros_like(b) for b in self._biases]
+        self._weights_t = [w.t() for w in self._weights]  # (in, out) views, as autograd's addmm
+        self._widths = (linears[0].in_features, *(layer.out_features for layer in linears))
+        shapes = [w.shape for w in self._weights] + [b.shape for b in self._biases]
+        sizes = [int(np.prod(shape)) for shape in shapes]
+        total = sum(sizes)
+        # momentum buffers and gradients: one flat vector each, cut into per-parameter views
+        self._flat_buffer = torch.zeros(total)
+        self._flat_grad = torch.zeros(total)
+        buffer_views, grad_views = [], []
+        for flat, views in ((self._flat_buffer, buffer_views), (self._flat_grad, grad_views)):
+            for piece, shape in zip(flat.split(sizes), shapes, strict=True):
+                views.append(piece.view(shape))
+        count = len(self._weights)
+        self._weight_buffers = buffer_views[:count]
+        self._bias_buffers = buffer_views[count:]
+        self._buffer_views = buffer_views
+        self._weight_grads = grad_views[:count]
+        self._bias_grads = grad_views[count:]
+        self._parameters = self._weights + self._biases
+        self._workspaces: dict[tuple[int, int], _Workspace] = {}
+
+    def _workspace(self, batch: int, humans: int) -> _Workspace:
+        key = (batch, humans)
+        workspace = self._workspaces.get(key)
+        if workspace is None:
+            workspace = self._workspaces[key] = _Workspace(self._widths, batch, humans)
+        return workspace
 
     def train_batch(self, states: np.ndarray, targets: np.ndarray) -> float:
         """One SGD step on a batch; returns the batch's mean squared error before the step.
@@ -44,42 +107,52 @@ class ValueLearner:
             targets: value targets, ``(B,)``.
         """
         batch, humans = states.shape[0], states.shape[1]
-        hidden = [
-            torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32)).reshape(
-                -1, ROTATED_SIZE
-            )
-        ]
+        work = self._workspace(batch, humans)
+        hidden, grads = work.hidden, work.grads
+        weights, weights_t, biases = self._weights, self._weights_t, self._biases
+        x = torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32)).view(-1, ROTATED_SIZE)
         target = torch.from_numpy(np.ascontiguousarray(targets, dtype=np.float32))
-        weights, biases = self._weights, self._biases
-        last = len(weights) - 1
-        for index in range(len(weights)):
-            out = torch.addmm(biases[index], hidden[-1], weights[index].t())
-            hidden.append(out.relu_() if index < last else out)
-        values = hidden[-1].reshape(batch, humans)
+        # forward: addmm(b, x, W^T) per layer, ReLU in place between layers
+        h1, h2, h3, out = hidden[1], hidden[2], hidden[3], grads[3]
+        torch.addmm(biases[0], x, weights_t[0], out=h1).relu_()
+        torch.addmm(biases[1], h1, weights_t[1], out=h2).relu_()
+        torch.addmm(biases[2], h2, weights_t[2], out=h3).relu_()
+        torch.addmm(biases[3], h3, weights_t[3], out=out)  # (rows, 1) values, then d loss / d v
+        error = work.error
         if humans == 1:
-            prediction = values[:, 0]
-            error = prediction - target
-            grad = (error * (2.0 / batch)).reshape(-1, 1)
+            torch.sub(out.view(batch), target, out=error)
+            loss = float(torch.square(error, out=work.square).mean())
+            torch.mul(error, work.scale, out=out.view(batch))
         else:
-            prediction, argmin = values.min(dim=1)
-            error = prediction - target
-            grad = torch.zeros_like(values)
-            grad.scatter_(1, argmin[:, None], (error * (2.0 / batch))[:, None])
-            grad = grad.reshape(-1, 1)
-        loss = float(error.square().mean())
-        weight_grads: list[torch.Tensor] = [grad] * len(weights)  # placeholders, filled below
-        bias_grads: list[torch.Tensor] = [grad] * len(weights)
-        for index in range(last, -1, -1):
-            weight_grads[index] = grad.t().mm(hidden[index])
-            bias_grads[index] = grad.sum(dim=0)
-            if index > 0:
-                # ReLU's backward as autograd does it: zero where the activation is not > 0
-                grad = torch.ops.aten.threshold_backward(grad.mm(weights[index]), hidden[index], 0)
+            values = out.view(batch, humans)
+            torch.min(values, 1, keepdim=True, out=(work.minimum.view(batch, 1), work.index))
+            torch.sub(work.minimum, target, out=error)
+            loss = float(torch.square(error, out=work.square).mean())
+            values.zero_()
+            values.scatter_(1, work.index, torch.mul(error, work.scale).view(batch, 1))
+        # backward: dW = g^T h, db = sum g, dh = (g W) where the activation > 0
+        weight_grads, bias_grads = self._weight_grads, self._bias_grads
+        grad = out
+        torch.mm(grad.t(), h3, out=weight_grads[3])
+        torch.sum(grad, 0, out=bias_grads[3])
+        grad = grads[2]
+        torch.mul(out, weights[3], out=grad)  # (rows, 1) x (1, 100): exactly mm's outer product
+        _threshold_backward_out(grad, h3, 0, grad_input=grad)
+        torch.mm(grad.t(), h2, out=weight_grads[2])
+        torch.sum(grad, 0, out=bias_grads[2])
+        below = grads[1]
+        torch.mm(grad, weights[2], out=below)
+        _threshold_backward_out(below, h2, 0, grad_input=below)
+        torch.mm(below.t(), h1, out=weight_grads[1])
+        torch.sum(below, 0, out=bias_grads[1])
+        grad = grads[0]
+        torch.mm(below, weights[1], out=grad)
+        _threshold_backward_out(grad, h1, 0, grad_input=grad)
+        torch.mm(grad.t(), x, out=weight_grads[0])
+        torch.sum(grad, 0, out=bias_grads[0])
         # SGD with momentum for all parameters at once: buf = m buf + g; p -= lr buf
-        buffers = self._weight_buffers + self._bias_buffers
-        torch._foreach_mul_(buffers, self.momentum)
-        torch._foreach_add_(buffers, weight_grads + bias_grads)
-        torch._foreach_add_(self._weights + self._biases, buffers, alpha=-self.learning_rate)
+        self._flat_buffer.mul_(self.momentum).add_(self._flat_grad)
+        torch._foreach_add_(self._parameters, self._buffer_views, alpha=-self.learning_rate)
         return loss
 
     def state_dict(self) -> dict[str, object]:

@@ -12,6 +12,7 @@ early RL episode, 35-40 minutes per learning.
 from __future__ import annotations
 
 import argparse
+import itertools
 import tempfile
 import time
 import timeit
@@ -44,12 +45,21 @@ def bench_decision(number: int, repeat: int, num_humans: int = 1) -> float:
 
 
 def bench_batch(number: int, repeat: int) -> float:
-    """Microseconds per SGD step of batch 100 (forward, backward, momentum update)."""
+    """Microseconds per SGD step of batch 100 (forward, backward, momentum update).
+
+    The batches cycle through 100 different random ones, as replay sampling gives: repeating
+    one batch drives the momentum buffers of dead units into float32 subnormals (``0.9 x``
+    a subnormal of a few ulps rounds back to itself), which makes every element-wise kernel
+    several times slower than in a real learning.
+    """
     learner = ValueLearner(ValueNetwork(torch.Generator().manual_seed(0)), 0.001)
     rng = np.random.default_rng(0)
-    states = rng.normal(size=(100, 1, 13)).astype(np.float32)
-    targets = rng.normal(size=100).astype(np.float32)
-    return best_us(lambda: learner.train_batch(states, targets), number, repeat)
+    batches = [
+        (rng.normal(size=(100, 1, 13)).astype(np.float32), rng.normal(size=100).astype(np.float32))
+        for _ in range(100)
+    ]
+    cycle = itertools.cycle(batches)
+    return best_us(lambda: learner.train_batch(*next(cycle)), number, repeat)
 
 
 def bench_episode(repeat: int) -> tuple[float, int]:

@@ -20,7 +20,9 @@ from agents.cadrl import (
 )
 from agents.learner import ValueLearner
 from agents.orca import ORCAPolicy
-from crowdnav_pz import parallel_env
+from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz.observation import build_observations
+from crowdnav_pz.transition import step_outcome
 
 
 def _joint(robot_xy, velocity, goal, human_xy, human_velocity, theta=0.0):
@@ -166,23 +168,64 @@ def test_a_hand_made_value_that_prefers_the_goal_reaches_it_in_the_papers_world(
 
 @pytest.mark.parametrize("humans", [1, 3])
 def test_fused_learner_equals_autograd_and_torch_sgd(humans):
+    """Bit for bit: the same kernels in the same order (a short batch, as an epoch's end).
+
+    Single-threaded, as training runs: with several threads torch may split the reductions of
+    ``mse_loss`` and of ``square().mean()`` differently (then they agree to ~1 ulp only).
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        _check_fused_learner_against_autograd(humans)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _check_fused_learner_against_autograd(humans):
     fused = _random_network(5)
     reference = copy.deepcopy(fused)
     learner = ValueLearner(fused, learning_rate=0.01, momentum=0.9)
     optimiser = torch.optim.SGD(reference.parameters(), lr=0.01, momentum=0.9)
     rng = np.random.default_rng(0)
-    for _ in range(15):
-        states = rng.normal(size=(100, humans, 13)).astype(np.float32)
-        targets = rng.normal(size=100).astype(np.float32)
+    for step in range(15):
+        batch = (100, 37)[step % 2]
+        states = rng.normal(size=(batch, humans, 13)).astype(np.float32)
+        targets = rng.normal(size=batch).astype(np.float32)
         loss = learner.train_batch(states, targets)
         optimiser.zero_grad()
         values = reference(torch.from_numpy(states))[..., 0].min(dim=1).values
         expected = torch.nn.functional.mse_loss(values, torch.from_numpy(targets))
         expected.backward()
         optimiser.step()
-        assert loss == pytest.approx(float(expected.detach()), rel=1e-6)
+        assert loss == float(expected.detach())
     for ours, theirs in zip(fused.parameters(), reference.parameters(), strict=True):
-        torch.testing.assert_close(ours, theirs, rtol=1e-6, atol=1e-7)
+        assert torch.equal(ours, theirs)
+    buffers = learner.state_dict()
+    for ours, parameter in zip(
+        buffers["weight_buffers"] + buffers["bias_buffers"],  # type: ignore[operator]
+        [layer.weight for layer in reference.linears] + [layer.bias for layer in reference.linears],
+        strict=True,
+    ):
+        assert torch.equal(ours, optimiser.state[parameter]["momentum_buffer"])
+
+
+def test_learner_state_round_trip_continues_identically():
+    rng = np.random.default_rng(4)
+    batches = [
+        (rng.normal(size=(100, 1, 13)).astype(np.float32), rng.normal(size=100).astype(np.float32))
+        for _ in range(6)
+    ]
+    network = _random_network(6)
+    learner = ValueLearner(network, learning_rate=0.01)
+    for states, targets in batches[:3]:
+        learner.train_batch(states, targets)
+    copy_network = copy.deepcopy(network)
+    restored = ValueLearner(copy_network, learning_rate=0.5, momentum=0.1)
+    restored.load_state_dict(learner.state_dict())
+    for states, targets in batches[3:]:
+        assert learner.train_batch(states, targets) == restored.train_batch(states, targets)
+    for ours, theirs in zip(network.parameters(), copy_network.parameters(), strict=True):
+        assert torch.equal(ours, theirs)
 
 
 def test_learner_reduces_the_loss_on_a_small_set():
@@ -223,3 +266,75 @@ def test_lookahead_shaping_is_added_to_each_candidates_score():
     np.testing.assert_allclose(
         next_observations[:, 9:14], np.tile(observation[9:14], (81, 1)), atol=1e-6
     )
+
+
+@pytest.mark.parametrize(
+    ("num_humans", "kinematics", "constrained", "human_model", "preset"),
+    [
+        (1, "holonomic", False, "constant_velocity", "paper"),
+        (1, "holonomic", False, "constant_velocity", "crowdnav"),
+        (1, "holonomic", False, "constant_velocity", "scr"),
+        (1, "unicycle", True, "constant_velocity", "paper"),
+        (3, "holonomic", False, "constant_velocity", "paper"),
+        (3, "holonomic", True, "orca", "crowdnav"),
+        (3, "unicycle", False, "orca", "paper"),
+    ],
+)
+def test_fast_lookahead_equals_the_reference_composition_bit_for_bit(
+    num_humans, kinematics, constrained, human_model, preset
+):
+    """``_scores_fast`` vs ``_scores_reference`` (step_outcome + rotated_state + evaluate),
+    in quiet states and in states where candidates collide, come near or reach the goal."""
+    reward = RewardConfig(preset=preset)
+    policy = CADRLPolicy(
+        network=_random_network(7),
+        kinematics=kinematics,
+        constrained=constrained,
+        human_model=human_model,
+        reward=reward,
+    )
+    scenario = "paper" if num_humans == 1 else "circle_crossing"
+    env = parallel_env(
+        scenario=scenario, num_humans=num_humans, robot_kinematics=kinematics, reward=reward
+    )
+    rng = np.random.default_rng(num_humans)
+    kinds = set()
+    for episode in range(12):
+        env.reset(seed=episode)
+        state = env.world_state
+        # robot somewhere, the goal and the humans at various distances (quiet to overlapping)
+        state[0, 0:2] = rng.uniform(-3, 3, 2)
+        state[0, 2:4] = rng.uniform(-1, 1, 2)
+        state[0, 5:7] = state[0, 0:2] + rng.uniform(-1, 1, 2) * (0.2 if episode % 3 == 0 else 4)
+        state[0, 8] = rng.uniform(-np.pi, np.pi)
+        for h in range(1, num_humans + 1):
+            state[h, 0:2] = state[0, 0:2] + rng.uniform(-1, 1, 2) * (0.8 if episode % 2 else 5)
+            state[h, 2:4] = rng.uniform(-1, 1, 2)
+        observation = build_observations(state)[0].astype(np.float32)
+        fast = policy._scores_fast(observation, state, 0)
+        reference = policy._scores_reference(observation, state, 0)
+        assert np.array_equal(fast[0], reference[0])
+        assert fast[1].tobytes() == reference[1].tobytes(), episode
+        own, others = observation[:9].astype(np.float64), observation[9:].reshape(-1, 5)
+        outcome = step_outcome(
+            reference[0], own[0:2], own[5:7], float(own[4]), float(own[7]),
+            others[:, 0:2].astype(np.float64), others[:, 2:4].astype(np.float64), others[:, 4],
+            time_step=policy.time_step, reward=reward,
+        )  # fmt: skip
+        kinds.add(bool((outcome.d_min < reward.discomfort_dist).any() | outcome.reached_goal.any()))
+        # the public entry point takes the fast path without shaping
+        assert policy.scores(observation, state)[1].tobytes() == reference[1].tobytes()
+    assert kinds == {False, True}  # both quiet and eventful lookaheads were compared
+
+
+def test_fast_lookahead_survives_a_copy_of_a_used_policy():
+    env = parallel_env()
+    observations, _ = env.reset(seed=0)
+    observation = observations["robot_0"]
+    policy = CADRLPolicy(network=_random_network(8))
+    first = policy.scores(observation)[1]
+    twin = copy.deepcopy(policy)  # its scratch buffers must not alias the original's
+    moved = observation.copy()
+    moved[0:2] += 0.5
+    assert twin.scores(moved)[1].tobytes() == twin._scores_reference(moved)[1].tobytes()
+    assert policy.scores(observation)[1].tobytes() == first.tobytes()
