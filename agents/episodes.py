@@ -188,6 +188,36 @@ def play_episode(
     )
 
 
+class EpisodeCache:
+    """Plays an episode once per distinct start state, for deterministic, memoryless actors.
+
+    When the robot's actor, the humans' policy and the env are deterministic and keep no
+    memory across episodes (greedy CADRL, the ORCA demonstrator, ORCA or straight-line
+    humans), an episode is a function of the env's full state after ``reset``. :meth:`play`
+    resets, looks that state up, and plays (and remembers) only a start it has not seen. In
+    the paper's fixed world every episode of a phase is one episode. Never use it with
+    exploration, learning humans or shaping in the loop.
+    """
+
+    def __init__(self) -> None:
+        self._episodes: dict[bytes, Episode] = {}
+
+    def play(
+        self, env: CrowdNavEnv, robot: RobotActor, humans: HumanPolicy, seed: int
+    ) -> Episode:
+        """The episode from ``env.reset(seed=seed)``: remembered, or played now."""
+        env.reset(seed=seed)
+        start = env.world_state.tobytes()
+        episode = self._episodes.get(start)
+        if episode is None:
+            episode = self._episodes[start] = play_episode(env, robot, humans, seed)
+        return episode
+
+    def __len__(self) -> int:
+        """Distinct episodes played."""
+        return len(self._episodes)
+
+
 def _annotations(
     shaper: Shaper | None, shaping: list[float], observation: np.ndarray
 ) -> dict[str, float]:

@@ -48,6 +48,7 @@ import torch
 from agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
 from agents.episodes import (
     Episode,
+    EpisodeCache,
     NoShaping,
     Shaper,
     discounted,
@@ -422,11 +423,11 @@ class Trainer:
             velocity = demonstrator.act(observation)
             return self.policy.to_action(velocity, observation)
 
+        demonstrations = EpisodeCache()  # ORCA demonstrations are deterministic
         for episode in _bar(range(config.il_episodes), self.progress, "imitation episodes"):
             self._stop_if_requested("during imitation; --resume restarts imitation")
-            played = play_episode(
-                self.env, robot, self.humans, episode_seed(config.seed, _PHASE_IL, episode)
-            )
+            seed = episode_seed(config.seed, _PHASE_IL, episode)
+            played = demonstrations.play(self.env, robot, self.humans, seed)
             if played.outcome in ("success", "collision") or config.store_timeouts:
                 values = returns_to_go(played.rewards, config.step_discount)
                 self.memory.push(self._rotated(played.observations), values.astype(np.float32))
@@ -581,20 +582,14 @@ def evaluate_policy(
     def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
         return policy.act(observation, world_state=world_state)
 
-    played: list[Episode] = []
-    seen: dict[bytes, Episode] = {}
-    for k in _bar(range(episodes), progress, "test episodes"):
-        seed = episode_seed(config.seed, _PHASE_TEST, k)
-        if reuse:
-            env.reset(seed=seed)
-            start = env.world_state.tobytes()
-            if start in seen:
-                played.append(seen[start])
-                continue
-        episode = play_episode(env, robot, humans, seed)
-        if reuse:
-            seen[start] = episode
-        played.append(episode)
+    cache = EpisodeCache()
+    played = [
+        cache.play(env, robot, humans, seed) if reuse else play_episode(env, robot, humans, seed)
+        for seed in (
+            episode_seed(config.seed, _PHASE_TEST, k)
+            for k in _bar(range(episodes), progress, "test episodes")
+        )
+    ]
     return summarise(
         played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
     )
