@@ -202,9 +202,7 @@ class EpisodeCache:
     def __init__(self) -> None:
         self._episodes: dict[bytes, Episode] = {}
 
-    def play(
-        self, env: CrowdNavEnv, robot: RobotActor, humans: HumanPolicy, seed: int
-    ) -> Episode:
+    def play(self, env: CrowdNavEnv, robot: RobotActor, humans: HumanPolicy, seed: int) -> Episode:
         """The episode from ``env.reset(seed=seed)``: remembered, or played now."""
         env.reset(seed=seed)
         start = env.world_state.tobytes()
