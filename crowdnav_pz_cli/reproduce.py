@@ -212,6 +212,8 @@ class ExperimentConfig:
     """RL episodes of every learning (>= 0)."""
     test_episodes: int = _TRAIN_DEFAULTS.test_episodes
     """Greedy test episodes after every learning (>= 1)."""
+    store_timeouts: bool = _TRAIN_DEFAULTS.store_timeouts
+    """Also learn from timeout episodes (``train --store-timeouts``; CrowdNav drops them)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.methods, str) or not isinstance(self.methods, tuple | list):
@@ -224,6 +226,8 @@ class ExperimentConfig:
                 raise ValueError(f"method {name!r} is listed twice")
         object.__setattr__(self, "methods", names)
         _check_count("learnings", self.learnings, 1)
+        if not isinstance(self.store_timeouts, bool):
+            raise ValueError(f"store_timeouts={self.store_timeouts!r} must be true or false")
         self.train_config(names[0], 0)  # TrainConfig checks the budget and names the field
 
     def train_config(self, method: str, seed: int) -> TrainConfig:
@@ -237,6 +241,7 @@ class ExperimentConfig:
             il_episodes=self.il_episodes,
             episodes=self.episodes,
             test_episodes=self.test_episodes,
+            store_timeouts=self.store_timeouts,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -1263,6 +1268,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
             option, type=int, default=None, help=f"{text} (default {getattr(defaults, name)})"
         )
     parser.add_argument(
+        "--store-timeouts",
+        action="store_const",
+        const=True,
+        default=None,
+        help="every learning also learns from timeout episodes (CrowdNav and the default "
+        "drop them)",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=None,
@@ -1310,7 +1323,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
             episodes=QUICK.episodes,
             test_episodes=QUICK.test_episodes,
         )
-    for name in ("learnings", "il_episodes", "episodes", "test_episodes"):
+    for name in ("learnings", "il_episodes", "episodes", "test_episodes", "store_timeouts"):
         if getattr(namespace, name) is not None:
             requested[name] = getattr(namespace, name)
     if namespace.methods is not None:

@@ -259,6 +259,10 @@ def test_defaults_quick_and_ablation_parse_to_their_settings(tmp_path):
     options = ablation.train_config("dta+shape_lookahead", 0).shaping_options
     assert options["shape_lookahead"] is True and options["update_on_failure"] is False
     assert _parse("--out", out, "--workers", "3").workers == 3
+    stored = _parse("--out", out, "--store-timeouts").experiment
+    assert stored.store_timeouts and not paper.store_timeouts
+    assert stored.train_config("none", 2).store_timeouts is True
+    assert ExperimentConfig.from_dict(stored.to_dict()) == stored
     assert not (tmp_path / "new").exists()  # parsing writes nothing
 
 
