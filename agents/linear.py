@@ -51,3 +51,6 @@ class LinearPolicy:
         with np.errstate(invalid="ignore", divide="ignore"):
             direction = np.where(distance[:, None] > 0, to_goal / distance[:, None], 0.0)
         return (direction * speed[:, None]).astype(np.float32)
+
+    def reset(self) -> None:
+        """Nothing to reset between episodes: the policy is a pure function of its observation."""

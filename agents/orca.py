@@ -1311,6 +1311,9 @@ class ORCAPolicy:
         velocity, _, _, _ = self._solve(observations)
         return np.ascontiguousarray(velocity.T)
 
+    def reset(self) -> None:
+        """Nothing to reset between episodes: ORCA is a pure function of its observation."""
+
     def solve(self, observations: ArrayLike) -> OrcaSolution:
         """The full ORCA solution for ``B`` observations, with the branch each one took.
 

@@ -5,6 +5,12 @@ Importing the package registers ``crowdnav/CrowdNav-v0`` with PettingZoo's regis
     import crowdnav_pz, pettingzoo
     env = pettingzoo.make("parallel", "crowdnav/CrowdNav-v0")
 
+and two single-agent views with Gymnasium's (``agents.views``; imported only by ``make``)::
+
+    import crowdnav_pz, gymnasium
+    env = gymnasium.make("crowdnav_pz/RobotNav-v0")   # the robot acts, ORCA humans
+    env = gymnasium.make("crowdnav_pz/HumanNav-v0")   # human 0 acts, ORCA robot and humans
+
 The mechanics live in pure modules: :mod:`crowdnav_pz.dynamics` (kinematics),
 :mod:`crowdnav_pz.geometry` (closest approach, goal arrival), :mod:`crowdnav_pz.rewards`
 (reward presets), :mod:`crowdnav_pz.observation` (layout), :mod:`crowdnav_pz.scenarios`
@@ -15,6 +21,7 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+import gymnasium
 from pettingzoo import aec_registry, parallel_registry, register
 
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
@@ -24,6 +31,12 @@ from crowdnav_pz.scenarios import SCENARIOS
 
 ENV_ID = "crowdnav/CrowdNav-v0"
 """The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``)."""
+GYMNASIUM_IDS: dict[str, str] = {
+    "crowdnav_pz/RobotNav-v0": "agents.views:RobotNavEnv",
+    "crowdnav_pz/HumanNav-v0": "agents.views:HumanNavEnv",
+}
+"""Gymnasium ids of the single-agent views and their entry points (strings: registering them
+imports nothing from ``agents``)."""
 
 try:
     __version__ = version("crowdnav-pz")
@@ -34,9 +47,13 @@ if ENV_ID not in parallel_registry:
     register("parallel", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:parallel_env")
 if ENV_ID not in aec_registry:
     register("aec", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:env")
+for _gym_id, _entry_point in GYMNASIUM_IDS.items():
+    if _gym_id not in gymnasium.registry:
+        gymnasium.register(_gym_id, entry_point=_entry_point)
 
 __all__ = [
     "ENV_ID",
+    "GYMNASIUM_IDS",
     "OUTCOMES",
     "REWARD_PRESETS",
     "ROBOT",
