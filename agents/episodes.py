@@ -1,15 +1,31 @@
 """Playing episodes of the parallel env with given policies, and their metrics.
 
 The robot is driven by a callable (so that a learner can add exploration and see the env's
-full state); every human by one policy with ``act_batch`` (ORCA, straight-to-goal, ...), all
-humans in one batched call per step. Shaping, when given, is asked for ``F`` after every step;
+full state); the fixed humans by one policy with ``act_batch`` (ORCA, straight-to-goal, ...),
+all of them in one batched call per step. *Learned* humans (``play_episode(learned=...)``) are
+driven each by its own callable, like the robot; every live agent acts on the same pre-step
+state (the parallel env), and a human that has reached its goal is parked (no longer in
+``env.agents``) and no longer acts. Shaping, when given, is asked for ``F`` after every step;
 it never changes the env's reward, which is what the metrics report.
+
+A human's own episode (:class:`AgentTrack`) runs from the reset to the step that ends it for
+that human, with one of :data:`HUMAN_OUTCOMES`:
+
+* ``success``: it reached its goal (without colliding on that step); the env terminates and
+  parks it, the robot's episode goes on;
+* ``collision``: the robot's episode ended in a collision with *this* human (its name is in
+  the robot's ``infos["collisions"]``): a true terminal state for the human as well.
+  Human-human collisions end nothing (the env only penalises them), so they are not outcomes;
+* ``timeout``: the robot's episode hit the time limit while this human was walking;
+* ``truncated``: the robot's episode terminated (robot success, or a collision with another
+  agent) while this human was walking: the env reports a termination, but for the human's own
+  task it is a cut, not an end, so a learner bootstraps there (if it stores it at all).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Collection, Mapping
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -106,6 +122,34 @@ class NoShaping:
 
 RobotActor = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``(robot observation (9 + 5H,), env full state (A, 9)) -> robot action (2,)``."""
+AgentActor = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``(the agent's observation (9 + 5H,), env full state (A, 9)) -> its action (2,)``."""
+
+HUMAN_OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout", "truncated")
+"""How a human's own episode ends (see the module docstring)."""
+
+
+@dataclass
+class AgentTrack:
+    """One human's own episode: its steps from the reset until its episode ended."""
+
+    agent: str
+    """The human's name, ``human_<i>``."""
+    observations: np.ndarray
+    """The human's observation before each of its steps, float32 ``(T_i, 9 + 5H)``."""
+    final_observation: np.ndarray
+    """The human's observation after its last step, float32 ``(9 + 5H,)``."""
+    rewards: np.ndarray
+    """The env's (unshaped) reward of the human at each of its steps, float64 ``(T_i,)``."""
+    shaping: np.ndarray
+    """The human's shaping term ``F`` of each step, float64 ``(T_i,)`` (zeros without)."""
+    outcome: str
+    """One of :data:`HUMAN_OUTCOMES`."""
+
+    @property
+    def steps(self) -> int:
+        """Number of steps ``T_i`` (``<=`` the robot's)."""
+        return len(self.rewards)
 
 
 @dataclass
@@ -124,6 +168,9 @@ class Episode:
     """The robot's closest separation during each step (m), float64 ``(T,)``."""
     outcome: str
     """``success``, ``collision`` or ``timeout``."""
+    humans: dict[str, AgentTrack] = field(default_factory=dict)
+    """The tracked humans' own episodes by name (learned humans, and those asked for with
+    ``play_episode(track=...)``); empty by default."""
 
     @property
     def steps(self) -> int:
@@ -143,24 +190,49 @@ def play_episode(
     seed: int,
     shaper: Shaper | None = None,
     annotate: Annotate | None = None,
+    *,
+    learned: Mapping[str, AgentActor] | None = None,
+    human_shapers: Mapping[str, Shaper] | None = None,
+    track: Collection[str] = (),
 ) -> Episode:
     """Play one episode from ``env.reset(seed=seed)`` until the robot's episode ends.
 
     ``env`` may be any parallel wrapper of the env (e.g. :class:`viz.recorder.RecordingWrapper`);
     ``annotate``, when given, is called after every step (see :data:`Annotate`).
+
+    Args:
+        learned: actors of the learned humans by name; the other humans are driven by
+            ``humans.act_batch``. Learned humans are tracked (:attr:`Episode.humans`).
+        human_shapers: shapers of (some) learned humans by name, asked for each human's ``F``
+            on its own transitions (a ``truncated`` ending is reported to it as ``timeout``).
+        track: further humans whose own episodes to record (e.g. ORCA demonstrations).
     """
+    learned = dict(learned or {})
+    human_shapers = dict(human_shapers or {})
+    tracked = [name for name in env.possible_agents if name in learned or name in track]
     observations, _ = env.reset(seed=seed)
     if shaper is not None:
         shaper.reset(observations[ROBOT])
+    for name, human_shaper in human_shapers.items():
+        human_shaper.reset(observations[name])
+    logs = {name: _TrackLog() for name in tracked}
     seen, rewards, shaping, d_min = [], [], [], []
     outcome = None
     while outcome is None:
         robot_observation = observations[ROBOT]
-        actions = {ROBOT: robot(robot_observation, env.world_state)}
+        world_state = env.world_state
+        actions = {ROBOT: robot(robot_observation, world_state)}
         walking = [agent for agent in env.agents if agent != ROBOT]
-        if walking:
-            replies = humans.act_batch(np.stack([observations[agent] for agent in walking]))
-            actions.update(zip(walking, replies, strict=True))
+        fixed = [agent for agent in walking if agent not in learned] if learned else walking
+        if fixed:
+            replies = humans.act_batch(np.stack([observations[agent] for agent in fixed]))
+            actions.update(zip(fixed, replies, strict=True))
+        if learned:
+            for agent in walking:
+                actor = learned.get(agent)
+                if actor is not None:
+                    actions[agent] = actor(observations[agent], world_state)
+        before = observations
         observations, step_rewards, _, _, infos = env.step(actions)
         info = infos[ROBOT]
         outcome = info["outcome"]
@@ -174,6 +246,28 @@ def play_episode(
             shaping.append(
                 shaper.step(robot_observation, reward, next_observation, done, outcome=outcome)
             )
+        for agent, log in logs.items():
+            if log.outcome is not None or agent not in step_rewards:
+                continue
+            agent_outcome = human_outcome(infos[agent], info, agent)
+            log.observations.append(before[agent])
+            log.rewards.append(step_rewards[agent])
+            log.final_observation = observations[agent]
+            log.outcome = agent_outcome
+            human_shaper = human_shapers.get(agent)
+            if human_shaper is not None:
+                told = None if agent_outcome is None else _SHAPER_OUTCOME[agent_outcome]
+                log.shaping.append(
+                    human_shaper.step(
+                        before[agent],
+                        step_rewards[agent],
+                        observations[agent],
+                        agent_outcome is not None,
+                        outcome=told,
+                    )
+                )
+                if told is not None:
+                    human_shaper.end_episode(told)
         if annotate is not None:
             annotate(_annotations(shaper, shaping, observations[ROBOT]))
     if shaper is not None:
@@ -185,7 +279,57 @@ def play_episode(
         shaping=np.array(shaping) if shaper is not None else np.zeros(len(rewards)),
         d_min=np.array(d_min),
         outcome=outcome,
+        humans={agent: log.track(agent) for agent, log in logs.items()},
     )
+
+
+def human_outcome(info: dict[str, Any], robot_info: dict[str, Any], agent: str) -> str | None:
+    """How a human's own episode ended on this step (:data:`HUMAN_OUTCOMES`), or None.
+
+    Args:
+        info: the human's ``infos[agent]`` of the step.
+        robot_info: the robot's ``infos["robot_0"]`` of the same step.
+        agent: the human's name.
+    """
+    if info["reached_goal"] and info["d_min"] >= 0.0:
+        return "success"  # the env parks it (even on the robot's last step)
+    ending = robot_info["outcome"]
+    if ending is None:
+        return None
+    if ending == "collision" and agent in robot_info["collisions"]:
+        return "collision"
+    return "timeout" if ending == "timeout" else "truncated"
+
+
+_SHAPER_OUTCOME = {
+    "success": "success",
+    "collision": "collision",
+    "timeout": "timeout",
+    "truncated": "timeout",
+}
+"""What a shaper (which knows the robot's three outcomes) is told of a human's ending."""
+
+
+@dataclass
+class _TrackLog:
+    """A human's own episode while it is played (see :class:`AgentTrack`)."""
+
+    observations: list[np.ndarray] = field(default_factory=list)
+    rewards: list[float] = field(default_factory=list)
+    shaping: list[float] = field(default_factory=list)
+    final_observation: np.ndarray | None = None
+    outcome: str | None = None
+
+    def track(self, agent: str) -> AgentTrack:
+        assert self.final_observation is not None and self.outcome is not None
+        return AgentTrack(
+            agent=agent,
+            observations=np.stack(self.observations),
+            final_observation=self.final_observation,
+            rewards=np.array(self.rewards),
+            shaping=np.array(self.shaping) if self.shaping else np.zeros(len(self.rewards)),
+            outcome=self.outcome,
+        )
 
 
 class EpisodeCache:
@@ -196,19 +340,34 @@ class EpisodeCache:
     humans), an episode is a function of the env's full state after ``reset``. :meth:`play`
     resets, looks that state up, and plays (and remembers) only a start it has not seen. In
     the paper's fixed world every episode of a phase is one episode. Never use it with
-    exploration, learning humans or shaping in the loop.
+    exploration, learning (as opposed to frozen greedy) humans or shaping in the loop.
     """
 
     def __init__(self) -> None:
         self._episodes: dict[bytes, Episode] = {}
 
-    def play(self, env: CrowdNavEnv, robot: RobotActor, humans: HumanPolicy, seed: int) -> Episode:
-        """The episode from ``env.reset(seed=seed)``: remembered, or played now."""
+    def play(
+        self,
+        env: CrowdNavEnv,
+        robot: RobotActor,
+        humans: HumanPolicy,
+        seed: int,
+        *,
+        learned: Mapping[str, AgentActor] | None = None,
+        track: Collection[str] = (),
+    ) -> Episode:
+        """The episode from ``env.reset(seed=seed)``: remembered, or played now.
+
+        ``learned`` and ``track`` as :func:`play_episode`; learned actors must be greedy and
+        frozen (deterministic, memoryless), and one cache must always get the same actors.
+        """
         env.reset(seed=seed)
         start = env.world_state.tobytes()
         episode = self._episodes.get(start)
         if episode is None:
-            episode = self._episodes[start] = play_episode(env, robot, humans, seed)
+            episode = self._episodes[start] = play_episode(
+                env, robot, humans, seed, learned=learned, track=track
+            )
         return episode
 
     def __len__(self) -> int:

@@ -25,6 +25,54 @@ Randomness: one ``numpy.random.Generator`` (exploration and replay sampling) and
 ``torch.Generator`` (network initialisation), both from ``seed``; each episode's env seed is
 derived from ``(seed, phase, episode)``. Torch runs single-threaded by default so that
 parallel learnings do not fight for cores.
+
+Learned humans (``human="cadrl"``, issue 8)
+-------------------------------------------
+Every human ``human_<i>`` (env agent index ``1 + i``) gets its own CADRL learner
+(:class:`HumanLearner`), trained in the same episodes as the robot, every agent acting through
+the parallel env on the same pre-step state:
+
+* its own :class:`~agents.cadrl.ValueNetwork` initialised from a ``torch.Generator`` seeded
+  by ``SeedSequence([seed, 0, 1 + i])`` (the robot's is ``[seed, 0]``), its own target network,
+  replay memory (same capacity), SGD learner (same rates and momentum), shaper, and its own
+  ``numpy.random.Generator`` from ``SeedSequence([seed, 1 + i])`` for its exploration and
+  replay sampling. The robot's generators are untouched, so its random stream is the one it
+  would draw anyway (its *episodes* differ, since the humans do);
+* its policy: :class:`~agents.cadrl.CADRLPolicy` on the human's own observation (the others:
+  robot first, then the other humans), holonomic, the full circle of headings (the humans are
+  holonomic; ``constrained_actions`` is the robot's), the config's ``human_model`` as its
+  lookahead of the others (constant velocity by default; ``orca`` uses ``env.world_state``
+  and its ``agent_index``), epsilon-greedy on the robot's schedule during RL, greedy in tests;
+* its step discount ``gamma^(dt v_pref_human)``; TD targets ``r + F + gamma_step
+  V_target(s')`` over its own steps (``r + F`` at a terminal last step) with the env's
+  reward *of that human*;
+* **imitation**: during imitation the humans are ORCA, so each human's own ORCA trajectory is
+  its demonstration: its states with their discounted returns go to its memory (same rule as
+  the robot's: only episodes the human ends in ``success`` or ``collision``, unless
+  ``store_timeouts``), then ``il_epochs`` epochs of SGD at ``il_learning_rate``, after the
+  robot's epochs, one human after the other;
+* **which RL episodes are stored**: a human's own episode (:class:`~agents.episodes.AgentTrack`)
+  ends in ``success`` (it reached its goal: the env parks it), ``collision`` (the robot collided
+  with it), ``timeout`` (time limit while it walks) or ``truncated`` (the robot's episode
+  terminated while it walks). As for the robot, only ``success`` and ``collision`` are stored,
+  unless ``store_timeouts`` (then ``timeout`` and ``truncated`` are stored too, bootstrapped
+  at the cut). Each human then trains ``train_batches`` batches and copies its target network
+  every ``target_update`` episodes, exactly as the robot;
+* **shaping** (``human_shaping``): the same plug-in as the robot's, asked for ``F`` on the
+  human's own transitions; ``truncated`` is reported to it as ``timeout``. For ``dta``/``nrs``
+  the CLI's series for human ``i`` is "pass behind each other agent" (the robot first, then
+  the other humans, one subgoal each, unordered for several; ``behind robot_0`` ...), the same
+  cone test as the robot's subgoal applied to the human's observation: a human that gives way
+  by passing behind the robot. Its options are the method's defaults (the robot's
+  ``shaping_options`` are the robot's); ``shape_lookahead`` is not offered for humans.
+
+Run files with learned humans: ``episodes.csv`` adds ``human_<i>_return`` (its discounted
+unshaped return over its own steps), ``human_<i>_outcome`` and ``human_<i>_loss`` after the
+robot's columns; ``model_human_<i>.pt`` next to ``model.pt``; ``checkpoint.pt`` adds
+``humans`` (every learner's networks, optimiser, memory, generator, shaper);
+``evaluation.json`` adds ``humans`` (per human outcome rates and total reward). With
+``human="orca"`` or ``"linear"`` every file is byte for byte what it was before learned humans
+existed (``human_shaping`` at its default is left out of ``config.json``).
 """
 
 from __future__ import annotations
@@ -36,7 +84,7 @@ import io
 import json
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -47,6 +95,9 @@ import torch
 
 from agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
 from agents.episodes import (
+    HUMAN_OUTCOMES,
+    AgentActor,
+    AgentTrack,
     Episode,
     EpisodeCache,
     NoShaping,
@@ -62,9 +113,19 @@ from agents.orca import ORCAPolicy
 from agents.replay import ReplayMemory
 from agents.runfiles import atomic_open, read_json, read_torch, write_json, write_torch
 from crowdnav_pz import CrowdNavConfig, RewardConfig, __version__, parallel_env
+from crowdnav_pz.config import human_name
 
-HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
-"""Policies that can drive the humans during training and evaluation."""
+HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
+"""Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
+alongside the robot, one learner per human; ORCA during imitation)."""
+HUMAN_SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
+"""Shaping of learned humans (``shaping.SHAPING_METHODS``, repeated: agents does not import
+shaping; ``tests/test_learned_humans.py`` checks they agree)."""
+HUMAN_CSV_FIELDS: tuple[str, ...] = ("return", "outcome", "loss")
+"""Per learned human ``i``, ``episodes.csv`` adds ``human_<i>_<field>`` for each of these."""
+_DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
+"""Settings added after the first release: left out of :meth:`TrainConfig.to_dict` at their
+default, so a run without them keeps the bytes (and the resumability) it always had."""
 EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
 """``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
 CSV_COLUMNS: tuple[str, ...] = (
@@ -124,7 +185,9 @@ class TrainConfig:
     epsilon_schedule: str = "paper"
     """Exploration schedule: ``paper`` (0.5 -> 0.4 over all) or ``authors`` (0.5 -> 0.1 / 500)."""
     human: str = "orca"
-    """Policy of the humans: ``orca`` or ``linear``."""
+    """Policy of the humans: ``orca``, ``linear`` or ``cadrl`` (learned, one learner each)."""
+    human_shaping: str = "none"
+    """Reward shaping of learned humans (``none``, ``dta``, ``nrs``); needs ``human="cadrl"``."""
     human_model: str = "constant_velocity"
     """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
     constrained_actions: bool = False
@@ -170,6 +233,7 @@ class TrainConfig:
         choices = (
             ("epsilon_schedule", EPSILON_SCHEDULES),
             ("human", HUMAN_POLICIES),
+            ("human_shaping", HUMAN_SHAPING_METHODS),
             ("human_model", ("constant_velocity", "orca")),
         )
         for name, accepted in choices:
@@ -181,6 +245,13 @@ class TrainConfig:
             raise ValueError("shaping must be a method name and shaping_options a dict")
         if not isinstance(self.world, CrowdNavConfig):
             raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
+        if self.human_shaping != "none" and self.human != "cadrl":
+            raise ValueError(
+                f"human_shaping {self.human_shaping!r} shapes learned humans: it needs "
+                f"human='cadrl' (got human={self.human!r})"
+            )
+        if self.human == "cadrl" and self.world.num_humans < 1:  # the world refuses it today
+            raise ValueError("human='cadrl' needs at least one human (num_humans >= 1)")
 
     def epsilon(self, episode: int) -> float:
         """Exploration rate of RL episode ``episode`` (0-based), CrowdNav's linear decay."""
@@ -197,9 +268,26 @@ class TrainConfig:
         """``gamma^(dt v_pref)``: the robot's discount per step."""
         return self.gamma ** (self.world.time_step * self.world.robot_v_pref)
 
+    @property
+    def human_step_discount(self) -> float:
+        """``gamma^(dt v_pref_human)``: a learned human's discount per step."""
+        return self.gamma ** (self.world.time_step * self.world.human_v_pref)
+
+    @property
+    def learned_humans(self) -> tuple[str, ...]:
+        """Names of the learned humans (all of them with ``cadrl``, else none)."""
+        if self.human != "cadrl":
+            return ()
+        return tuple(human_name(i) for i in range(self.world.num_humans))
+
     def to_dict(self) -> dict[str, Any]:
-        """Every setting as JSON-ready data (nested dataclasses as dicts)."""
-        return dataclasses.asdict(self)
+        """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
+        later (``human_shaping``) are left out at their default (see ``_DEFAULT_OMITTED``)."""
+        data = dataclasses.asdict(self)
+        for name, default in _DEFAULT_OMITTED.items():
+            if data[name] == default:
+                del data[name]
+        return data
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
@@ -227,8 +315,8 @@ def episode_seed(seed: int, phase: int, episode: int) -> int:
 
 
 def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
-    """The fixed policy of the humans."""
-    if config.human == "orca":
+    """The fixed policy of the humans (for ``cadrl``: ORCA, what they imitate)."""
+    if config.human in ("orca", "cadrl"):
         return ORCAPolicy(time_step=config.world.time_step)
     return LinearPolicy(time_step=config.world.time_step)
 
@@ -247,6 +335,160 @@ def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
     )
 
 
+def make_human_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+    """The CADRL policy of a learned human on ``network`` (holonomic, full circle)."""
+    world = config.world
+    return CADRLPolicy(
+        network=network,
+        time_step=world.time_step,
+        gamma=config.gamma,
+        reward=world.reward,
+        kinematics="holonomic",
+        constrained=False,
+        human_model=config.human_model,
+    )
+
+
+def _seed_of(*entropy: int) -> int:
+    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+
+
+class HumanLearner:
+    """The CADRL learner of one learned human (see the module docstring).
+
+    Args:
+        config: the run's settings.
+        index: the human's index ``i`` (agent ``human_<i>``, env agent index ``1 + i``).
+        shaper: its shaping plug-in (``NoShaping`` when None).
+    """
+
+    def __init__(self, config: TrainConfig, index: int, shaper: Shaper | None = None) -> None:
+        self.config = config
+        self.index = index
+        self.name = human_name(index)
+        self.agent_index = 1 + index
+        """Its row in ``env.world_state`` (the robot is row 0)."""
+        generator = torch.Generator().manual_seed(_seed_of(config.seed, 0, self.agent_index))
+        self.network = ValueNetwork(generator)
+        self.target = copy.deepcopy(self.network)
+        self.policy = make_human_policy(config, self.network)
+        self.learner = ValueLearner(self.network, config.il_learning_rate, config.momentum)
+        self.memory = ReplayMemory(config.capacity, config.world.num_humans)
+        self.rng = np.random.default_rng(np.random.SeedSequence([config.seed, self.agent_index]))
+        self.shaper: Shaper = shaper if shaper is not None else NoShaping()
+        self.discount = config.human_step_discount
+        """``gamma^(dt v_pref_human)``, per step."""
+
+    def actor(self, epsilon: float = 0.0) -> AgentActor:
+        """Its actor for ``play_episode(learned=...)``: epsilon-greedy with its own generator."""
+        policy, rng, agent_index = self.policy, self.rng, self.agent_index
+
+        def act(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
+            return policy.act(
+                observation,
+                epsilon=epsilon,
+                rng=rng if epsilon > 0.0 else None,
+                world_state=world_state,
+                agent_index=agent_index,
+            )
+
+        return act
+
+    def stores(self, track: AgentTrack) -> bool:
+        """Whether its own episode goes to memory (``success``/``collision``, or any with
+        ``store_timeouts``)."""
+        return track.outcome in ("success", "collision") or self.config.store_timeouts
+
+    def push_demonstration(self, track: AgentTrack) -> None:
+        """Imitation: its states with their discounted returns."""
+        values = returns_to_go(track.rewards, self.discount)
+        self.memory.push(_rotated_holonomic(track.observations), values.astype(np.float32))
+
+    def imitate(self, stop: Callable[[], None], progress: bool) -> None:
+        """``il_epochs`` epochs of SGD over its imitation memory (``stop`` may raise)."""
+        config = self.config
+        self.learner.learning_rate = config.il_learning_rate
+        if len(self.memory) == 0:
+            return
+        for _ in _bar(range(config.il_epochs), progress, f"imitation epochs {self.name}"):
+            stop()
+            for states, values in self.memory.epoch(self.rng, config.batch_size):
+                self.learner.train_batch(states, values)
+
+    def start_reinforcement(self) -> None:
+        """At the first RL episode: a fresh optimiser at the RL learning rate (as the robot)."""
+        self.learner = ValueLearner(
+            self.network, self.config.rl_learning_rate, self.config.momentum
+        )
+
+    def learn(self, track: AgentTrack, episode: int) -> list[float]:
+        """After RL episode ``episode``: store (if it does), train, update the target.
+
+        Returns:
+            the batches' losses (empty while its memory is empty).
+        """
+        config = self.config
+        if self.stores(track):
+            self._store_td(track)
+        losses = (
+            [
+                self.learner.train_batch(*self.memory.sample(self.rng, config.batch_size))
+                for _ in range(config.train_batches)
+            ]
+            if len(self.memory)
+            else []
+        )
+        if (episode + 1) % config.target_update == 0:
+            self.target.load_state_dict(self.network.state_dict())
+        return losses
+
+    def _store_td(self, track: AgentTrack) -> None:
+        states = _rotated_holonomic(track.observations)
+        targets = track.rewards + track.shaping
+        if track.steps > 1:
+            next_values = evaluate(self.target, states[1:]).min(axis=-1)
+            targets[:-1] += self.discount * next_values
+        if track.outcome in ("timeout", "truncated"):  # store_timeouts only: bootstrap the cut
+            last = evaluate(self.target, _rotated_holonomic(track.final_observation[None]))
+            targets[-1] += self.discount * float(last.min())
+        self.memory.push(states, targets.astype(np.float32))
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything to continue exactly (networks, optimiser, memory, generator, shaper)."""
+        return {
+            "name": self.name,
+            "network": self.network.state_dict(),
+            "target": self.target.state_dict(),
+            "learner": self.learner.state_dict(),
+            "memory": _tensors(self.memory.state_dict()),
+            "rng": self.rng.bit_generator.state,
+            "shaper": _shaper_state(self.shaper),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`; ``ValueError``/``KeyError`` on a mismatch."""
+        if state["name"] != self.name:
+            raise ValueError(f"learner state of {state['name']!r} given to {self.name!r}")
+        self.network.load_state_dict(state["network"])
+        self.target.load_state_dict(state["target"])
+        self.learner.load_state_dict(state["learner"])
+        self.memory.load_state_dict(_arrays(state["memory"]))
+        self.rng.bit_generator.state = state["rng"]
+        self.shaper.load_state_dict(state["shaper"])
+
+
+def _rotated_holonomic(observations: np.ndarray) -> np.ndarray:
+    return rotate(joint_states(observations), unicycle=False)
+
+
+def _tensors(state: dict[str, Any]) -> dict[str, Any]:
+    return {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in state.items()}
+
+
+def _arrays(state: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
+
+
 class Trainer:
     """One learning in one run directory: ``Trainer(config, out).run(resume=...)``.
 
@@ -254,6 +496,8 @@ class Trainer:
     :class:`~agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the CSV's
     ``subgoals`` column is 0). The CLI passes ``shaping.make_shaper(config.shaping, ...)``,
     whose ``none`` method also counts the subgoals that plain CADRL happens to achieve.
+    ``human_shapers`` (one per human, with ``human="cadrl"``) are the learned humans'
+    plug-ins; ``NoShaping`` for each when None (required for ``human_shaping != "none"``).
     """
 
     def __init__(
@@ -265,6 +509,7 @@ class Trainer:
         progress: bool = True,
         threads: int | None = 1,
         record: Callable[[Any, int], AbstractContextManager[Any] | None] | None = None,
+        human_shapers: Sequence[Shaper] | None = None,
     ) -> None:
         self.config = config
         self.record = record
@@ -275,6 +520,22 @@ class Trainer:
                 "shaping.make_shaper from the config's shaping and shaping_options)"
             )
         self.shaper: Shaper = shaper if shaper is not None else NoShaping()
+        learned = config.learned_humans
+        if human_shapers is None and config.human_shaping != "none":
+            raise ValueError(
+                f"human_shaping {config.human_shaping!r} needs the humans' shapers (build them "
+                "with crowdnav_pz_cli.train.build_human_shapers)"
+            )
+        if human_shapers is not None and len(human_shapers) != len(learned):
+            raise ValueError(
+                f"{len(human_shapers)} human shaper(s) given for {len(learned)} learned human(s)"
+            )
+        self.human_learners = [
+            HumanLearner(config, i, human_shapers[i] if human_shapers is not None else None)
+            for i in range(len(learned))
+        ]
+        """One learner per learned human (empty unless ``human="cadrl"``)."""
+        self.csv_columns = csv_columns(config)
         self.progress = progress
         if threads is not None:
             torch.set_num_threads(threads)
@@ -301,6 +562,7 @@ class Trainer:
     def paths(self) -> dict[str, Path]:
         """The run directory's files."""
         names = ("config.json", "episodes.csv", "checkpoint.pt", "model.pt", "evaluation.json")
+        names += tuple(human_model_file(h.index) for h in self.human_learners)
         return {name: self.out / name for name in names}
 
     def _prepare_directory(self, resume: bool) -> None:
@@ -348,6 +610,11 @@ class Trainer:
                 "rng": self.rng.bit_generator.state,
                 "rows": self.rows,
                 "shaper": _shaper_state(self.shaper),
+                **(
+                    {"humans": [h.state_dict() for h in self.human_learners]}
+                    if self.human_learners
+                    else {}
+                ),
             },
         )
 
@@ -374,12 +641,25 @@ class Trainer:
             self.shaper.load_state_dict(state["shaper"])
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{path}: shaping state does not fit this run ({error})") from None
+        humans = state.get("humans", [])
+        if len(humans) != len(self.human_learners):
+            raise ValueError(
+                f"{path}: holds {len(humans)} learned human(s); this run has "
+                f"{len(self.human_learners)}"
+            )
+        for learner, saved in zip(self.human_learners, humans, strict=True):
+            try:
+                learner.load_state_dict(saved)
+            except (RuntimeError, ValueError, KeyError, TypeError) as error:
+                raise ValueError(
+                    f"{path}: state of {learner.name} does not fit this run ({error})"
+                ) from None
         self.phase = int(state["phase"])
         return int(state["episode"])
 
     def _write_csv(self) -> None:
         buffer = io.StringIO(newline="")
-        writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS, lineterminator="\n")
+        writer = csv.DictWriter(buffer, fieldnames=self.csv_columns, lineterminator="\n")
         writer.writeheader()
         writer.writerows(self.rows)
         with atomic_open(self.paths["episodes.csv"]) as handle:
@@ -399,11 +679,17 @@ class Trainer:
                 self.imitate()
                 self.phase = _PHASE_IL
                 self.target.load_state_dict(self.network.state_dict())
+                for human in self.human_learners:
+                    human.target.load_state_dict(human.network.state_dict())
                 self._checkpoint(0)
             if self.phase < _PHASE_RL:
                 self.reinforce(start=done)
                 self.phase = _PHASE_RL
                 write_torch(self.paths["model.pt"], self.network.state_dict())
+                for human in self.human_learners:
+                    write_torch(
+                        self.paths[human_model_file(human.index)], human.network.state_dict()
+                    )
                 self._checkpoint(self.config.episodes)
             self._stop_if_requested("before evaluation; --resume runs it")
             metrics = self.test()
@@ -424,26 +710,36 @@ class Trainer:
             return self.policy.to_action(velocity, observation)
 
         demonstrations = EpisodeCache()  # ORCA demonstrations are deterministic
+        track = config.learned_humans  # the humans are ORCA here: their own demonstrations
         for episode in _bar(range(config.il_episodes), self.progress, "imitation episodes"):
             self._stop_if_requested("during imitation; --resume restarts imitation")
             seed = episode_seed(config.seed, _PHASE_IL, episode)
-            played = demonstrations.play(self.env, robot, self.humans, seed)
+            played = demonstrations.play(self.env, robot, self.humans, seed, track=track)
             if played.outcome in ("success", "collision") or config.store_timeouts:
                 values = returns_to_go(played.rewards, config.step_discount)
                 self.memory.push(self._rotated(played.observations), values.astype(np.float32))
+            for human in self.human_learners:
+                if human.stores(played.humans[human.name]):
+                    human.push_demonstration(played.humans[human.name])
         self.learner.learning_rate = config.il_learning_rate
-        if len(self.memory) == 0:
-            return
-        for _ in _bar(range(config.il_epochs), self.progress, "imitation epochs"):
-            self._stop_if_requested("during imitation; --resume restarts imitation")
-            for states, values in self.memory.epoch(self.rng, config.batch_size):
-                self.learner.train_batch(states, values)
+        if len(self.memory):
+            for _ in _bar(range(config.il_epochs), self.progress, "imitation epochs"):
+                self._stop_if_requested("during imitation; --resume restarts imitation")
+                for states, values in self.memory.epoch(self.rng, config.batch_size):
+                    self.learner.train_batch(states, values)
+        for human in self.human_learners:
+            human.imitate(
+                lambda: self._stop_if_requested("during imitation; --resume restarts imitation"),
+                self.progress,
+            )
 
     def reinforce(self, start: int = 0) -> None:
         """RL episodes ``start .. episodes - 1`` (see the module docstring)."""
         config = self.config
         if start == 0:
             self._reset_optimiser()
+            for human in self.human_learners:
+                human.start_reinforcement()
             self.rows = []
         self.learner.learning_rate = config.rl_learning_rate
         self._write_csv()  # exactly the rows up to the checkpoint
@@ -465,7 +761,8 @@ class Trainer:
                     observation, epsilon=eps, rng=self.rng, world_state=world_state
                 )
 
-            played = self._play_rl(robot, episode)
+            learned = {h.name: h.actor(epsilon) for h in self.human_learners}
+            played = self._play_rl(robot, episode, learned)
             if played.outcome in ("success", "collision") or config.store_timeouts:
                 self._store_td(played)
             losses = (
@@ -479,9 +776,13 @@ class Trainer:
             if (episode + 1) % config.target_update == 0:
                 self.target.load_state_dict(self.network.state_dict())
             row = _row(episode, played, epsilon, losses, config, self.shaper.summary())
+            for human in self.human_learners:
+                track = played.humans[human.name]
+                row.update(_human_row(human, track, human.learn(track, episode)))
             self.rows.append(row)
             with self.paths["episodes.csv"].open("a", encoding="utf-8", newline="") as handle:
-                csv.DictWriter(handle, fieldnames=CSV_COLUMNS, lineterminator="\n").writerow(row)
+                writer = csv.DictWriter(handle, fieldnames=self.csv_columns, lineterminator="\n")
+                writer.writerow(row)
             successes = [*successes[-99:], played.outcome == "success"]
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(
@@ -497,26 +798,43 @@ class Trainer:
                 )
 
     def _play_rl(
-        self, robot: Callable[[np.ndarray, np.ndarray], np.ndarray], episode: int
+        self,
+        robot: Callable[[np.ndarray, np.ndarray], np.ndarray],
+        episode: int,
+        learned: dict[str, AgentActor] | None = None,
     ) -> Episode:
         """One RL episode, through the recorder when it asks for this one."""
         seed = episode_seed(self.config.seed, _PHASE_RL, episode)
         recording = self.record(self.env, episode) if self.record is not None else None
+        extra: dict[str, Any] = {}
+        if learned:
+            extra = {
+                "learned": learned,
+                "human_shapers": {h.name: h.shaper for h in self.human_learners},
+            }
         if recording is None:
-            return play_episode(self.env, robot, self.humans, seed, self.shaper)
+            return play_episode(self.env, robot, self.humans, seed, self.shaper, **extra)
         with recording as env:
             policy = self.policy
 
             def annotate(values: dict[str, float]) -> None:
                 env.annotate(**values, value=policy.last_value)
 
-            return play_episode(env, robot, self.humans, seed, self.shaper, annotate)
+            return play_episode(env, robot, self.humans, seed, self.shaper, annotate, **extra)
 
     def test(self, episodes: int | None = None) -> dict[str, Any]:
-        """Greedy evaluation episodes, no learning; SPEC's metrics."""
+        """Greedy evaluation episodes, no learning; SPEC's metrics (and the humans')."""
         config = self.config
         count = config.test_episodes if episodes is None else episodes
-        return evaluate_policy(self.policy, config, count, self.progress, self.humans, self.env)
+        return evaluate_policy(
+            self.policy,
+            config,
+            count,
+            self.progress,
+            self.humans,
+            self.env,
+            learned={h.name: h.policy for h in self.human_learners},
+        )
 
     # ------------------------------------------------------------------ helpers
     def _rotated(self, observations: np.ndarray) -> np.ndarray:
@@ -565,8 +883,13 @@ def evaluate_policy(
     env: Any = None,
     *,
     reuse: bool = True,
+    learned: dict[str, CADRLPolicy] | None = None,
 ) -> dict[str, Any]:
     """``episodes`` greedy test episodes of ``policy`` in ``config.world``; SPEC's metrics.
+
+    ``learned`` holds the learned humans' policies by name (they act greedily); then the
+    metrics get ``humans``: per human its outcome rates and total reward (its discounted
+    unshaped return over its own steps, at its own step discount), see :func:`human_metrics`.
 
     Greedy CADRL, the humans' policy and the env are deterministic and memoryless, so an
     episode is a function of its start state: with ``reuse`` (default), an episode whose
@@ -582,17 +905,50 @@ def evaluate_policy(
     def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
         return policy.act(observation, world_state=world_state)
 
+    actors = greedy_actors(learned or {})
     cache = EpisodeCache()
     played = [
-        cache.play(env, robot, humans, seed) if reuse else play_episode(env, robot, humans, seed)
+        cache.play(env, robot, humans, seed, learned=actors)
+        if reuse
+        else play_episode(env, robot, humans, seed, learned=actors)
         for seed in (
             episode_seed(config.seed, _PHASE_TEST, k)
             for k in _bar(range(episodes), progress, "test episodes")
         )
     ]
-    return summarise(
+    metrics = summarise(
         played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
     )
+    if actors:
+        metrics["humans"] = human_metrics(played, config.human_step_discount)
+    return metrics
+
+
+def greedy_actors(policies: dict[str, CADRLPolicy]) -> dict[str, AgentActor]:
+    """Greedy actors of learned humans by name (``agent_index`` from the name)."""
+    names = sorted(policies)
+
+    def actor(policy: CADRLPolicy, agent_index: int) -> AgentActor:
+        def act(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
+            return policy.act(observation, world_state=world_state, agent_index=agent_index)
+
+        return act
+
+    return {name: actor(policies[name], 1 + int(name.rsplit("_", 1)[1])) for name in names}
+
+
+def human_metrics(played: list[Episode], discount: float) -> dict[str, dict[str, float]]:
+    """Per tracked human: the share of episodes of each outcome (``<outcome>_rate`` for each of
+    ``HUMAN_OUTCOMES``) and ``total_reward``, its mean discounted return over its own steps."""
+    result: dict[str, dict[str, float]] = {}
+    for name in sorted(played[0].humans):
+        tracks = [episode.humans[name] for episode in played]
+        outcomes = [track.outcome for track in tracks]
+        result[name] = {
+            **{f"{o}_rate": outcomes.count(o) / len(tracks) for o in HUMAN_OUTCOMES},
+            "total_reward": float(np.mean([discounted(t.rewards, discount) for t in tracks])),
+        }
+    return result
 
 
 def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
@@ -613,6 +969,40 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
             f"{run_dir / 'model.pt'}: does not fit the value network ({error})"
         ) from None
     return config, make_policy(config, network)
+
+
+def load_human_policies(run_dir: Path, config: TrainConfig) -> dict[str, CADRLPolicy]:
+    """The learned humans' greedy policies of a finished run, by name (empty without)."""
+    policies: dict[str, CADRLPolicy] = {}
+    for index, name in enumerate(config.learned_humans):
+        path = Path(run_dir) / human_model_file(index)
+        network = ValueNetwork()
+        try:
+            network.load_state_dict(read_torch(path, _check_model))
+        except RuntimeError as error:
+            raise ValueError(f"{path}: does not fit the value network ({error})") from None
+        policies[name] = make_human_policy(config, network)
+    return policies
+
+
+def human_model_file(index: int) -> str:
+    """The file name of learned human ``index``'s value network: ``model_human_<i>.pt``."""
+    return f"model_human_{index}.pt"
+
+
+def csv_columns(config: TrainConfig) -> tuple[str, ...]:
+    """The columns of a run's ``episodes.csv``: :data:`CSV_COLUMNS`, then per learned human
+    ``human_<i>_return``, ``human_<i>_outcome``, ``human_<i>_loss``."""
+    extra = tuple(f"{name}_{k}" for name in config.learned_humans for k in HUMAN_CSV_FIELDS)
+    return CSV_COLUMNS + extra
+
+
+def _human_row(human: HumanLearner, track: AgentTrack, losses: list[float]) -> dict[str, str]:
+    return {
+        f"{human.name}_return": repr(discounted(track.rewards, human.discount)),
+        f"{human.name}_outcome": track.outcome,
+        f"{human.name}_loss": repr(float(np.mean(losses))) if losses else "",
+    }
 
 
 def _row(

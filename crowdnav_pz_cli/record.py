@@ -5,6 +5,10 @@ own test episodes (the seeds ``evaluate`` uses), with the run's shaper (its lear
 the checkpoint, when there is one) tracking the subgoals and potentials; ``inspect FILE.rrd``
 reads a recording back and prints one line per episode. ``train --record-every K`` records
 every K-th RL episode into ``RUN_DIR/recordings/`` (see :func:`training_recorder`).
+
+A run with learned humans (``train --human cadrl``) is replayed with every human acting
+greedily from its ``model_human_<i>.pt``; the recording marks them as learned (their own
+colour, labelled "(learned)").
 """
 
 from __future__ import annotations
@@ -19,7 +23,15 @@ import numpy as np
 
 from agents.episodes import play_episode
 from agents.runfiles import read_torch
-from agents.train import _PHASE_TEST, _check_checkpoint, episode_seed, human_policy, load_run
+from agents.train import (
+    _PHASE_TEST,
+    _check_checkpoint,
+    episode_seed,
+    greedy_actors,
+    human_policy,
+    load_human_policies,
+    load_run,
+)
 from crowdnav_pz import parallel_env
 
 RECORDINGS = "recordings"
@@ -53,6 +65,7 @@ def record_main(namespace: argparse.Namespace) -> int:
     from viz.rrd import recorded_env
 
     config, policy = load_run(namespace.run)
+    learned = greedy_actors(load_human_policies(namespace.run, config))
     shaper = _trained_shaper(namespace.run, config)
     env = parallel_env(config.world)
     humans = human_policy(config)
@@ -61,7 +74,9 @@ def record_main(namespace: argparse.Namespace) -> int:
         return policy.act(observation, world_state=world_state)
 
     done = 0
-    with recorded_env(env, namespace.out, viewer=namespace.viewer) as recording:
+    with recorded_env(
+        env, namespace.out, viewer=namespace.viewer, learned=config.learned_humans
+    ) as recording:
 
         def annotate(values: dict[str, float]) -> None:
             recording.annotate(**values, value=policy.last_value)
@@ -69,7 +84,7 @@ def record_main(namespace: argparse.Namespace) -> int:
         try:
             for k in range(episodes):
                 seed = episode_seed(config.seed, _PHASE_TEST, k)
-                play_episode(recording, robot, humans, seed, shaper, annotate)
+                play_episode(recording, robot, humans, seed, shaper, annotate, learned=learned)
                 done += 1
         except KeyboardInterrupt:
             print(f"crowdnav-pz record: interrupted; {namespace.out} holds {done} episode(s)")
@@ -87,12 +102,13 @@ def inspect_main(namespace: argparse.Namespace) -> int:
 
 
 def training_recorder(
-    run_dir: Path, every: int
+    run_dir: Path, every: int, *, learned: tuple[str, ...] = ()
 ) -> Callable[[Any, int], AbstractContextManager[Any] | None]:
     """The ``Trainer(record=...)`` hook recording RL episodes ``0, K, 2K, ...``.
 
     Each one goes to ``run_dir/recordings/rl_episode_<episode>.rrd`` (one file per episode,
     written atomically, so a resumed run rewrites exactly the episodes it replays).
+    ``learned`` names the learned humans (marked as such in the recording).
 
     Raises:
         ValueError: if ``every`` is not an integer >= 1.
@@ -109,7 +125,11 @@ def training_recorder(
         folder.mkdir(exist_ok=True)
         name = f"rl_episode_{episode:06d}"
         return recorded_env(
-            env, folder / f"{name}.rrd", episode=episode, recording_id=f"{run_dir.name}-{name}"
+            env,
+            folder / f"{name}.rrd",
+            episode=episode,
+            recording_id=f"{run_dir.name}-{name}",
+            learned=learned,
         )
 
     return record

@@ -13,14 +13,24 @@ from agents.runfiles import read_json
 from agents.train import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
+    HUMAN_SHAPING_METHODS,
     TrainConfig,
     Trainer,
     TrainingInterrupted,
     evaluate_policy,
+    load_human_policies,
     load_run,
 )
-from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
-from shaping import SHAPING_METHODS, SHAPING_OPTION_HELP, make_shaper, resolve_options
+from crowdnav_pz import REWARD_PRESETS, ROBOT, SCENARIOS, CrowdNavConfig, human_name
+from shaping import (
+    SHAPING_METHODS,
+    SHAPING_OPTION_HELP,
+    Subgoal,
+    SubgoalSeries,
+    behind_human,
+    make_shaper,
+    resolve_options,
+)
 
 # option name -> (TrainConfig field, type, help); defaults come from TrainConfig
 _SETTINGS: dict[str, tuple[str, type, str]] = {
@@ -63,7 +73,20 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
             parser.add_argument(option, action="store_const", const=True, default=None, help=text)
         else:
             parser.add_argument(option, type=kind, default=None, help=text)
-    parser.add_argument("--human", choices=HUMAN_POLICIES, default=None, help="default orca")
+    parser.add_argument(
+        "--human",
+        choices=HUMAN_POLICIES,
+        default=None,
+        help="the humans' policy: orca (default), linear, or cadrl (one learner per human, "
+        "trained alongside the robot)",
+    )
+    parser.add_argument(
+        "--human-shaping",
+        choices=HUMAN_SHAPING_METHODS,
+        default=None,
+        help="reward shaping of learned humans (needs --human cadrl; default none): subgoals "
+        "'pass behind each other agent', the method's default options",
+    )
     parser.add_argument(
         "--human-model",
         choices=("constant_velocity", "orca"),
@@ -120,7 +143,7 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         value = getattr(namespace, option[2:].replace("-", "_"))
         if value is not None:
             given[name] = value
-    for name in ("shaping", "human", "human_model", "epsilon_schedule"):
+    for name in ("shaping", "human", "human_shaping", "human_model", "epsilon_schedule"):
         if getattr(namespace, name) is not None:
             given[name] = getattr(namespace, name)
     for name in ("constrained_actions", "store_timeouts"):
@@ -149,7 +172,17 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
 
 
 def format_evaluation(metrics: dict[str, Any]) -> str:
-    """One line of the headline metrics."""
+    """One line of the headline metrics (then one per learned human, if any)."""
+    humans = "".join(
+        f"\n{name}: success={m['success_rate']:.3f} collision={m['collision_rate']:.3f} "
+        f"timeout={m['timeout_rate']:.3f} truncated={m['truncated_rate']:.3f} "
+        f"total_reward={m['total_reward']:.4f}"
+        for name, m in metrics.get("humans", {}).items()
+    )
+    return _headline(metrics) + humans
+
+
+def _headline(metrics: dict[str, Any]) -> str:
     nav_success = metrics.get("navigation_time_success")
     return (
         f"success={metrics['success_rate']:.3f} collision={metrics['collision_rate']:.3f} "
@@ -169,6 +202,38 @@ def build_shaper(config: TrainConfig) -> Shaper:
     )
 
 
+def human_series(config: TrainConfig, index: int) -> SubgoalSeries:
+    """Human ``index``'s subgoal series: "pass behind" each other agent it observes.
+
+    The others in a human's observation are the robot first, then the other humans in index
+    order; subgoal ``k`` (named ``behind robot_0``, ``behind human_<j>``) is the robot's cone
+    test (:func:`shaping.behind_human`) on the ``k``-th of them: a chain for one other agent,
+    unordered (a DAG without edges) for several, as the robot's default series.
+    """
+    count = config.world.num_humans  # the others of a human: the robot and num_humans - 1
+    names = [ROBOT, *(human_name(j) for j in range(count) if j != index)]
+
+    def subgoal(k: int) -> Subgoal:
+        return Subgoal(f"behind {names[k]}", lambda observations: behind_human(observations, k))
+
+    subgoals = [subgoal(k) for k in range(count)]
+    return SubgoalSeries.chain(subgoals) if count == 1 else SubgoalSeries(subgoals)
+
+
+def build_human_shapers(config: TrainConfig) -> list[Shaper]:
+    """One shaper per learned human (``config.human_shaping``, the method's default options,
+    :func:`human_series`); empty without learned humans."""
+    return [
+        make_shaper(
+            config.human_shaping,
+            gamma=config.human_step_discount,
+            num_humans=config.world.num_humans,
+            series=human_series(config, index),
+        )
+        for index in range(len(config.learned_humans))
+    ]
+
+
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
@@ -176,13 +241,16 @@ def train_main(namespace: argparse.Namespace) -> int:
     if namespace.record_every is not None:
         from crowdnav_pz_cli.record import training_recorder
 
-        record = training_recorder(namespace.out, namespace.record_every)
+        record = training_recorder(
+            namespace.out, namespace.record_every, learned=config.learned_humans
+        )
     trainer = Trainer(
         config,
         namespace.out,
         shaper=build_shaper(config),
         progress=not namespace.no_progress,
         record=record,
+        human_shapers=build_human_shapers(config) if config.learned_humans else None,
     )
     try:
         metrics = trainer.run(resume=namespace.resume)
@@ -198,7 +266,13 @@ def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
     config, policy = load_run(namespace.run)
     episodes = config.test_episodes if namespace.episodes is None else namespace.episodes
-    metrics = evaluate_policy(policy, config, episodes, progress=not namespace.no_progress)
+    metrics = evaluate_policy(
+        policy,
+        config,
+        episodes,
+        progress=not namespace.no_progress,
+        learned=load_human_policies(namespace.run, config),
+    )
     print(json.dumps(metrics, indent=2, sort_keys=True))
     print(format_evaluation(metrics))
     return 0
