@@ -692,8 +692,10 @@ class Trainer:
                     )
                 self._checkpoint(self.config.episodes)
             self._stop_if_requested("before evaluation; --resume runs it")
+            self._close_recorder()
             metrics = self.test()
         finally:
+            self._close_recorder()
             _restore_sigint(previous)
         record = {"crowdnav_pz_version": __version__, **metrics}
         write_json(evaluation_path, record)
@@ -865,6 +867,12 @@ class Trainer:
         now = self.shaper.potential(observation)
         after = self.shaper.potential_batch(next_observations, terminal=terminal)
         return self.config.step_discount * after - now
+
+    def _close_recorder(self) -> None:
+        """Let a recorder that keeps files open across episodes (``close()``) write them."""
+        close = getattr(self.record, "close", None)
+        if close is not None:
+            close()
 
     def _request_stop(self) -> None:
         self._stop_requested = True

@@ -4,7 +4,7 @@
 own test episodes (the seeds ``evaluate`` uses), with the run's shaper (its learned state from
 the checkpoint, when there is one) tracking the subgoals and potentials; ``inspect FILE.rrd``
 reads a recording back and prints one line per episode. ``train --record-every K`` records
-every K-th RL episode into ``RUN_DIR/recordings/`` (see :func:`training_recorder`).
+every K-th RL episode into ``RUN_DIR/recordings/`` (see :class:`TrainingRecorder`).
 
 A run with learned humans (``train --human cadrl``) is replayed with every human acting
 greedily from its ``model_human_<i>.pt``; the recording marks them as learned (their own
@@ -14,8 +14,8 @@ colour, labelled "(learned)").
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-from contextlib import AbstractContextManager
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -102,37 +102,98 @@ def inspect_main(namespace: argparse.Namespace) -> int:
 
 
 def training_recorder(
-    run_dir: Path, every: int, *, learned: tuple[str, ...] = ()
-) -> Callable[[Any, int], AbstractContextManager[Any] | None]:
+    run_dir: Path, every: int, *, segment: int = 20, learned: tuple[str, ...] = ()
+) -> TrainingRecorder:
     """The ``Trainer(record=...)`` hook recording RL episodes ``0, K, 2K, ...``.
 
-    Each one goes to ``run_dir/recordings/rl_episode_<episode>.rrd`` (one file per episode,
-    written atomically, so a resumed run rewrites exactly the episodes it replays).
-    ``learned`` names the learned humans (marked as such in the recording).
+    See :class:`TrainingRecorder`; ``segment`` is the run's ``checkpoint_every``.
 
     Raises:
-        ValueError: if ``every`` is not an integer >= 1.
+        ValueError: if ``every`` or ``segment`` is not an integer >= 1.
     """
-    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
-        raise ValueError(f"--record-every {every!r} must be an integer >= 1")
-    from viz.rrd import recorded_env
+    return TrainingRecorder(Path(run_dir), every, segment=segment, learned=learned)
 
-    folder = Path(run_dir) / RECORDINGS
 
-    def record(env: Any, episode: int) -> AbstractContextManager[Any] | None:
-        if episode % every:
+class TrainingRecorder:
+    """Records every ``every``-th RL episode into ``run_dir/recordings/``, one file per segment.
+
+    A segment runs from a checkpoint (or the episode a run resumed at) to the next checkpoint:
+    ``rl_episodes_<first episode>.rrd`` holds the recorded episodes of ``[first, next multiple
+    of segment)``. A segment's file is written atomically when the segment ends (or the run
+    stops, :meth:`close`); a killed run leaves its ``.partial`` file readable, and ``--resume``
+    replays from the checkpoint that began the segment, so it rewrites exactly that file. One
+    stream per segment instead of one per episode keeps the cost of opening a recording (its
+    blueprint, its sinks) off every episode.
+
+    Args:
+        run_dir: the run directory.
+        every: record episodes ``0, every, 2 every, ...`` (>= 1).
+        segment: episodes between checkpoints (the run's ``checkpoint_every``, >= 1).
+        learned: names of learned agents (marked in the recording).
+
+    Raises:
+        ValueError: if ``every`` or ``segment`` is not an integer >= 1.
+    """
+
+    def __init__(
+        self, run_dir: Path, every: int, *, segment: int = 20, learned: tuple[str, ...] = ()
+    ) -> None:
+        for name, value in (("--record-every", every), ("segment", segment)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} {value!r} must be an integer >= 1")
+        self.folder = Path(run_dir) / RECORDINGS
+        self.every = every
+        self.segment = segment
+        self.learned = tuple(learned)
+        self._stack: ExitStack | None = None
+        self._wrapper: Any = None
+        self._end = 0
+
+    def __call__(self, env: Any, episode: int) -> AbstractContextManager[Any] | None:
+        """None for an episode not to record, else a context yielding the recording env."""
+        if episode % self.every:
             return None
-        folder.mkdir(exist_ok=True)
-        name = f"rl_episode_{episode:06d}"
-        return recorded_env(
-            env,
-            folder / f"{name}.rrd",
-            episode=episode,
-            recording_id=f"{run_dir.name}-{name}",
-            learned=learned,
-        )
+        return self._recording(env, episode)
 
-    return record
+    @contextmanager
+    def _recording(self, env: Any, episode: int) -> Iterator[Any]:
+        if self._wrapper is None or episode >= self._end or self._wrapper.env is not env:
+            self._open(env, episode)
+        wrapper = self._wrapper
+        wrapper.set_episode(episode)
+        try:
+            yield wrapper
+        except BaseException:
+            self.close()
+            raise
+        wrapper.finish()
+        if episode + self.every >= self._end:
+            self.close()
+
+    def _open(self, env: Any, episode: int) -> None:
+        from viz.recorder import RecordingWrapper
+        from viz.rrd import recording_file
+
+        self.close()
+        self.folder.mkdir(exist_ok=True)
+        name = f"rl_episodes_{episode:06d}"
+        stack = ExitStack()
+        stream = stack.enter_context(
+            recording_file(
+                self.folder / f"{name}.rrd", recording_id=f"{self.folder.parent.name}-{name}"
+            )
+        )
+        self._stack = stack
+        self._wrapper = RecordingWrapper(env, stream, episode=episode, learned=self.learned)
+        self._end = (episode // self.segment + 1) * self.segment
+
+    def close(self) -> None:
+        """Send the buffered episode and write the open segment's file (no-op without one)."""
+        stack, wrapper = self._stack, self._wrapper
+        self._stack = self._wrapper = None
+        if stack is not None:
+            wrapper.finish()
+            stack.close()
 
 
 def _trained_shaper(run_dir: Path, config: Any) -> Any:

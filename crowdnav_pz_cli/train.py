@@ -117,7 +117,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=None,
         metavar="K",
-        help="record RL episodes 0, K, 2K, ... to OUT/recordings/*.rrd (not a run setting)",
+        help="record RL episodes 0, K, 2K, ... to OUT/recordings/rl_episodes_<first>.rrd, one "
+        "file per checkpoint interval (not a run setting)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -242,7 +243,10 @@ def train_main(namespace: argparse.Namespace) -> int:
         from crowdnav_pz_cli.record import training_recorder
 
         record = training_recorder(
-            namespace.out, namespace.record_every, learned=config.learned_humans
+            namespace.out,
+            namespace.record_every,
+            segment=config.checkpoint_every,
+            learned=config.learned_humans,
         )
     trainer = Trainer(
         config,

@@ -287,5 +287,5 @@ def test_training_recordings_mark_the_learned_humans(tmp_path):
     out = tmp_path / "run"
     record = training_recorder(out, 2, learned=config.learned_humans)
     Trainer(config, out, progress=False, record=record).run()
-    entities = read_columns(out / "recordings" / "rl_episode_000000.rrd")
+    entities = read_columns(out / "recordings" / "rl_episodes_000000.rrd")
     assert "(learned)" in str(column(entities, "world/humans/human_0", "Points2D:labels"))

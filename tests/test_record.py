@@ -264,20 +264,32 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_train_record_every(trained: Path, tmp_path: Path) -> None:
     files = sorted(p.name for p in (trained / "recordings").iterdir())
-    assert files == ["rl_episode_000000.rrd", "rl_episode_000002.rrd", "rl_episode_000004.rrd"]
+    assert files == ["rl_episodes_000000.rrd"]  # one segment: no checkpoint in 5 episodes
     rows = (trained / "episodes.csv").read_text().splitlines()[1:]
-    for name in files:
-        (summary,) = inspect_recording(trained / "recordings" / name)
+    summaries = inspect_recording(trained / "recordings" / files[0])
+    assert [s.episode for s in summaries] == [0, 2, 4]
+    for summary in summaries:
         row = rows[summary.episode].split(",")
         assert row[0] == str(summary.episode)
         assert (row[1], int(row[2])) == (summary.outcome, summary.steps)
-        entities = read_columns(trained / "recordings" / name)
-        assert {"metrics/shaping", "metrics/potential", "metrics/value"} <= set(entities)
+    entities = read_columns(trained / "recordings" / files[0])
+    assert {"metrics/shaping", "metrics/potential", "metrics/value"} <= set(entities)
+    assert len(column(entities, "description", "TextDocument:text")) == 1  # static, once
     # the same learning without recording writes the same files
     plain = tmp_path / "plain"
     assert main([*TINY_TRAIN, "--out", str(plain)]) == 0
     for name in ("episodes.csv", "evaluation.json", "config.json"):
         assert (plain / name).read_bytes() == (trained / name).read_bytes(), name
+
+
+def test_record_every_writes_one_file_per_checkpoint_segment(tmp_path: Path) -> None:
+    run = tmp_path / "segments"
+    arguments = [*TINY_TRAIN, "--out", str(run), "--record-every", "2", "--checkpoint-every", "2"]
+    assert main(arguments) == 0
+    folder = run / "recordings"
+    files = sorted(p.name for p in folder.iterdir())
+    assert files == ["rl_episodes_000000.rrd", "rl_episodes_000002.rrd", "rl_episodes_000004.rrd"]
+    assert [[s.episode for s in inspect_recording(folder / f)] for f in files] == [[0], [2], [4]]
 
 
 def test_record_cli(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -360,3 +372,31 @@ def test_cli_viewer_choices_are_the_recorders() -> None:
     from viz import rrd
 
     assert record.VIEWERS == rrd.VIEWERS
+
+
+def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
+    from agents.train import TrainConfig, Trainer, TrainingInterrupted
+    from crowdnav_pz_cli.record import training_recorder
+
+    config = TrainConfig(seed=4, il_episodes=3, il_epochs=1, episodes=8, test_episodes=1,
+                         train_batches=2, checkpoint_every=4)  # fmt: skip
+    out = tmp_path / "run"
+    recorder = training_recorder(out, 1, segment=config.checkpoint_every)
+    trainer = Trainer(config, out, progress=False, record=recorder)
+
+    def stop_after_episode_5(env, episode):  # a Ctrl-C arriving during episode 5
+        if episode == 5:
+            trainer._request_stop()
+        return recorder(env, episode)
+
+    stop_after_episode_5.close = recorder.close  # type: ignore[attr-defined]
+    trainer.record = stop_after_episode_5
+    with pytest.raises(TrainingInterrupted, match="after RL episode 6"):
+        trainer.run()
+    resumed = Trainer(config, out, progress=False, record=training_recorder(out, 1, segment=4))
+    resumed.run(resume=True)
+    folder = out / "recordings"
+    files = sorted(p.name for p in folder.iterdir())
+    assert files == ["rl_episodes_000000.rrd", "rl_episodes_000004.rrd", "rl_episodes_000006.rrd"]
+    episodes = [[s.episode for s in inspect_recording(folder / name)] for name in files]
+    assert episodes == [[0, 1, 2, 3], [4, 5], [6, 7]]

@@ -222,6 +222,17 @@ class RecordingWrapper(BaseParallelWrapper):
                 raise ValueError(f"annotation {name}={value!r} must be a number")
             target[name] = float(value)
 
+    def set_episode(self, number: int) -> None:
+        """Number the next episode ``number`` (the ``episode`` timeline; e.g. the training
+        episode when only every K-th is recorded). Call between episodes.
+
+        Raises:
+            ValueError: unless ``number`` is an integer >= 0.
+        """
+        if isinstance(number, bool) or not isinstance(number, int) or number < 0:
+            raise ValueError(f"episode number {number!r} must be an integer >= 0")
+        self._next_episode = number
+
     def finish(self) -> None:
         """Send the buffered episode now: with its outcome if it ended, else as
         ``interrupted`` (``reset`` sends a running one as ``abandoned``). No-op without one."""
