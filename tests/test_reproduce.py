@@ -83,7 +83,12 @@ def test_end_to_end_writes_every_output(experiment, capsys):
         assert all((experiment / "runs" / run / name).is_file() for name in RUN_FILES)
 
     record = json.loads((experiment / "experiment.json").read_text())
-    assert record["experiment"] == {"methods": list(PAPER_METHODS), "learnings": 2, **BUDGET}
+    assert record["experiment"] == {
+        "methods": list(PAPER_METHODS),
+        "learnings": 2,
+        "store_timeouts": False,
+        **BUDGET,
+    }
     assert "crowdnav_pz_version" in record
 
     curves = list(csv.DictReader(io.StringIO((experiment / "curves.csv").read_text())))
