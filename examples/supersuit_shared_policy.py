@@ -13,8 +13,9 @@ slots: zero observation, reward 0, their actions ignored, until the episode ends
 SuperSuit's own ``black_death_v3`` (3.11.0) never reports that end for this env: it ends an
 episode only when every agent is terminated *and* truncated at once (fixed upstream by
 SuperSuit pull request #265, not in a release yet), so the vector env steps a finished episode
-(``ValueError: step() was called after the episode ended``). :class:`BlackDeath` below is that
-wrapper with the end detected as terminated *or* truncated.
+(``ValueError: step() was called after the episode ended``).
+:class:`crowdnav_pz.wrappers.BlackDeath` is that wrapper with the end detected as terminated
+*or* truncated.
 
 Run it (needs ``pip install -e ".[ecosystem]"``)::
 
@@ -34,53 +35,13 @@ from typing import Any
 import numpy as np
 import supersuit
 import torch
-from pettingzoo.utils import BaseParallelWrapper
 from stable_baselines3 import PPO
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT
-
-
-class BlackDeath(BaseParallelWrapper):
-    """Keep finished agents in the episode as zero-observation, zero-reward agents.
-
-    ``supersuit.black_death_v3`` with the episode's end taken as every live agent terminated
-    or truncated (PettingZoo's meaning; 3.11.0 requires both). While the episode goes on every
-    possible agent is reported, none of them done; at its end all of them are done and
-    ``agents`` empties, which is what ``pettingzoo_env_to_vec_env_v1`` needs to reset.
-    """
-
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
-        observations, infos = self.env.reset(seed=seed, options=options)
-        self.agents = self.env.agents[:]
-        return {**self._black(observations), **observations}, infos
-
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        live_actions = {agent: actions[agent] for agent in self.env.agents}
-        observations, rewards, terminations, truncations, infos = self.env.step(live_actions)
-        episode_over = not self.env.agents  # the robot's episode ended, for every agent
-        done = dict.fromkeys(self.agents, episode_over)
-        observations = {**self._black(observations), **observations}
-        rewards = {**dict.fromkeys(self.agents, 0.0), **rewards}
-        infos = {**{agent: {} for agent in self.agents}, **infos}
-        if episode_over:
-            # finished earlier (at the goal) counts as terminated; the others as the env says
-            terminated = {agent: terminations.get(agent, True) for agent in self.agents}
-            truncated = {agent: truncations.get(agent, False) for agent in self.agents}
-            self.agents = []
-            return observations, rewards, terminated, truncated, infos
-        return observations, rewards, done, dict(done), infos
-
-    def _black(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {
-            agent: np.zeros_like(self.observation_space(agent).low)
-            for agent in self.agents
-            if agent not in observations
-        }
+from crowdnav_pz.wrappers import BlackDeath
 
 
 @dataclass(frozen=True)

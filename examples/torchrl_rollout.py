@@ -12,9 +12,9 @@ dimension. Two settings matter for this env:
 
 TorchRL also turns every ``infos[agent]`` entry into a tensor, which the env's infos do not
 all allow (``outcome`` is None or a string, ``collisions`` a tuple of names, ``reward_terms`` a
-dict): :class:`NumericInfos` gives TorchRL numbers instead (``outcome`` as an index into
-``crowdnav_pz.OUTCOMES``, -1 while the episode goes on; the collision count; one entry per
-reward term).
+dict): :class:`crowdnav_pz.wrappers.NumericInfos` gives TorchRL numbers instead
+(``outcome`` as an index into ``crowdnav_pz.OUTCOMES``, -1 while the episode goes on; the
+collision count; one entry per reward term).
 
 Run it (needs ``pip install -e ".[ecosystem]"``)::
 
@@ -31,54 +31,13 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 import torch
-from pettingzoo.utils import BaseParallelWrapper
 from tensordict import TensorDictBase
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 import crowdnav_pz
 from agents.orca import ORCAPolicy
-
-
-class NumericInfos(BaseParallelWrapper):
-    """The env with every info entry a number, as TorchRL's ``PettingZooWrapper`` needs.
-
-    ``outcome``: index into ``crowdnav_pz.OUTCOMES``, -1 while the episode goes on; ``d_min``
-    (m); ``reached_goal``; ``collisions``: how many agents it overlapped; ``reward_goal``,
-    ``reward_collision``, ``reward_discomfort``: the named reward terms.
-    """
-
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, float]]]:
-        observations, infos = self.env.reset(seed=seed, options=options)
-        self.agents = self.env.agents
-        return observations, numeric_infos(infos)
-
-    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        observations, rewards, terminations, truncations, infos = self.env.step(actions)
-        self.agents = self.env.agents
-        return observations, rewards, terminations, truncations, numeric_infos(infos)
-
-
-def numeric_infos(infos: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
-    """The env's infos with every entry a number (see :class:`NumericInfos`)."""
-    return {
-        agent: {
-            "outcome": outcome_code(info["outcome"]),
-            "d_min": float(info["d_min"]),
-            "reached_goal": bool(info["reached_goal"]),
-            "collisions": len(info["collisions"]),
-            **{f"reward_{term}": float(value) for term, value in info["reward_terms"].items()},
-        }
-        for agent, info in infos.items()
-    }
-
-
-def outcome_code(outcome: str | None) -> int:
-    """``outcome`` as a number: its index in ``crowdnav_pz.OUTCOMES``, -1 for None."""
-    return -1 if outcome is None else crowdnav_pz.OUTCOMES.index(outcome)
+from crowdnav_pz.wrappers import NumericInfos
 
 
 def make_env(seed: int = 0, **kwargs: Any) -> PettingZooWrapper:
