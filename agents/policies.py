@@ -138,8 +138,10 @@ def load_policy(
     Raises:
         ValueError: when the directory is not a finished run (the message names the file),
             or its world does not fit ``world``: another observation size ``9 + 5 (num_agents
-            - 1)`` (another number of humans) or other kinematics. The message names the run
-            directory and both sizes.
+            - 1)`` (another number of humans), other kinematics, or another time step (its
+            lookahead steps at the run's ``dt``). The message names the run directory and
+            both values. Other differences (speeds, radii, rewards) are accepted: the policy
+            then scores with the run's own settings.
     """
     from agents.train import load_run  # torch: only when a run is loaded
 
@@ -158,6 +160,11 @@ def load_policy(
             f"observations of size {trained_size} ({trained.num_humans} human(s), "
             f"{trained.robot_kinematics} robot), this world's {agent} has observations of size "
             f"{size} ({world.num_humans} human(s), {kinematics}); train a run in this world"
+        )
+    if trained.time_step != world.time_step:  # its lookahead would step at the wrong dt
+        raise ValueError(
+            f"{run_dir}: the run's model does not fit this world: it was trained with "
+            f"time_step={trained.time_step} s, this world has time_step={world.time_step} s"
         )
     return policy
 

@@ -66,7 +66,8 @@ def record_main(namespace: argparse.Namespace) -> int:
 
     config, policy = load_run(namespace.run)
     learned = greedy_actors(load_human_policies(namespace.run, config))
-    shaper = _trained_shaper(namespace.run, config)
+    shaper, stored = trained_shaper(namespace.run, config)
+    attach_lookahead(policy, shaper, config)
     env = parallel_env(config.world)
     humans = human_policy(config)
 
@@ -84,10 +85,15 @@ def record_main(namespace: argparse.Namespace) -> int:
         try:
             for k in range(episodes):
                 seed = episode_seed(config.seed, _PHASE_TEST, k)
+                if stored is not None:  # every replay starts from the trained state
+                    shaper.load_state_dict(stored)
                 play_episode(recording, robot, humans, seed, shaper, annotate, learned=learned)
                 done += 1
         except KeyboardInterrupt:
-            print(f"crowdnav-pz record: interrupted; {namespace.out} holds {done} episode(s)")
+            print(
+                f"crowdnav-pz record: {namespace.out} keeps the {done} finished episode(s) "
+                "and the cut one, marked interrupted"
+            )
             raise
     print(f"recorded {done} episode(s) of {namespace.run} to {namespace.out}")
     return 0
@@ -146,6 +152,7 @@ class TrainingRecorder:
         self.segment = segment
         self.learned = tuple(learned)
         self._stack: ExitStack | None = None
+        self._stream: Any = None
         self._wrapper: Any = None
         self._end = 0
 
@@ -160,11 +167,13 @@ class TrainingRecorder:
         if self._wrapper is None or episode >= self._end or self._wrapper.env is not env:
             self._open(env, episode)
         wrapper = self._wrapper
-        wrapper.set_episode(episode)
+        # a block of max_steps + 1 steps per episode: unique and the same after a resume, so
+        # the segment files (one recording id) open together without overlapping
+        wrapper.set_episode(episode, first_step=episode * (env.unwrapped.config.max_steps + 1))
         try:
             yield wrapper
-        except BaseException:
-            self.close()
+        except BaseException as error:
+            self.close(error)
             raise
         wrapper.finish()
         if episode + self.every >= self._end:
@@ -172,36 +181,47 @@ class TrainingRecorder:
 
     def _open(self, env: Any, episode: int) -> None:
         from viz.recorder import RecordingWrapper
-        from viz.rrd import recording_file
+        from viz.rrd import new_stream, recording_file
 
         self.close()
         self.folder.mkdir(exist_ok=True)
-        name = f"rl_episodes_{episode:06d}"
+        if self._stream is None:  # one stream for every segment: rerun keeps threads per stream
+            self._stream = new_stream(f"{self.folder.parent.name}-training")
         stack = ExitStack()
         stream = stack.enter_context(
-            recording_file(
-                self.folder / f"{name}.rrd", recording_id=f"{self.folder.parent.name}-{name}"
-            )
+            recording_file(self.folder / f"rl_episodes_{episode:06d}.rrd", stream=self._stream)
         )
         self._stack = stack
         self._wrapper = RecordingWrapper(env, stream, episode=episode, learned=self.learned)
         self._end = (episode // self.segment + 1) * self.segment
 
-    def close(self) -> None:
-        """Send the buffered episode and write the open segment's file (no-op without one)."""
+    def close(self, error: BaseException | None = None) -> None:
+        """Send the buffered episode and write the open segment's file (no-op without one).
+
+        With ``error`` (closing because of it), the file is kept only if it holds an episode,
+        as :func:`viz.rrd.recording_file` does.
+        """
         stack, wrapper = self._stack, self._wrapper
         self._stack = self._wrapper = None
-        if stack is not None:
+        if stack is None:
+            return
+        try:
             wrapper.finish()
-            stack.close()
+        finally:
+            if error is None:
+                stack.close()
+            else:
+                stack.__exit__(type(error), error, error.__traceback__)
 
 
-def _trained_shaper(run_dir: Path, config: Any) -> Any:
-    """The run's shaper with its learned state (DTA's V) when the checkpoint holds one."""
+def trained_shaper(run_dir: Path, config: Any) -> tuple[Any, dict[str, Any] | None]:
+    """The run's shaper with its learned state (DTA's V) when the checkpoint holds one, and
+    that state (to restore before each replayed episode: replaying must not learn)."""
     from crowdnav_pz_cli.train import build_shaper
 
     shaper = build_shaper(config)
     path = Path(run_dir) / "checkpoint.pt"
+    stored = None
     if path.exists():
         stored = read_torch(path, _check_checkpoint)["shaper"]
         if isinstance(stored, dict) and stored:
@@ -209,4 +229,20 @@ def _trained_shaper(run_dir: Path, config: Any) -> Any:
                 shaper.load_state_dict(stored)
             except (KeyError, TypeError, ValueError) as error:
                 raise ValueError(f"{path}: shaping state does not fit the run ({error})") from None
-    return shaper
+        else:
+            stored = None
+    return shaper, stored
+
+
+def attach_lookahead(policy: Any, shaper: Any, config: Any) -> None:
+    """Give ``policy`` the shaped lookahead its run trained and was tested with
+    (``shape_lookahead``): ``F = gamma Phi(s') - Phi(s)`` of each candidate from ``shaper``."""
+    if not config.shaping_options.get("shape_lookahead"):
+        return
+    discount = config.step_discount
+
+    def lookahead(observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray):
+        now = shaper.potential(observation)
+        return discount * shaper.potential_batch(next_observations, terminal=terminal) - now
+
+    policy.lookahead_shaping = lookahead

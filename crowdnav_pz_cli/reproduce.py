@@ -35,7 +35,8 @@ task with ``num_cpus=1`` (``--backend ray``); both call the same :func:`run_lear
 (``Trainer(threads=1).run(resume=True)``), so results are byte-identical. A finished learning
 is one with ``evaluation.json``; it is never retrained. Ctrl-C asks every running learning to
 stop at its next episode boundary with a checkpoint and exits with 130; ``--resume`` then runs
-only what is missing, and on a finished experiment only aggregates again.
+only what is missing, and on a finished experiment only aggregates again. (On the Ray
+backend, Ctrl-C cancels the tasks; each keeps its last periodic checkpoint.)
 """
 
 from __future__ import annotations
@@ -642,7 +643,9 @@ class RayBackend:
             raise (cause if isinstance(cause, Exception) else error) from None
 
     def interrupt(self, handles: list[Any]) -> None:
-        """``ray.cancel`` (a SIGINT-like interrupt: the Trainer stops at a checkpoint)."""
+        """``ray.cancel`` (no force): Ray interrupts the task; what survives is the learning's
+        last checkpoint (at most ``checkpoint_every`` episodes old, written atomically), from
+        which ``--resume`` continues. Such a learning is reported as not finished."""
         for handle in handles:
             with contextlib.suppress(Exception):
                 self._ray.cancel(handle, force=False)

@@ -268,7 +268,11 @@ def train_main(namespace: argparse.Namespace) -> int:
 
 def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
+    from crowdnav_pz_cli.record import attach_lookahead, trained_shaper
+
     config, policy = load_run(namespace.run)
+    if config.shaping_options.get("shape_lookahead"):  # tested with its shaped lookahead
+        attach_lookahead(policy, trained_shaper(namespace.run, config)[0], config)
     episodes = config.test_episodes if namespace.episodes is None else namespace.episodes
     metrics = evaluate_policy(
         policy,

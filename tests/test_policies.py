@@ -247,3 +247,8 @@ def test_driver_gives_an_orca_model_cadrl_the_world_state() -> None:
     actions = driver.actions(observations, world_state=env.world_state)
     expected = policy.act(observations["human_1"], world_state=env.world_state, agent_index=2)
     np.testing.assert_array_equal(actions["human_1"], expected)
+
+
+def test_load_policy_refuses_another_time_step(run_dir):
+    with pytest.raises(ValueError, match=r"time_step=0\.1 s"):
+        load_policy(run_dir, CrowdNavConfig(time_step=0.1))

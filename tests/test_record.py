@@ -400,3 +400,46 @@ def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
     assert files == ["rl_episodes_000000.rrd", "rl_episodes_000004.rrd", "rl_episodes_000006.rrd"]
     episodes = [[s.episode for s in inspect_recording(folder / name)] for name in files]
     assert episodes == [[0, 1, 2, 3], [4, 5], [6, 7]]
+
+
+def test_evaluate_and_record_replay_a_shaped_lookahead_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "lookahead"
+    arguments = [*TINY_TRAIN, "--out", str(run), "--shape-lookahead"]
+    assert main(arguments) == 0
+    stored = json.loads((run / "evaluation.json").read_text())
+    capsys.readouterr()
+    assert main(["evaluate", str(run), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    printed = json.loads(text[: text.rindex("}") + 1])
+    assert {k: printed[k] for k in printed} == {k: stored[k] for k in printed}
+    out = tmp_path / "replay.rrd"
+    assert main(["record", str(run), "--episodes", "2", "--out", str(out)]) == 0
+    summaries = inspect_recording(out)
+    assert {s.steps for s in summaries} == {round(stored["navigation_time"] / 0.25)}
+    potentials = column(read_columns(out), "metrics/potential", "Scalars:scalars")
+    half = len(potentials) // 2
+    assert potentials[:half] == potentials[half:]  # each replay starts from the trained V
+
+
+def test_training_recorder_reuses_one_stream(tmp_path: Path) -> None:
+    import threading
+
+    from crowdnav_pz_cli.record import training_recorder
+
+    env = parallel_env()
+    recorder = training_recorder(tmp_path / "run", 1, segment=1)
+    (tmp_path / "run").mkdir()
+    before = None
+    for episode in range(6):
+        with recorder(env, episode) as recording:
+            play_episode(recording, orca_robot, ORCA, episode)
+        if episode == 1:
+            before = threading.active_count()
+    assert threading.active_count() == before  # no threads left behind per file
+    files = sorted(p.name for p in (tmp_path / "run" / "recordings").iterdir())
+    assert len(files) == 6 and all(name.endswith(".rrd") for name in files)
+    steps = [column(read_columns(tmp_path / "run" / "recordings" / f), "world/robot_0", "step")[0]
+             for f in files]  # fmt: skip
+    assert steps == [e * 101 for e in range(6)]  # a block of max_steps + 1 steps per episode

@@ -173,7 +173,9 @@ class RecordingWrapper(BaseParallelWrapper):
         self._buffer = _EpisodeBuffer(
             episode=self._next_episode,
             first_step=self._next_step,
-            seed=seed if isinstance(seed, int) else None,
+            seed=int(seed)
+            if isinstance(seed, int | np.integer) and not isinstance(seed, bool)
+            else None,
             states=[state],
         )
         return observations, infos
@@ -222,16 +224,22 @@ class RecordingWrapper(BaseParallelWrapper):
                 raise ValueError(f"annotation {name}={value!r} must be a number")
             target[name] = float(value)
 
-    def set_episode(self, number: int) -> None:
+    def set_episode(self, number: int, first_step: int | None = None) -> None:
         """Number the next episode ``number`` (the ``episode`` timeline; e.g. the training
-        episode when only every K-th is recorded). Call between episodes.
+        episode when only every K-th is recorded) and, if given, start it at ``first_step``
+        on the ``step`` timeline. Call between episodes.
 
         Raises:
-            ValueError: unless ``number`` is an integer >= 0.
+            ValueError: unless ``number`` (and ``first_step``) are integers >= 0.
         """
-        if isinstance(number, bool) or not isinstance(number, int) or number < 0:
-            raise ValueError(f"episode number {number!r} must be an integer >= 0")
+        for name, value in (("episode number", number), ("first_step", first_step)):
+            if value is None and name == "first_step":
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"{name} {value!r} must be an integer >= 0")
         self._next_episode = number
+        if first_step is not None:
+            self._next_step = first_step
 
     def finish(self) -> None:
         """Send the buffered episode now: with its outcome if it ended, else as
@@ -291,8 +299,14 @@ class RecordingWrapper(BaseParallelWrapper):
     def _send(self, buffer: _EpisodeBuffer, outcome: str) -> None:
         """Log one finished (or cut) episode in columns, then its events and summary."""
         stream = self.stream
-        states = np.stack(buffer.states)  # (T + 1, A, 9)
-        steps = len(buffer.rewards)
+        # every list has one entry per step (states one more), unless an interrupt landed
+        # between their appends: keep the steps all of them hold
+        steps = min(len(buffer.states) - 1, len(buffer.rewards), len(buffer.d_min),
+                    len(buffer.annotations))  # fmt: skip
+        states = np.stack(buffer.states[: steps + 1])  # (T + 1, A, 9)
+        buffer.rewards, buffer.d_min = buffer.rewards[:steps], buffer.d_min[:steps]
+        buffer.annotations = buffer.annotations[:steps]
+        buffer.events = [event for event in buffer.events if event[0] <= steps]
         dt = self.config.time_step
         sequence = buffer.first_step + np.arange(steps + 1)
 
@@ -403,7 +417,8 @@ class RecordingWrapper(BaseParallelWrapper):
         humans = self.possible_agents[1:]
         if not humans:
             return {}
-        observations = robot_observations(states)
+        # float32, as the env's observations the shaper tests, so both agree on the boundary
+        observations = robot_observations(states).astype(np.float32)
         achieved: dict[str, int] = {}
         for index, human in enumerate(humans):
             outlines, defined = cone_polygons(

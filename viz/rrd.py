@@ -43,45 +43,65 @@ def _check_output(path: Path) -> None:
         raise ValueError(f"{path}: the directory {parent} is not writable")
 
 
+def new_stream(recording_id: str | None = None) -> rr.RecordingStream:
+    """An explicit crowdnav-pz rerun stream (no sink yet; ``log_time`` off).
+
+    One stream can write several files in turn (:func:`recording_file` with ``stream=``):
+    rerun keeps a few threads per stream for the life of the process, so a long run that
+    writes many files should reuse one stream.
+    """
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
+    stream.set_log_time_enabled(False)  # steps and sim_time are the clocks that matter
+    return stream
+
+
 @contextmanager
 def recording_file(
     path: str | Path,
     *,
     recording_id: str | None = None,
     viewer: str = "none",
+    stream: rr.RecordingStream | None = None,
 ) -> Iterator[rr.RecordingStream]:
     """An explicit rerun stream writing to ``path`` (``.rrd``), with the default blueprint.
 
     Args:
         path: the target file; its directory must exist and be writable.
-        recording_id: the recording's id (default: a random UUID).
-        viewer: one of :data:`VIEWERS`.
+        recording_id: the recording's id (default: a random UUID); ignored with ``stream``.
+        viewer: one of :data:`VIEWERS` (only ``none`` with ``stream``).
+        stream: a stream from :func:`new_stream` to reuse (its file sink is set to ``path``
+            and closed on exit); default: a new stream.
 
     Yields:
         The :class:`rerun.RecordingStream`; on exit it is flushed and the file renamed into
         place (on an exception only if it holds an episode, see the module docstring).
 
     Raises:
-        ValueError: on a path that cannot be written or an unknown viewer.
+        ValueError: on a path that cannot be written, an unknown viewer, or a live viewer
+            that cannot start (e.g. its port is taken).
     """
     path = Path(path)
     _check_output(path)
     if viewer not in VIEWERS:
         raise ValueError(f"viewer={viewer!r} is unknown; accepted: {', '.join(VIEWERS)}")
+    if stream is not None and viewer != "none":
+        raise ValueError("a reused stream writes files only: viewer must be 'none'")
     partial = path.with_name(path.name + ".partial")
-    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id or str(uuid.uuid4()))
-    stream.set_log_time_enabled(False)  # steps and sim_time are the clocks that matter
-    blueprint = default_blueprint()
+    stream = stream if stream is not None else new_stream(recording_id)
     sinks: list[Any] = [rr.FileSink(str(partial))]
-    if viewer == "spawn":
-        stream.spawn(connect=False)
-        sinks.append(rr.GrpcSink())
-    elif viewer == "serve":
-        sinks.append(rr.GrpcServerSink())
     try:
-        stream.set_sinks(*sinks, default_blueprint=blueprint)
-    except (OSError, RuntimeError) as error:
-        raise ValueError(f"{path}: cannot open for writing ({error})") from None
+        if viewer == "spawn":
+            stream.spawn(connect=False)
+            sinks.append(rr.GrpcSink())
+        elif viewer == "serve":
+            sinks.append(rr.GrpcServerSink())
+        stream.set_sinks(*sinks, default_blueprint=default_blueprint())
+    except Exception as error:  # rerun raises its own kinds for a taken port or a bad path
+        stream.disconnect()
+        partial.unlink(missing_ok=True)
+        what = {"none": "cannot open it for writing", "spawn": "cannot start a viewer",
+                "serve": "cannot start the gRPC server"}[viewer]  # fmt: skip
+        raise ValueError(f"{path}: {what} ({error})") from None
     try:
         yield stream
     except BaseException:
