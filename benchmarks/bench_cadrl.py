@@ -99,6 +99,43 @@ def bench_full(seed: int) -> dict[str, float]:
     return times
 
 
+def figures(quick: bool = True, full: bool = False, seed: int = 4) -> list:
+    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (``full``: the whole learning).
+
+    Quick: half the calls per timed loop and 3 timed loops (3 episodes).
+    """
+    from benchmarks.suite import Figure
+
+    torch.set_num_threads(1)
+    scale, repeat = (0.5, 3) if quick else (1.0, 5)
+
+    def calls(number: int) -> int:
+        return max(1, round(number * scale))
+
+    episode_ms, steps = bench_episode(3 if quick else 5)
+    result = [
+        Figure(
+            "greedy decision, 81 actions, 1 human",
+            bench_decision(calls(2000), repeat),
+            "us",
+            target="<= 100",
+        ),
+        Figure(
+            "greedy decision, 81 actions, 5 humans", bench_decision(calls(1000), repeat, 5), "us"
+        ),
+        Figure("SGD step, batch 100", bench_batch(calls(1000), repeat), "us"),
+        Figure(f"RL episode ({steps} steps, no training)", episode_ms, "ms"),
+    ]
+    if full:
+        for name, value in bench_full(seed).items():
+            if name == "success_rate":
+                result.append(Figure(f"full learning (seed {seed}): success rate", value, ""))
+            else:
+                target = "< 60" if name == "total" else ""
+                result.append(Figure(f"full learning: {name}", value, "s", target=target))
+    return result
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -95,6 +95,18 @@ def run(number: int = 3000, repeat: int = 7) -> list[tuple[str, float, str, floa
     ]
 
 
+def figures(quick: bool = True, number: int | None = None, repeat: int | None = None) -> list:
+    """The ``run()`` rows as :class:`benchmarks.suite.Figure` (quick: fewer, shorter loops)."""
+    from benchmarks.suite import Figure
+
+    number = number or (1000 if quick else 3000)
+    repeat = repeat or (5 if quick else 7)
+    return [
+        Figure(name, value, unit, target="" if np.isnan(target) else f"<= {target:.0f}")
+        for name, value, unit, target in run(number, repeat)
+    ]
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

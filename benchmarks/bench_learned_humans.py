@@ -67,6 +67,25 @@ def greedy_step_us(repeat: int) -> dict[str, float]:
     return result
 
 
+def figures(quick: bool = True, repeat: int | None = None, episodes: int | None = None) -> list:
+    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (quick: 3 repeats x 10 episodes)."""
+    from benchmarks.suite import Figure
+
+    torch.set_num_threads(1)
+    repeat = repeat or 3
+    episodes = episodes or (10 if quick else 20)
+    orca_ms, orca_steps = rl_episode_ms("orca", episodes, repeat)
+    learned_ms, learned_steps = rl_episode_ms("cadrl", episodes, repeat)
+    greedy = greedy_step_us(repeat)
+    return [
+        Figure(f"RL episode, ORCA human ({orca_steps:.0f} steps)", orca_ms, "ms"),
+        Figure(f"RL episode, learned human ({learned_steps:.0f} steps)", learned_ms, "ms"),
+        Figure("ratio learned / ORCA", learned_ms / orca_ms, "x"),
+        Figure("greedy step, ORCA human", greedy["orca"], "us"),
+        Figure("greedy step, learned human", greedy["cadrl"], "us"),
+    ]
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -105,7 +105,9 @@ class Row:
     lp3_share: float
 
 
-def measure(case: str, observations: np.ndarray, batch: int | None, number: int) -> Row:
+def measure(
+    case: str, observations: np.ndarray, batch: int | None, number: int, repeats: int = 7
+) -> Row:
     """Time ``observations`` both ways; per-decision microseconds.
 
     ``batch`` None calls ``act`` once per row; otherwise ``act_batch`` runs on consecutive
@@ -133,11 +135,66 @@ def measure(case: str, observations: np.ndarray, batch: int | None, number: int)
 
     ours = ours_single if batch is None else ours_batched
     difference = float(np.abs(ours() - rvo2()).max())
-    ours_s = best_time(ours, 7, number) / decisions
-    rvo2_s = best_time(rvo2, 7, number) / decisions
+    ours_s = best_time(ours, repeats, number) / decisions
+    rvo2_s = best_time(rvo2, repeats, number) / decisions
     form = "act() per decision" if batch is None else f"act_batch(B={batch})"
     share = float(POLICY.solve(observations).used_lp3.mean())
     return Row(case, form, ours_s * 1e6, rvo2_s * 1e6, difference, share)
+
+
+def figures(quick: bool = True, scale: float | None = None, repeats: int | None = None) -> list:
+    """:func:`main`'s rows as :class:`benchmarks.suite.Figure`, RVO2 (pyrvo) as the anchor.
+
+    Quick: half the calls per timed loop (``scale``) and 5 timed loops (``repeats``).
+    """
+    from benchmarks.suite import Figure
+
+    scale = scale or (0.5 if quick else 1.0)
+    repeats = repeats or (5 if quick else 7)
+
+    def calls(number: int) -> int:
+        return max(1, round(number * scale))
+
+    rng = np.random.default_rng(0)
+    pairs = pair_observations(rng, 64)
+    groups = np.concatenate([crowd_observations(rng, 11, 6.0)[:1] for _ in range(64)])
+    crowd = crowd_observations(rng, 64, 16.0)
+    cadrl = np.repeat(pairs[:1], 81, axis=0)
+    cadrl[:, 2:4] = rng.uniform(-1, 1, (81, 2))
+    cases = [
+        ("1 decision, 1 neighbour", pairs[:8], None, 50),
+        ("1 decision, 1 neighbour", pairs[:8], 1, 50),
+        ("2 decisions, 1 neighbour each", pairs[:8], 2, 50),
+        ("4 decisions, 1 neighbour each", pairs[:8], 4, 50),
+        ("1 decision, 10 neighbours", groups[:8], None, 30),
+        ("1 decision, 10 neighbours", groups[:8], 1, 30),
+        ("4 decisions, 10 neighbours each", groups[:8], 4, 30),
+        ("64 decisions, 1 neighbour each", pairs, 64, 40),
+        ("81 decisions, 1 neighbour (CADRL)", cadrl, 81, 40),
+        ("64 decisions, 10 neighbours each", groups, 64, 10),
+        ("crowd of 64, 63 neighbours each", crowd, 64, 3),
+    ]
+    rows = [
+        measure(case, observations, batch, calls(number), repeats)
+        for case, observations, batch, number in cases
+    ]
+    result = [
+        Figure(f"{row.case}, {row.ours_form}", row.ours_us, "us", row.rvo2_us, "pyrvo")
+        for row in rows
+    ]
+    obs64 = crowd.astype(np.float64)
+    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    shared = best_time(lambda: pyrvo_shared_crowd(crowd, prefs), repeats, calls(20))
+    result.append(
+        Figure(
+            f"crowd of 64, {rows[-1].ours_form}, vs RVO2 one shared sim",
+            rows[-1].ours_us,
+            "us",
+            shared / len(crowd) * 1e6,
+            "pyrvo shared sim",
+        )
+    )
+    return result
 
 
 def main() -> None:

@@ -73,6 +73,25 @@ def bench_training(repeat: int, episodes: int) -> tuple[float, float]:
     return min(results[False]) * 1e3, min(results[True]) * 1e3
 
 
+def figures(quick: bool = True, repeat: int | None = None, episodes: int | None = None) -> list:
+    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (quick: 3 repeats x 10 episodes)."""
+    from benchmarks.suite import Figure
+
+    torch.set_num_threads(1)
+    repeat = repeat or (3 if quick else 5)
+    episodes = episodes or (10 if quick else 20)
+    plain, recorded, steps = bench_episode(repeat, episodes)
+    train_plain, train_recorded = bench_training(repeat, episodes)
+    return [
+        Figure(f"ORCA episode ({steps} steps), plain", plain, "ms"),
+        Figure("ORCA episode, recorded", recorded, "ms"),
+        Figure("recording cost per step", (recorded - plain) / steps * 1e3, "us"),
+        Figure("RL training episode (100 SGD batches), plain", train_plain, "ms"),
+        Figure("RL training episode, --record-every 1", train_recorded, "ms"),
+        Figure("ratio recorded / plain", train_recorded / train_plain, "x", target="<= 1.25"),
+    ]
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
