@@ -66,15 +66,12 @@ class Policy(Protocol):
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """The action ``(2,)`` for one observation ``(D,)``."""
-        ...
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         """The actions ``(B, 2)`` for ``B`` observations ``(B, D)``, row by row as :meth:`act`."""
-        ...
 
     def reset(self) -> None:
         """Forget any per-episode memory; called before every episode."""
-        ...
 
 
 @dataclass(frozen=True)

@@ -430,28 +430,18 @@ class HumanLearner:
         config = self.config
         if self.stores(track):
             self._store_td(track)
-        losses = (
-            [
-                self.learner.train_batch(*self.memory.sample(self.rng, config.batch_size))
-                for _ in range(config.train_batches)
-            ]
-            if len(self.memory)
-            else []
-        )
+        losses = sgd_batches(self.learner, self.memory, self.rng, config)
         if (episode + 1) % config.target_update == 0:
             self.target.load_state_dict(self.network.state_dict())
         return losses
 
     def _store_td(self, track: AgentTrack) -> None:
         states = _rotated_holonomic(track.observations)
-        targets = track.rewards + track.shaping
-        if track.steps > 1:
-            next_values = evaluate(self.target, states[1:]).min(axis=-1)
-            targets[:-1] += self.discount * next_values
-        if track.outcome in ("timeout", "truncated"):  # store_timeouts only: bootstrap the cut
-            last = evaluate(self.target, _rotated_holonomic(track.final_observation[None]))
-            targets[-1] += self.discount * float(last.min())
-        self.memory.push(states, targets.astype(np.float32))
+        cut = track.outcome in ("timeout", "truncated")  # store_timeouts only: bootstrap it
+        final = _rotated_holonomic(track.final_observation[None]) if cut else None
+        targets = td_targets(self.target, states, track.rewards + track.shaping, self.discount,
+                             final)  # fmt: skip
+        self.memory.push(states, targets)
 
     def state_dict(self) -> dict[str, Any]:
         """Everything to continue exactly (networks, optimiser, memory, generator, shaper)."""
@@ -487,6 +477,56 @@ def _tensors(state: dict[str, Any]) -> dict[str, Any]:
 
 def _arrays(state: dict[str, Any]) -> dict[str, Any]:
     return {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
+
+
+def sgd_batches(
+    learner: ValueLearner, memory: ReplayMemory, rng: np.random.Generator, config: TrainConfig
+) -> list[float]:
+    """``config.train_batches`` SGD steps on batches sampled from ``memory``; their losses
+    (none while the memory is empty)."""
+    if not len(memory):
+        return []
+    return [
+        learner.train_batch(*memory.sample(rng, config.batch_size))
+        for _ in range(config.train_batches)
+    ]
+
+
+def td_targets(
+    target: ValueNetwork,
+    states: np.ndarray,
+    rewards: np.ndarray,
+    discount: float,
+    final_state: np.ndarray | None = None,
+) -> np.ndarray:
+    """CrowdNav's push-time TD targets of one stored episode, float32 ``(T,)``.
+
+    ``r_t + discount V_target(s_{t+1})`` for every step but the last, whose target is ``r_T``
+    alone, or ``r_T + discount V_target(final_state)`` when the episode was cut (a stored
+    timeout). ``states`` are the rotated states ``(T, H, 13)``, ``rewards`` the learner's
+    rewards (env reward plus shaping) ``(T,)``; ``V`` is the minimum over the humans.
+    """
+    targets = np.array(rewards, dtype=np.float64)
+    if len(states) > 1:
+        targets[:-1] += discount * evaluate(target, states[1:]).min(axis=-1)
+    if final_state is not None:
+        targets[-1] += discount * float(evaluate(target, final_state).min())
+    return targets.astype(np.float32)
+
+
+def shaped_lookahead(
+    shaper: Shaper, discount: float
+) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """The ``shape_lookahead`` hook of :class:`~agents.cadrl.CADRLPolicy`: ``F = discount
+    Phi(s') - Phi(s)`` of candidate next states ``(B, D)``, from the shaper's current state."""
+
+    def lookahead(
+        observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
+    ) -> np.ndarray:
+        now = shaper.potential(observation)
+        return discount * shaper.potential_batch(next_observations, terminal=terminal) - now
+
+    return lookahead
 
 
 class Trainer:
@@ -549,7 +589,7 @@ class Trainer:
         self.target = copy.deepcopy(self.network)
         self.policy = make_policy(config, self.network)
         if config.shaping_options.get("shape_lookahead"):
-            self.policy.lookahead_shaping = self._lookahead_shaping
+            self.policy.lookahead_shaping = shaped_lookahead(self.shaper, config.step_discount)
         self.learner = ValueLearner(self.network, config.il_learning_rate, config.momentum)
         self.memory = ReplayMemory(config.capacity, world.num_humans)
         self.rng = np.random.default_rng(config.seed)
@@ -767,14 +807,7 @@ class Trainer:
             played = self._play_rl(robot, episode, learned)
             if played.outcome in ("success", "collision") or config.store_timeouts:
                 self._store_td(played)
-            losses = (
-                [
-                    self.learner.train_batch(*self.memory.sample(self.rng, config.batch_size))
-                    for _ in range(config.train_batches)
-                ]
-                if len(self.memory)
-                else []
-            )
+            losses = sgd_batches(self.learner, self.memory, self.rng, config)
             if (episode + 1) % config.target_update == 0:
                 self.target.load_state_dict(self.network.state_dict())
             row = _row(episode, played, epsilon, losses, config, self.shaper.summary())
@@ -844,29 +877,17 @@ class Trainer:
         return rotate(joint_states(observations), unicycle=unicycle)
 
     def _store_td(self, played: Episode) -> None:
-        config = self.config
         states = self._rotated(played.observations)
-        targets = played.rewards + played.shaping
-        if played.steps > 1:
-            next_values = evaluate(self.target, states[1:]).min(axis=-1)
-            targets[:-1] += config.step_discount * next_values
-        if played.outcome == "timeout":  # only when store_timeouts: bootstrap the truncation
-            last = evaluate(self.target, self._rotated(played.final_observation[None]))
-            targets[-1] += config.step_discount * float(last.min())
-        self.memory.push(states, targets.astype(np.float32))
+        cut = played.outcome == "timeout"  # only when store_timeouts: bootstrap the truncation
+        final = self._rotated(played.final_observation[None]) if cut else None
+        targets = td_targets(self.target, states, played.rewards + played.shaping,
+                             self.config.step_discount, final)  # fmt: skip
+        self.memory.push(states, targets)
 
     def _reset_optimiser(self) -> None:
         self.learner = ValueLearner(
             self.network, self.config.rl_learning_rate, self.config.momentum
         )
-
-    def _lookahead_shaping(
-        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
-    ) -> np.ndarray:
-        """``F = gamma Phi(s') - Phi(s)`` of candidate next states, from the shaper's state."""
-        now = self.shaper.potential(observation)
-        after = self.shaper.potential_batch(next_observations, terminal=terminal)
-        return self.config.step_discount * after - now
 
     def _close_recorder(self) -> None:
         """Let a recorder that keeps files open across episodes (``close()``) write them."""

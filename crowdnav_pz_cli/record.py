@@ -31,6 +31,7 @@ from agents.train import (
     human_policy,
     load_human_policies,
     load_run,
+    shaped_lookahead,
 )
 from crowdnav_pz import parallel_env
 
@@ -236,13 +237,6 @@ def trained_shaper(run_dir: Path, config: Any) -> tuple[Any, dict[str, Any] | No
 
 def attach_lookahead(policy: Any, shaper: Any, config: Any) -> None:
     """Give ``policy`` the shaped lookahead its run trained and was tested with
-    (``shape_lookahead``): ``F = gamma Phi(s') - Phi(s)`` of each candidate from ``shaper``."""
-    if not config.shaping_options.get("shape_lookahead"):
-        return
-    discount = config.step_discount
-
-    def lookahead(observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray):
-        now = shaper.potential(observation)
-        return discount * shaper.potential_batch(next_observations, terminal=terminal) - now
-
-    policy.lookahead_shaping = lookahead
+    (``shape_lookahead``), from ``shaper`` (:func:`agents.train.shaped_lookahead`)."""
+    if config.shaping_options.get("shape_lookahead"):
+        policy.lookahead_shaping = shaped_lookahead(shaper, config.step_discount)

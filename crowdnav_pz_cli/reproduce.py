@@ -526,27 +526,21 @@ class Backend(Protocol):
 
     def submit(self, learning: Learning) -> Any:
         """Start one learning; return its handle."""
-        ...
 
     def wait(self, handles: list[Any], timeout: float) -> list[Any]:
         """The handles of ``handles`` that are done (waiting at most ``timeout`` s)."""
-        ...
 
     def result(self, handle: Any) -> LearningResult:
         """The result of a done handle (raises the learning's error)."""
-        ...
 
     def interrupt(self, handles: list[Any]) -> None:
         """Ask every running learning to stop at a checkpoint, and cancel the rest."""
-        ...
 
     def terminate(self) -> None:
         """Stop every learning now (a second Ctrl-C)."""
-        ...
 
     def close(self) -> None:
         """Release the workers."""
-        ...
 
 
 class LocalBackend:

@@ -418,7 +418,7 @@ class RecordingWrapper(BaseParallelWrapper):
         if not humans:
             return {}
         # float32, as the env's observations the shaper tests, so both agree on the boundary
-        observations = robot_observations(states).astype(np.float32)
+        observations = robot_observations(states)
         achieved: dict[str, int] = {}
         for index, human in enumerate(humans):
             outlines, defined = cone_polygons(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from crowdnav_pz.observation import observation_index
 from shaping.subgoals import CONE_HIGH_DEG, CONE_LOW_DEG
 
 CONE_LENGTH = 2.0
@@ -69,16 +70,16 @@ def arena_outline(bound: float) -> np.ndarray:
 
 
 def robot_observations(states: np.ndarray) -> np.ndarray:
-    """The robot's observation layout built from full states, batched over time.
+    """The robot's observations, batched over time, exactly as the env builds them.
 
     Args:
         states: full states ``[px, py, vx, vy, r, gx, gy, v_pref, theta]``, ``(T, A, 9)``,
             robot first.
 
     Returns:
-        float64 ``(T, 9 + 5 (A - 1))``: the robot's own state, then ``[px, py, vx, vy, r]`` of
-        every human in index order (the env's layout, in float64).
+        float32 ``(T, 9 + 5 (A - 1))``: the robot's row of
+        :func:`crowdnav_pz.observation.build_observations` at every time.
     """
-    states = np.asarray(states, dtype=np.float64)
-    steps = states.shape[0]
-    return np.concatenate([states[:, 0, :], states[:, 1:, :5].reshape(steps, -1)], axis=1)
+    states = np.asarray(states)
+    index = observation_index(states.shape[1])[0]
+    return states.reshape(states.shape[0], -1)[:, index].astype(np.float32)
