@@ -1,20 +1,33 @@
 """Files of a run directory, written atomically (temp file in the same folder, then rename).
 
 A reader never sees a half-written file: a crash or ``SIGKILL`` leaves either the old file or
-the new one. Loading checks structure and names the file on any problem.
+the new one (and perhaps a stale ``.<name>.*.tmp`` sibling, which
+:func:`remove_stale_temporaries` clears). A failed write (a full disk) leaves the old file as
+it was and raises an ``OSError`` naming the file.
+
+Reading checks integrity and names the file on any problem, so a damaged file is never used:
+JSON run files carry a ``sha256`` of their contents (:func:`json_digest`), torch files are zip
+archives whose every member's CRC-32 is checked before ``torch.load``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
 import torch
+
+from crowdnav_pz.faults import fault_point
+
+CHECKSUM_KEY = "sha256"
+"""The key of a JSON run file's checksum (see :func:`json_digest`)."""
 
 
 @contextlib.contextmanager
@@ -24,9 +37,12 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     On an error nothing at ``path`` changes and the temporary file is removed.
     """
     path = Path(path)
-    descriptor, temporary = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-    )
+    try:
+        descriptor, temporary = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
+        )
+    except OSError as error:
+        raise _write_error(path, error) from None
     try:
         os.chmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; a run file is a normal file
         with os.fdopen(
@@ -35,11 +51,42 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
             yield handle
             handle.flush()
             os.fsync(handle.fileno())
+        fault_point(f"write:{path.name}")
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
+        if isinstance(error, OSError) and not isinstance(error, FileNotFoundError):
+            raise _write_error(path, error) from None
         raise
+
+
+def _write_error(path: Path, error: OSError) -> OSError:
+    """``error`` with a message that names ``path`` and says the old file is unchanged."""
+    reason = error.strerror or str(error)
+    return OSError(
+        error.errno, f"could not write {path} ({reason}); the previous {path.name} is unchanged"
+    )
+
+
+def append_text(path: Path, text: str) -> None:
+    """Append ``text`` to ``path`` in one write (not atomic: a reader of an append-only log such
+    as ``episodes.csv`` must accept a cut-off last line); an ``OSError`` naming the file."""
+    try:
+        with Path(path).open("a", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+    except OSError as error:
+        reason = error.strerror or str(error)
+        raise OSError(error.errno, f"could not append to {path} ({reason})") from None
+
+
+def remove_stale_temporaries(directory: Path) -> list[Path]:
+    """Delete the temporary files that killed writers left in ``directory``; return them."""
+    stale = sorted(Path(directory).glob(".*.tmp"))
+    for path in stale:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+    return stale
 
 
 def _umask() -> int:
@@ -48,21 +95,49 @@ def _umask() -> int:
     return mask
 
 
-def write_json(path: Path, data: Any) -> None:
-    """``data`` as indented JSON with sorted keys, atomically."""
+def json_digest(data: Any) -> str:
+    """SHA-256 (hex) of ``data`` as canonical JSON (sorted keys, no spaces)."""
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def write_json(path: Path, data: Any, *, checksum: bool = True) -> None:
+    """``data`` as indented JSON with sorted keys, atomically.
+
+    With ``checksum`` (default; ``data`` must be a dict) the file gets a ``"sha256"`` key,
+    :func:`json_digest` of the other keys, which :func:`read_json` verifies.
+    """
+    if checksum:
+        if not isinstance(data, dict) or CHECKSUM_KEY in data:
+            raise ValueError(f"{path}: a checksummed JSON file holds a dict without {CHECKSUM_KEY}")
+        data = {**data, CHECKSUM_KEY: json_digest(data)}
     with atomic_open(path) as handle:
         json.dump(data, handle, indent=2, sort_keys=True)
         handle.write("\n")
 
 
-def read_json(path: Path) -> Any:
-    """JSON from ``path``; a ``ValueError`` naming the file when it is unreadable or not JSON."""
+def read_json(path: Path, *, checksum: bool = True) -> Any:
+    """JSON from ``path``; a ``ValueError`` naming the file when it is unreadable or not JSON.
+
+    With ``checksum`` (default) the file must be a dict whose ``"sha256"`` matches its other
+    keys (a truncated, edited or damaged file is refused); the result is without that key.
+    """
     try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ValueError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"{path}: not a readable JSON file ({error})") from None
+    if not checksum:
+        return data
+    if not isinstance(data, dict) or not isinstance(data.get(CHECKSUM_KEY), str):
+        raise ValueError(f"{path}: has no {CHECKSUM_KEY} checksum, so it cannot be trusted")
+    stored = data.pop(CHECKSUM_KEY)
+    if stored != json_digest(data):
+        raise ValueError(
+            f"{path}: checksum mismatch: the file was changed or damaged after it was written"
+        )
+    return data
 
 
 def write_torch(path: Path, data: Any) -> None:
@@ -74,8 +149,20 @@ def write_torch(path: Path, data: Any) -> None:
 def read_torch(path: Path, check: Callable[[Any], str | None] | None = None) -> Any:
     """``torch.load`` (weights only) with a ``ValueError`` naming the file on any problem.
 
+    The zip archive's CRC-32s are checked first: a truncated or damaged file is refused.
+
     ``check`` returns an error text for a loaded object of the wrong structure.
     """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            damaged = archive.testzip()
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except Exception as error:  # zipfile raises several kinds for a damaged archive
+        problem = f"damaged or truncated (not a whole torch file: {error})"
+        raise ValueError(f"{path}: {problem}") from None
+    if damaged is not None:
+        raise ValueError(f"{path}: damaged (CRC-32 mismatch in {damaged})")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except FileNotFoundError:

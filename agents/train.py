@@ -19,7 +19,9 @@ Run directory: ``config.json`` (every setting and the package version), ``episod
 row per RL episode), ``checkpoint.pt`` (everything needed to continue: networks, optimiser,
 replay memory, generator state, CSV rows), ``model.pt`` (the final value network),
 ``evaluation.json``. Every file is written atomically; a run killed at any moment and resumed
-ends with the same bytes as an uninterrupted one.
+ends with the same bytes as an uninterrupted one. Resuming checks what it reads and refuses a
+damaged file by name (:mod:`agents.runfiles`; ``episodes.csv`` against the checkpoint's rows,
+:func:`check_episodes_csv`).
 
 Randomness: one ``numpy.random.Generator`` (exploration and replay sampling) and one
 ``torch.Generator`` (network initialisation), both from ``seed``; each episode's env seed is
@@ -111,9 +113,18 @@ from agents.learner import ValueLearner
 from agents.linear import LinearPolicy
 from agents.orca import ORCAPolicy
 from agents.replay import ReplayMemory
-from agents.runfiles import atomic_open, read_json, read_torch, write_json, write_torch
+from agents.runfiles import (
+    append_text,
+    atomic_open,
+    read_json,
+    read_torch,
+    remove_stale_temporaries,
+    write_json,
+    write_torch,
+)
 from crowdnav_pz import CrowdNavConfig, RewardConfig, __version__, parallel_env
 from crowdnav_pz.config import human_name
+from crowdnav_pz.faults import fault_point
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 """Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
@@ -145,6 +156,8 @@ CSV_COLUMNS: tuple[str, ...] = (
 ``shaping_return`` the sum of the shaping terms F, ``subgoals`` the subgoals achieved and
 ``potentials`` the shaper's potential table after the episode (JSON; empty without shaping)."""
 
+CHECKPOINT_FORMAT = 2
+"""Version of ``checkpoint.pt``'s layout (2: the episode rows as CSV text)."""
 _PHASE_IL = 1
 _PHASE_RL = 2
 _PHASE_TEST = 3
@@ -626,6 +639,7 @@ class Trainer:
                     f"{config_path} holds another run's settings ({differing}); resume with the "
                     "same settings or choose another --out"
                 )
+            remove_stale_temporaries(self.out)  # left by a writer killed before its rename
             return
         if occupied:
             raise ValueError(f"{self.out} has no config.json: it is not a run directory")
@@ -637,7 +651,7 @@ class Trainer:
         write_torch(
             self.paths["checkpoint.pt"],
             {
-                "format": 1,
+                "format": CHECKPOINT_FORMAT,
                 "phase": self.phase,
                 "episode": episode,
                 "network": self.network.state_dict(),
@@ -648,7 +662,8 @@ class Trainer:
                     for key, value in self.memory.state_dict().items()
                 },
                 "rng": self.rng.bit_generator.state,
-                "rows": self.rows,
+                # as text: a list of dicts pickles to other bytes after a resume (shared strings)
+                "rows": csv_text(self.csv_columns, self.rows),
                 "shaper": _shaper_state(self.shaper),
                 **(
                     {"humans": [h.state_dict() for h in self.human_learners]}
@@ -676,7 +691,8 @@ class Trainer:
         except (RuntimeError, ValueError, KeyError) as error:
             raise ValueError(f"{path}: does not fit this run ({error})") from None
         self.rng.bit_generator.state = state["rng"]
-        self.rows = list(state["rows"])
+        self.rows = parse_rows(state["rows"])
+        check_episodes_csv(self.paths["episodes.csv"], self.csv_columns, self.rows, path)
         try:
             self.shaper.load_state_dict(state["shaper"])
         except (KeyError, TypeError, ValueError) as error:
@@ -698,12 +714,8 @@ class Trainer:
         return int(state["episode"])
 
     def _write_csv(self) -> None:
-        buffer = io.StringIO(newline="")
-        writer = csv.DictWriter(buffer, fieldnames=self.csv_columns, lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(self.rows)
         with atomic_open(self.paths["episodes.csv"]) as handle:
-            handle.write(buffer.getvalue())
+            handle.write(csv_text(self.csv_columns, self.rows))
 
     # ------------------------------------------------------------------ phases
     def run(self, resume: bool = False) -> dict[str, Any]:
@@ -766,6 +778,7 @@ class Trainer:
         self.learner.learning_rate = config.il_learning_rate
         if len(self.memory):
             for _ in _bar(range(config.il_epochs), self.progress, "imitation epochs"):
+                fault_point("imitation.epoch")
                 self._stop_if_requested("during imitation; --resume restarts imitation")
                 for states, values in self.memory.epoch(self.rng, config.batch_size):
                     self.learner.train_batch(states, values)
@@ -814,10 +827,9 @@ class Trainer:
             for human in self.human_learners:
                 track = played.humans[human.name]
                 row.update(_human_row(human, track, human.learn(track, episode)))
+            fault_point("rl.episode")
             self.rows.append(row)
-            with self.paths["episodes.csv"].open("a", encoding="utf-8", newline="") as handle:
-                writer = csv.DictWriter(handle, fieldnames=self.csv_columns, lineterminator="\n")
-                writer.writerow(row)
+            append_text(self.paths["episodes.csv"], csv_text(self.csv_columns, [row], header=False))
             successes = [*successes[-99:], played.outcome == "success"]
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(
@@ -936,15 +948,15 @@ def evaluate_policy(
 
     actors = greedy_actors(learned or {})
     cache = EpisodeCache()
-    played = [
-        cache.play(env, robot, humans, seed, learned=actors)
-        if reuse
-        else play_episode(env, robot, humans, seed, learned=actors)
-        for seed in (
-            episode_seed(config.seed, _PHASE_TEST, k)
-            for k in _bar(range(episodes), progress, "test episodes")
+    played = []
+    for k in _bar(range(episodes), progress, "test episodes"):
+        fault_point("evaluation.episode")
+        seed = episode_seed(config.seed, _PHASE_TEST, k)
+        played.append(
+            cache.play(env, robot, humans, seed, learned=actors)
+            if reuse
+            else play_episode(env, robot, humans, seed, learned=actors)
         )
-    ]
     metrics = summarise(
         played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
     )
@@ -983,12 +995,7 @@ def human_metrics(played: list[Episode], discount: float) -> dict[str, dict[str,
 def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
     """The settings and the trained greedy policy of a finished run directory."""
     run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise ValueError(f"{run_dir}: no such run directory")
-    record = read_json(run_dir / "config.json")
-    if not isinstance(record, dict) or "train" not in record:
-        raise ValueError(f"{run_dir / 'config.json'}: not a crowdnav-pz run configuration")
-    config = TrainConfig.from_dict(record["train"])
+    config, _ = load_run_config(run_dir)
     network = ValueNetwork()
     state = read_torch(run_dir / "model.pt", _check_model)
     try:
@@ -998,6 +1005,21 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
             f"{run_dir / 'model.pt'}: does not fit the value network ({error})"
         ) from None
     return config, make_policy(config, network)
+
+
+def load_run_config(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
+    """The settings of a run directory and its whole ``config.json`` record (checksum checked)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: no such run directory")
+    path = run_dir / "config.json"
+    record = read_json(path)
+    if "train" not in record:
+        raise ValueError(f"{path}: not a crowdnav-pz run configuration")
+    try:
+        return TrainConfig.from_dict(record["train"]), record
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"{path}: bad settings ({error})") from None
 
 
 def load_human_policies(run_dir: Path, config: TrainConfig) -> dict[str, CADRLPolicy]:
@@ -1058,6 +1080,80 @@ def _row(
     }
 
 
+def csv_text(columns: Sequence[str], rows: Sequence[dict[str, str]], *, header: bool = True) -> str:
+    """``episodes.csv`` holding ``rows`` under the header ``columns`` (``header=False``: the
+    rows only, to append)."""
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    if header:
+        writer.writeheader()
+    writer.writerows(rows)
+    return buffer.getvalue()
+
+
+def parse_rows(text: str) -> list[dict[str, str]]:
+    """The rows of :func:`csv_text` output, as dicts of strings."""
+    return list(csv.DictReader(io.StringIO(text, newline="")))
+
+
+def check_episodes_csv(
+    path: Path, columns: Sequence[str], rows: Sequence[dict[str, str]], checkpoint: Path
+) -> None:
+    """Refuse, with a ``ValueError`` naming ``path``, an ``episodes.csv`` that does not begin
+    with exactly the ``rows`` that ``checkpoint`` records.
+
+    After them it may hold whole rows of the episodes after the checkpoint (a resume replays
+    and rewrites those) and a cut-off last line. A missing file is fine: the resume rewrites it
+    from the checkpoint. The file is never changed here.
+    """
+    if not path.exists():
+        return
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path}: not readable ({error})") from None
+    expected = csv_text(columns, rows)
+    remedy = f"it is left as it is; move it away and --resume rewrites it from {checkpoint.name}"
+    if not text.startswith(expected):
+        lines, wanted = text.split("\n"), expected.split("\n")
+        line = next(
+            (i for i, (a, b) in enumerate(zip(lines, wanted, strict=False)) if a != b),
+            min(len(lines), len(wanted)) - 1,
+        )
+        where = "its header" if line == 0 else f"line {line + 1}"
+        raise ValueError(
+            f"{path}: {where} differs from the {len(rows)} row(s) recorded in {checkpoint} "
+            f"(the file is truncated, damaged or edited); {remedy}"
+        )
+    *whole, _ = text[len(expected) :].split("\n")  # the last piece: "" or a cut-off row
+    for offset, line in enumerate(csv.reader(whole)):
+        episode = str(len(rows) + offset)
+        if len(line) != len(columns) or line[0] != episode:
+            raise ValueError(
+                f"{path}: line {len(rows) + offset + 2} is not the row of episode {episode} "
+                f"(the file is damaged or edited); {remedy}"
+            )
+
+
+def read_episodes(run_dir: Path) -> list[dict[str, str]]:
+    """The rows of a finished run's ``episodes.csv``, checked against its ``checkpoint.pt``
+    (which records every row): a ``ValueError`` naming the file on any difference."""
+    run_dir = Path(run_dir)
+    path, checkpoint = run_dir / "episodes.csv", run_dir / "checkpoint.pt"
+    if not path.exists():
+        raise ValueError(f"{path}: no such file")
+    config, _ = load_run_config(run_dir)
+    columns = csv_columns(config)
+    rows = parse_rows(read_torch(checkpoint, _check_checkpoint)["rows"])
+    check_episodes_csv(path, columns, rows, checkpoint)
+    if path.stat().st_size != len(csv_text(columns, rows).encode("utf-8")):
+        raise ValueError(
+            f"{path}: holds rows after the {len(rows)} recorded in {checkpoint}: the run is not "
+            "finished, or the file was edited"
+        )
+    return rows
+
+
 def _check_checkpoint(data: Any) -> str | None:
     keys = {
         "format",
@@ -1073,8 +1169,13 @@ def _check_checkpoint(data: Any) -> str | None:
     }
     if not isinstance(data, dict) or not keys <= set(data):
         return "not a crowdnav-pz training checkpoint (missing fields)"
-    if data["format"] != 1:
-        return f"checkpoint format {data['format']!r} is not supported (expected 1)"
+    if data["format"] != CHECKPOINT_FORMAT:
+        return (
+            f"checkpoint format {data['format']!r} is not supported (expected "
+            f"{CHECKPOINT_FORMAT}; format 1 came from development versions before it)"
+        )
+    if not isinstance(data["rows"], str):
+        return "its episode rows are not CSV text"
     return None
 
 

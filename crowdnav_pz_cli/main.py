@@ -1,7 +1,8 @@
 """Entry point of the ``crowdnav-pz`` console script.
 
 Bad input (a ``ValueError`` from any config, file or argument check) becomes a one-line
-message on stderr and exit status 2, with no traceback.
+message on stderr and exit status 2, with no traceback; a failure of the machine (an
+``OSError`` such as a full disk, whose files are left as they were) exit status 1; Ctrl-C 130.
 """
 
 from __future__ import annotations
@@ -74,6 +75,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"crowdnav-pz {namespace.command}: interrupted", file=sys.stderr)
         return 130
+    except OSError as error:  # the machine, not the input: a full disk, a read-only folder
+        print(f"crowdnav-pz {namespace.command}: error: {error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -63,8 +63,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from agents.runfiles import atomic_open, read_json, write_json
-from agents.train import TrainConfig, Trainer, TrainingInterrupted
+from agents.runfiles import atomic_open, read_json, remove_stale_temporaries, write_json
+from agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
 from crowdnav_pz import __version__
 from crowdnav_pz_cli.train import build_shaper
 from shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
@@ -768,22 +768,19 @@ class RunData:
 
 
 def read_run(run_dir: Path) -> RunData:
-    """Read ``episodes.csv`` and ``evaluation.json`` of a finished run directory."""
+    """Read ``episodes.csv`` and ``evaluation.json`` of a finished run directory (both
+    checked: the rows against ``checkpoint.pt``, the evaluation by its checksum)."""
     run_dir = Path(run_dir)
     path = run_dir / "episodes.csv"
+    rows = read_episodes(run_dir)  # checked against the run's checkpoint
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such file") from None
-    reader = csv.DictReader(io.StringIO(text))
-    missing = {"return", "navigation_time"} - set(reader.fieldnames or ())
-    if missing:
-        raise ValueError(f"{path}: no column(s) {', '.join(sorted(missing))}")
-    try:
-        rows = [(float(row["return"]), float(row["navigation_time"])) for row in reader]
-    except (TypeError, ValueError) as error:
+        values = np.array(
+            [(float(row["return"]), float(row["navigation_time"])) for row in rows], dtype=float
+        ).reshape(-1, 2)
+    except (KeyError, TypeError, ValueError) as error:
         raise ValueError(f"{path}: not a number ({error})") from None
-    values = np.array(rows, dtype=float).reshape(-1, 2)
+    if not np.isfinite(values).all():
+        raise ValueError(f"{path}: holds a return or navigation time that is not finite")
     evaluation = read_json(run_dir / "evaluation.json")
     if not isinstance(evaluation, dict):
         raise ValueError(f"{run_dir / 'evaluation.json'}: not an evaluation record")
@@ -1180,6 +1177,7 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     :class:`ExperimentInterrupted` after Ctrl-C.
     """
     args.out.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(args.out)  # left by a writer killed before its rename
     record_path = args.out / "experiment.json"
     if not record_path.exists():  # first, so that the directory is an experiment from now on
         write_json(record_path, experiment_record(args.experiment, args.window, args.threshold))

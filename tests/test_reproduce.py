@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from agents.train import Trainer
+from agents.runfiles import write_json, write_torch
+from agents.train import TrainConfig, Trainer, csv_columns, csv_text
 from crowdnav_pz_cli.main import build_parser, main
 from crowdnav_pz_cli.reproduce import (
     ABLATION_METHODS,
@@ -172,12 +173,24 @@ def test_resume_runs_only_what_is_missing_then_only_aggregates(experiment, tmp_p
 
 # ---------------------------------------------------------------------- aggregation
 def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
+    """A finished run directory with these RL returns, navigation times and evaluation: its
+    config.json, episodes.csv, the checkpoint.pt that records the rows, evaluation.json."""
     path.mkdir(parents=True)
-    rows = ["episode,outcome,steps,navigation_time,return"]
+    config = TrainConfig()
+    write_json(path / "config.json", {"train": config.to_dict()})
+    columns = csv_columns(config)
     pairs = zip(returns, times, strict=True)
-    rows += [f"{k},timeout,1,{t!r},{r!r}" for k, (r, t) in enumerate(pairs)]
-    (path / "episodes.csv").write_text("\n".join(rows) + "\n")
-    (path / "evaluation.json").write_text(json.dumps(evaluation))
+    rows = [
+        {**dict.fromkeys(columns, "0"), "episode": str(k), "outcome": "timeout",
+         "navigation_time": repr(t), "return": repr(r)}
+        for k, (r, t) in enumerate(pairs)
+    ]  # fmt: skip
+    (path / "episodes.csv").write_text(csv_text(columns, rows))
+    checkpoint = dict.fromkeys(("phase", "episode", "network", "target", "learner", "memory",
+                                "rng", "shaper"), 0)  # fmt: skip
+    checkpoint.update(format=2, rows=csv_text(columns, rows))
+    write_torch(path / "checkpoint.pt", checkpoint)
+    write_json(path / "evaluation.json", evaluation)
     return path
 
 
@@ -300,7 +313,7 @@ def test_bad_input_exits_2_with_one_line_and_touches_nothing(
     elif state in ("other", "same"):
         out.mkdir()
         record = {"experiment": ExperimentConfig(learnings=2, **BUDGET).to_dict()}
-        (out / "experiment.json").write_text(json.dumps(record))
+        write_json(out / "experiment.json", record)
         (out / "runs").mkdir()
         (out / "runs" / "keep.txt").write_text("keep")
     elif state == "broken":
@@ -359,8 +372,8 @@ def test_a_failing_learning_is_reported_with_exit_1_and_no_tables(tmp_path, caps
     out = tmp_path / "exp"
     (out / "runs" / "none_seed0").mkdir(parents=True)
     record = {"experiment": ExperimentConfig(methods=("none",), learnings=1, **BUDGET).to_dict()}
-    (out / "experiment.json").write_text(json.dumps(record))
-    (out / "runs" / "none_seed0" / "config.json").write_text('{"train": {"seed": 7}}')
+    write_json(out / "experiment.json", record)
+    write_json(out / "runs" / "none_seed0" / "config.json", {"train": {"seed": 7}})
     assert _reproduce(out, "--resume") == 1
     error = capsys.readouterr().err
     assert "learning none_seed0 failed: ValueError:" in error and "holds another run" in error

@@ -194,7 +194,7 @@ def test_damaged_checkpoint_is_named_and_not_overwritten(tmp_path, capsys):
     damaged = checkpoint.read_bytes()
     assert main(["train", "--out", str(out), "--resume", "--no-progress"]) == 2
     err = capsys.readouterr().err
-    assert str(checkpoint) in err and "not a readable checkpoint" in err
+    assert str(checkpoint) in err and "damaged or truncated" in err
     assert checkpoint.read_bytes() == damaged
 
 

@@ -22,6 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from crowdnav_pz.faults import fault_point
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -133,6 +135,7 @@ def _save_atomically(figure: Figure, path: Path) -> Path:
         mask = os.umask(0)
         os.umask(mask)
         os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; give the usual permissions
+        fault_point(f"write:{path.name}")
         os.replace(temporary, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -22,6 +22,7 @@ from typing import Any
 
 import rerun as rr
 
+from crowdnav_pz.faults import fault_point
 from viz.blueprint import EPISODES, METRICS, default_blueprint
 
 APPLICATION_ID = "crowdnav-pz"
@@ -112,6 +113,7 @@ def recording_file(
             partial.unlink(missing_ok=True)  # nothing worth keeping: the target stays as it was
         raise
     _close(stream)
+    fault_point(f"write:{path.name}")
     os.replace(partial, path)
 
 
