@@ -1011,10 +1011,13 @@ def orca_velocities(
             can differ by ~1e-3 m/s in dense crowds).
 
     Returns:
-        (B, 2) float64 new velocities, m/s, of norm at most ``max_speed`` (up to rounding).
+        (B, 2) float64 new velocities, m/s, of norm at most ``max_speed`` up to rounding, as
+        RVO2's: its ``linearProgram3`` can exceed it by a few percent in rare dense cases
+        (:meth:`ORCAPolicy.act_batch` caps those).
 
     Raises:
-        ValueError: on inconsistent shapes or out-of-range parameters.
+        ValueError: on inconsistent shapes, out-of-range parameters, a value that is not
+            finite (a neighbour's only where it exists) or a negative radius or speed.
     """
     position, velocity, pref_velocity = (
         np.asarray(value) for value in (position, velocity, pref_velocity)
@@ -1044,7 +1047,15 @@ def orca_velocities(
         if actual != shape:
             raise ValueError(f"{name} must have shape {shape}, got {actual}")
     params = _checked_line_parameters(time_step, time_horizon, neighbor_dist, max_neighbors, dtype)
-    mask = None if neighbor_mask is None else np.asarray(neighbor_mask, dtype=bool).T
+    mask = None if neighbor_mask is None else np.asarray(neighbor_mask, dtype=bool)
+    _check_orca_values(
+        {"position": position, "velocity": velocity, "radius": radius, "max_speed": max_speed,
+         "pref_velocity": pref_velocity},
+        {"neighbor_position": neighbor_position, "neighbor_velocity": neighbor_velocity,
+         "neighbor_radius": neighbor_radius},
+        mask,
+    )  # fmt: skip
+    mask = None if mask is None else mask.T
     lines, active = _agent_lines(
         np.asarray(position.T, dtype=dtype),
         np.asarray(velocity.T, dtype=dtype),
@@ -1063,6 +1074,23 @@ def orca_velocities(
         num_obstacle_lines=0,
     )
     return new_velocity.T.astype(np.float64)
+
+
+def _check_orca_values(
+    own: dict[str, ArrayLike], neighbors: dict[str, NDArray[np.generic]], mask: BoolArray | None
+) -> None:
+    """``ValueError`` naming the first argument of :func:`orca_velocities` that is not finite
+    (a neighbour's values only where ``mask`` is true) or, for radii and ``max_speed``, < 0."""
+    for name, value in (*own.items(), *neighbors.items()):
+        array = np.asarray(value)
+        if not np.issubdtype(array.dtype, np.number) or np.iscomplexobj(array):
+            raise ValueError(f"{name} must hold real numbers, got dtype {array.dtype}")
+        if mask is not None and name in neighbors:
+            array = array[mask]
+        if not np.isfinite(array).all():
+            raise ValueError(f"{name} must be finite, got {array[~np.isfinite(array)][0]}")
+        if name in ("radius", "max_speed", "neighbor_radius") and (array < 0).any():
+            raise ValueError(f"{name} must be >= 0, got {array[array < 0][0]}")
 
 
 def preferred_velocity(
@@ -1215,8 +1243,9 @@ class ORCAPolicy:
     ``[px, py, vx, vy, r, gx, gy, v_pref, theta] + [px, py, vx, vy, r] * k`` (float32; m,
     m/s, rad) to a holonomic velocity ``(vx, vy)`` in m/s; :meth:`act_batch` does the same
     for a (B, 9 + 5k) array in one vectorised solve (``act`` is ``act_batch`` on one row).
-    The result equals RVO2's (CrowdNav's ``ORCA.predict``) up to the tie-breaking rotation;
-    see the module docstring.
+    The result equals RVO2's (CrowdNav's ``ORCA.predict``) up to the tie-breaking rotation
+    and the speed cap on ``linearProgram3`` results (:meth:`act_batch`); see the module
+    docstring.
     """
 
     neighbor_dist: float = 10.0
@@ -1302,13 +1331,20 @@ class ORCAPolicy:
             observations: (B, 9 + 5k) observations in the SPEC layout, all with the same k.
 
         Returns:
-            (B, 2) float32 velocities, m/s.
+            (B, 2) float32 velocities, m/s, of speed at most ``v_pref`` (up to rounding).
+            RVO2's ``linearProgram3`` can return a speed a few percent above the maximum in a
+            dense crowd (rarely; pyrvo does the same); such a velocity, more than
+            :data:`LP3_SPEED_TOLERANCE` above ``v_pref``, is scaled back to ``v_pref``: the one
+            place where the result departs from RVO2's (:meth:`solve` keeps RVO2's).
 
         Raises:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
-        velocity, _, _, _ = self._solve(observations)
+        velocity, _, used_lp3, _ = self._solve(observations)
+        if used_lp3 is not None:  # only linearProgram3 can leave the max-speed disc
+            max_speed = np.asarray(observations, dtype=np.float32)[:, 7]
+            velocity = _cap_lp3_speed(velocity, max_speed, used_lp3)
         return np.ascontiguousarray(velocity.T)
 
     def reset(self) -> None:
@@ -1369,6 +1405,23 @@ class ORCAPolicy:
             lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0
         )
         return velocity, fail_line, used_lp3, lines.shape[1]
+
+
+LP3_SPEED_TOLERANCE = 1e-5
+"""Relative excess over ``v_pref`` beyond which :meth:`ORCAPolicy.act_batch` scales a
+``linearProgram3`` velocity back to ``v_pref`` (below it: RVO2's own rounding, kept)."""
+
+
+def _cap_lp3_speed(velocity: FloatArray, max_speed: FloatArray, used_lp3: BoolArray) -> FloatArray:
+    """(2, B) float32 velocities with every ``used_lp3`` one faster than ``max_speed`` (B,) by
+    more than :data:`LP3_SPEED_TOLERANCE` scaled down to ``max_speed``."""
+    speed = np.hypot(velocity[0], velocity[1])
+    over = used_lp3 & (speed > max_speed * np.float32(1 + LP3_SPEED_TOLERANCE))
+    if not over.any():
+        return velocity
+    capped = velocity.copy()
+    capped[:, over] *= (max_speed[over] / speed[over]).astype(np.float32)
+    return capped
 
 
 _OBSERVATION_ROWS: dict[int, tuple[FloatArray, IntArray, IntArray]] = {}

@@ -22,11 +22,35 @@ def human_name(index: int) -> str:
     return f"human_{index}"
 
 
-def _positive(name: str, value: float, unit: str) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} must be a finite number > 0 ({unit})")
-    if value <= 0:
-        raise ValueError(f"{name}={value!r} must be > 0 ({unit})")
+MAX_LENGTH = 1e4
+"""Largest radius, circle radius, square width or start noise accepted (m): 10 km."""
+MAX_SPEED = 100.0
+"""Largest preferred speed accepted (m/s)."""
+MAX_TIME_STEP = 60.0
+"""Largest time step accepted (s)."""
+MAX_STEPS = 10_000_000
+"""Largest episode length accepted (steps)."""
+MAX_HUMANS = 1000
+"""Most humans accepted."""
+
+
+def _number(name: str, value: object, unit: str, low: str) -> float:
+    """``value`` as a float if it is a finite real number (not a bool), else a ``ValueError``."""
+    try:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TypeError
+        number = float(value)  # OverflowError for an int beyond float's range
+    except (TypeError, OverflowError):
+        raise ValueError(f"{name}={value!r} must be a finite number {low} ({unit})") from None
+    if not math.isfinite(number):
+        raise ValueError(f"{name}={value!r} must be a finite number {low} ({unit})")
+    return number
+
+
+def _positive(name: str, value: float, unit: str, maximum: float) -> None:
+    number = _number(name, value, unit, "> 0")
+    if not 0 < number <= maximum:
+        raise ValueError(f"{name}={value!r} must be > 0 and <= {maximum:g} ({unit})")
 
 
 @dataclass(frozen=True)
@@ -34,17 +58,17 @@ class CrowdNavConfig:
     """Everything that defines a CrowdNav world; the defaults are the paper's experiment."""
 
     time_step: float = 0.25
-    """Duration of one step ``dt`` (s), > 0."""
+    """Duration of one step ``dt`` (s), in (0, 60]."""
     time_limit: float = 25.0
-    """Episode length before truncation (s), a positive multiple of ``time_step``."""
+    """Episode length before truncation (s), a multiple of ``time_step``: 1 .. 1e7 steps."""
     num_humans: int = 1
-    """Number of humans, >= 1 (exactly 1 for the ``paper`` scenario)."""
+    """Number of humans, 1 .. 1000 (exactly 1 for the ``paper`` scenario)."""
     scenario: str = "paper"
     """Start and goal layout, one of ``paper``, ``circle_crossing``, ``square_crossing``."""
     robot_radius: float = 0.3
-    """Robot disc radius (m), > 0."""
+    """Robot disc radius (m), in (0, 1e4] (every length has this range)."""
     robot_v_pref: float = 1.0
-    """Robot preferred (and maximum) speed (m/s), > 0."""
+    """Robot preferred (and maximum) speed (m/s), in (0, 100] (as ``human_v_pref``)."""
     robot_kinematics: str = "holonomic"
     """Robot action form: ``holonomic`` ``(vx, vy)`` or ``unicycle`` ``(v, rotation)``."""
     human_radius: float = 0.3
@@ -56,7 +80,7 @@ class CrowdNavConfig:
     circle_radius: float = 4.0
     """``circle_crossing``: radius of the circle the humans start on (m), > 0."""
     start_noise: float = 0.5
-    """``circle_crossing``: uniform noise on each start coordinate, +- this (m), >= 0."""
+    """``circle_crossing``: uniform noise on each start coordinate, +- this (m), in [0, 1e4]."""
     square_width: float = 10.0
     """``square_crossing``: side of the square (m), > 0."""
 
@@ -68,9 +92,14 @@ class CrowdNavConfig:
                 f"reward={self.reward!r} must be a RewardConfig or a preset name "
                 "(paper, crowdnav, scr)"
             )
-        _positive("time_step", self.time_step, "s")
-        _positive("time_limit", self.time_limit, "s")
+        _positive("time_step", self.time_step, "s", MAX_TIME_STEP)
+        _positive("time_limit", self.time_limit, "s", MAX_STEPS * MAX_TIME_STEP)
         steps = self.time_limit / self.time_step
+        if not steps <= MAX_STEPS:
+            raise ValueError(
+                f"time_limit={self.time_limit!r} / time_step={self.time_step!r} = {steps:g} "
+                f"steps; at most {MAX_STEPS} are accepted"
+            )
         if abs(steps - round(steps)) > 1e-9 * max(1.0, steps) or round(steps) < 1:
             raise ValueError(
                 f"time_limit={self.time_limit!r} must be a positive multiple of "
@@ -78,8 +107,8 @@ class CrowdNavConfig:
             )
         if isinstance(self.num_humans, bool) or not isinstance(self.num_humans, int):
             raise ValueError(f"num_humans={self.num_humans!r} must be an integer >= 1")
-        if self.num_humans < 1:
-            raise ValueError(f"num_humans={self.num_humans!r} must be >= 1")
+        if not 1 <= self.num_humans <= MAX_HUMANS:
+            raise ValueError(f"num_humans={self.num_humans!r} must be >= 1 and <= {MAX_HUMANS}")
         if self.scenario not in SCENARIOS:
             raise ValueError(
                 f"scenario {self.scenario!r} is unknown; accepted: {', '.join(SCENARIOS)}"
@@ -95,14 +124,14 @@ class CrowdNavConfig:
                 f"accepted: {', '.join(KINEMATICS)}"
             )
         for name in ("robot_radius", "human_radius", "circle_radius", "square_width"):
-            _positive(name, getattr(self, name), "m")
+            _positive(name, getattr(self, name), "m", MAX_LENGTH)
         for name in ("robot_v_pref", "human_v_pref"):
-            _positive(name, getattr(self, name), "m/s")
-        noise = self.start_noise
-        if isinstance(noise, bool) or not isinstance(noise, int | float) or not noise >= 0:
-            raise ValueError(f"start_noise={noise!r} must be a finite number >= 0 (m)")
-        if not math.isfinite(noise):
-            raise ValueError(f"start_noise={noise!r} must be a finite number >= 0 (m)")
+            _positive(name, getattr(self, name), "m/s", MAX_SPEED)
+        noise = _number("start_noise", self.start_noise, "m", ">= 0")
+        if not 0 <= noise <= MAX_LENGTH:
+            raise ValueError(
+                f"start_noise={self.start_noise!r} must be >= 0 and <= {MAX_LENGTH:g} (m)"
+            )
 
     @property
     def max_steps(self) -> int:

@@ -92,8 +92,11 @@ Arguments
 
 * ``config``: a ``CrowdNavConfig``; the defaults are the paper's world.
 * ``overrides``: any ``CrowdNavConfig`` field by name, e.g. ``num_humans=5,
-  scenario="circle_crossing", reward="crowdnav", robot_kinematics="unicycle"``.
-* ``max_cycles``: steps before truncation; sets ``time_limit = max_cycles * time_step``.
+  scenario="circle_crossing", reward="crowdnav", robot_kinematics="unicycle"``. Ranges:
+  lengths in (0, 1e4] m, speeds in (0, 100] m/s, ``time_step`` in (0, 60] s, 1 .. 1e7 steps,
+  1 .. 1000 humans; anything else is a ``ValueError`` naming the field and its range.
+* ``max_cycles``: steps before truncation (1 .. 1e7); sets ``time_limit = max_cycles *
+  time_step``.
 * ``render_mode``: ``None`` (default; ``render()`` warns and returns ``None``) or ``"rgb_array"``:
   ``render()`` returns a top-down uint8 frame ``(480, 480, 3)`` (``CrowdNavEnv.FRAME_SIZE``) of
   the square ``+-(scenario extent + 1 m + max radius)``, rounded up to whole metres
@@ -120,7 +123,7 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
 from crowdnav_pz import render as rendering
-from crowdnav_pz.config import ROBOT, CrowdNavConfig
+from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
 from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.observation import SELF_SIZE, build_observations
@@ -566,10 +569,17 @@ def _build_config(
             f"{', '.join(CrowdNavConfig.field_names())}, max_cycles, render_mode"
         )
     if max_cycles is not None:
-        if isinstance(max_cycles, bool) or not isinstance(max_cycles, int) or max_cycles < 1:
-            raise ValueError(f"max_cycles={max_cycles!r} must be an integer >= 1 (steps)")
+        if (
+            isinstance(max_cycles, bool)
+            or not isinstance(max_cycles, int)
+            or not 1 <= max_cycles <= MAX_STEPS
+        ):
+            raise ValueError(
+                f"max_cycles={max_cycles!r} must be an integer >= 1 and <= {MAX_STEPS} (steps)"
+            )
         step = overrides.get("time_step", base.time_step)
-        overrides = {**overrides, "time_limit": max_cycles * step}
+        if isinstance(step, int | float) and not isinstance(step, bool):  # else refused below
+            overrides = {**overrides, "time_limit": max_cycles * step}
     return dataclasses.replace(base, **overrides) if overrides else base
 
 

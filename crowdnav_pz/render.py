@@ -44,6 +44,8 @@ BACKGROUND = (255, 255, 255)
 """Background colour (RGB)."""
 GRID_COLOUR = (225, 225, 225)
 """Grid line colour (RGB), one line per ``GRID_SPACING``."""
+MAX_GRID_LINES = 100
+"""Most grid lines across a frame; a wider world gets a coarser grid."""
 GRID_SPACING = 1.0
 """Distance between grid lines (m)."""
 ROBOT_COLOUR = (31, 119, 180)
@@ -98,7 +100,8 @@ def pixel_of(x: float, y: float, bounds: Bounds, size: tuple[int, int]) -> tuple
 def grid_image(
     bounds: Bounds, size: tuple[int, int] = FRAME_SIZE, spacing: float = GRID_SPACING
 ) -> np.ndarray:
-    """The empty world: white with a 1-pixel light line at every multiple of ``spacing``.
+    """The empty world: white with a 1-pixel light line at every multiple of ``spacing``
+    (times a power of 10 in a world wider than :data:`MAX_GRID_LINES` lines).
 
     Args:
         bounds: ``(x_min, x_max, y_min, y_max)`` shown by the frame (m).
@@ -113,6 +116,8 @@ def grid_image(
         raise ValueError(f"spacing={spacing!r} must be > 0 (m)")
     height, width = size
     x_min, x_max, y_min, y_max = bounds
+    while max(x_max - x_min, y_max - y_min) / spacing > MAX_GRID_LINES:  # a huge world
+        spacing *= 10.0
     frame = np.empty((height, width, 3), dtype=np.uint8)
     frame[:] = BACKGROUND
     xs = np.arange(math.ceil(x_min / spacing), math.floor(x_max / spacing) + 1) * spacing

@@ -24,6 +24,7 @@ All functions here are pure and broadcast over any leading axes, so that a polic
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -31,6 +32,8 @@ import numpy as np
 
 REWARD_PRESETS: tuple[str, ...] = ("paper", "crowdnav", "scr")
 """Names accepted by :attr:`RewardConfig.preset`."""
+MAX_REWARD_PARAMETER = 1e6
+"""Largest magnitude of a reward parameter (returns must stay far from float overflow)."""
 
 
 @dataclass(frozen=True)
@@ -55,8 +58,17 @@ class RewardConfig:
             )
         for name in ("success_reward", "collision_penalty", "discomfort_dist", "discomfort_factor"):
             value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"reward {name}={value!r} must be a finite number")
+            try:
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise TypeError
+                finite = math.isfinite(value)  # OverflowError for an int beyond float's range
+            except (TypeError, OverflowError):
+                finite = False
+            if not finite or abs(value) > MAX_REWARD_PARAMETER:
+                raise ValueError(
+                    f"reward {name}={value!r} must be a finite number within "
+                    f"+-{MAX_REWARD_PARAMETER:g}"
+                )
         if self.collision_penalty > 0:
             raise ValueError(
                 f"reward collision_penalty={self.collision_penalty!r} must be <= 0 (a penalty)"
@@ -121,6 +133,7 @@ def reward_terms(
         if config.preset == "scr":
             if speed is None:
                 raise ValueError("the scr reward preset needs the agents' speed; got None")
-            value = value * (1.0 - np.asarray(speed) / np.asarray(v_pref))
+            # the env's speed clip can leave speed / v_pref a rounding error above 1
+            value = value * np.maximum(0.0, 1.0 - np.asarray(speed) / np.asarray(v_pref))
     discomfort = value * ((d_min < config.discomfort_dist) > blocked)
     return RewardTerms(goal=goal, collision=collision, discomfort=discomfort)

@@ -63,13 +63,17 @@ def check_finite(name: str, value: object) -> float:
     Raises:
         ValueError: naming ``name`` and the value.
     """
-    if (
-        isinstance(value, bool | np.bool_)
-        or not isinstance(value, int | float | np.integer | np.floating)
-        or not math.isfinite(value)
-    ):
+    try:
+        if isinstance(value, bool | np.bool_) or not isinstance(
+            value, int | float | np.integer | np.floating
+        ):
+            raise TypeError
+        number = float(value)  # OverflowError for an int beyond float's range
+    except (TypeError, OverflowError):
+        raise ValueError(f"{name}={value!r} must be a finite number") from None
+    if not math.isfinite(number):
         raise ValueError(f"{name}={value!r} must be a finite number")
-    return float(value)
+    return number
 
 
 def check_flag(name: str, value: object) -> bool:

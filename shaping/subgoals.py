@@ -55,10 +55,10 @@ def _human_block(observations: np.ndarray, human: int) -> tuple[np.ndarray, np.n
         raise ValueError(f"human={human!r} must be an integer >= 0")
     own, others = split_observation(np.asarray(observations, dtype=np.float64))
     if human >= others.shape[-2]:
+        accepted = f"accepted 0..{others.shape[-2] - 1}" if others.shape[-2] else "none accepted"
         raise ValueError(
             f"human={human} is out of range: the observation of shape "
-            f"{np.shape(observations)} holds {others.shape[-2]} other agent(s), "
-            f"accepted 0..{others.shape[-2] - 1}"
+            f"{np.shape(observations)} holds {others.shape[-2]} other agent(s), {accepted}"
         )
     return own, others[..., human, :]
 

@@ -28,7 +28,7 @@ from crowdnav_pz_cli.main import main
         ({"scenario": "corridor"}, "scenario 'corridor' is unknown; accepted: paper"),
         ({"reward": "nice"}, "reward preset 'nice' is unknown; accepted: paper, crowdnav, scr"),
         ({"robot_kinematics": "diff"}, "robot_kinematics 'diff' is unknown"),
-        ({"start_noise": -0.1}, "start_noise=-0.1 must be a finite number >= 0"),
+        ({"start_noise": -0.1}, "start_noise=-0.1 must be >= 0 and <= 10000 (m)"),
     ],
 )
 def test_bad_config_values_are_rejected_with_field_and_range(kwargs, message):
@@ -105,7 +105,7 @@ def test_bad_reset_options():
 def test_cli_bad_value_is_one_line_and_exit_2(capsys):
     assert main(["rollout", "--num-humans", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["crowdnav-pz rollout: error: num_humans=0 must be >= 1"]
+    assert err == ["crowdnav-pz rollout: error: num_humans=0 must be >= 1 and <= 1000"]
 
 
 def test_cli_unknown_choice_exits_2():

@@ -17,6 +17,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from agents.orca import (
+    LP3_SPEED_TOLERANCE,
     RADIUS_MARGIN,
     OrcaLines,
     ORCAPolicy,
@@ -163,11 +164,14 @@ def crowds() -> list[np.ndarray]:
 
 
 # --- agreement with RVO2 ---------------------------------------------------------------------
+def _rvo2(policy: ORCAPolicy, observations: np.ndarray) -> np.ndarray:
+    """The solver's float32 velocities, RVO2's (``act_batch`` less its linearProgram3 cap)."""
+    return policy.solve(observations).velocity
 
 
 def test_two_agents_match_rvo2(two_agent: np.ndarray) -> None:
     policy = ORCAPolicy()
-    ours = policy.act_batch(two_agent)
+    ours = _rvo2(policy, two_agent)
     prefs = np.array([crowdnav_pref_velocity(row) for row in two_agent])
     reference = rvo2_batch(two_agent, policy, prefs)
     assert ours.dtype == np.float32 and ours.shape == (3000, 2)
@@ -198,7 +202,7 @@ def test_crowds_match_rvo2_and_exercise_lp3(crowds: list[np.ndarray]) -> None:
     for group in crowds:
         prefs = np.array([crowdnav_pref_velocity(row) for row in group])
         reference = rvo2_batch(group, policy, prefs)
-        assert np.abs(policy.act_batch(group) - reference).max() <= 1e-4
+        assert np.abs(_rvo2(policy, group) - reference).max() <= 1e-4
         lp3.append(policy.solve(group).used_lp3)
     # Dense crowds make lp2 infeasible; lp3 must really have run, and not everywhere.
     share = np.concatenate(lp3).mean()
@@ -212,7 +216,7 @@ def test_bit_identical_to_rvo2_without_tie_break(
     policy = ORCAPolicy(tie_break_angle=0.0)
     for group in [two_agent, *crowds]:
         reference = rvo2_batch(group, policy, our_pref(group))
-        np.testing.assert_array_equal(policy.act_batch(group), reference.astype(np.float32))
+        np.testing.assert_array_equal(_rvo2(policy, group), reference.astype(np.float32))
 
 
 def test_small_batches_are_bit_identical_to_rvo2(
@@ -229,7 +233,7 @@ def test_small_batches_are_bit_identical_to_rvo2(
     for group, chunks in cases:
         reference = rvo2_batch(group, policy, our_pref(group)).astype(np.float32)
         for size in chunks:
-            parts = [policy.act_batch(group[i : i + size]) for i in range(0, len(group), size)]
+            parts = [_rvo2(policy, group[i : i + size]) for i in range(0, len(group), size)]
             np.testing.assert_array_equal(np.concatenate(parts), reference)
     used_lp3 = np.concatenate([policy.solve(row[None]).used_lp3 for row in crowds[2]])
     assert used_lp3.any() and not used_lp3.all()  # single decisions also reach lp3
@@ -282,7 +286,7 @@ def test_other_parameters_match_rvo2(crowds: list[np.ndarray]) -> None:
     )
     for group in crowds[3:]:
         reference = rvo2_batch(group, policy, our_pref(group))
-        np.testing.assert_array_equal(policy.act_batch(group), reference.astype(np.float32))
+        np.testing.assert_array_equal(_rvo2(policy, group), reference.astype(np.float32))
 
 
 def test_no_neighbour_at_all_is_the_capped_preferred_velocity() -> None:
@@ -501,15 +505,59 @@ def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
     obs[:, OWN + 4 :: OTHER] = np.abs(obs[:, OWN + 4 :: OTHER]) / 6.0
     obs[:, 7] = np.abs(obs[:, 7]) / 2.0  # v_pref 0..1.5 m/s
     policy = ORCAPolicy()
-    velocity = policy.act_batch(obs).astype(np.float64)
-    speed = np.hypot(velocity[:, 0], velocity[:, 1])
-    assert np.isfinite(velocity).all()
+    solution = policy.solve(obs)
+    raw = solution.velocity.astype(np.float64)
+    assert np.isfinite(raw).all()
     prefs = np.array([crowdnav_pref_velocity(row) for row in obs])
     reference = rvo2_batch(obs, policy, prefs)
-    assert np.abs(velocity - reference).max() <= 1e-4
-    # At most v_pref up to rounding, except where RVO2's own float32 result is faster too.
+    assert np.abs(raw - reference).max() <= 1e-4
+    # act_batch: at most v_pref up to rounding (RVO2's own float32 rounding is kept) ...
+    velocity = policy.act_batch(obs).astype(np.float64)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
     bound = np.maximum(obs[:, 7] * (1 + 1e-6), np.hypot(reference[:, 0], reference[:, 1]))
-    assert (speed <= bound + 1e-6).all()
+    assert (speed <= np.minimum(bound, obs[:, 7] * (1 + LP3_SPEED_TOLERANCE)) + 1e-6).all()
+    # ... and RVO2's velocity itself except where linearProgram3 left the disc
+    capped = np.any(velocity != raw, axis=1)
+    assert (solution.used_lp3 | ~capped).all()
+    np.testing.assert_allclose(speed[capped], obs[capped, 7], rtol=1e-6)
+
+
+LP3_LEAVES_THE_DISC = np.array(
+    [
+        [0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 1.0, 0.0],
+        [-1.54150390625, 0.0, 0.5403022766113281, 0.8414709568023682, 0.109375, 0, 0, 1, 1],
+        [-0.90234375, -1.203125, 0.07073719799518585, 0.9974949955940247, 0.3125, 0, 0, 1, 1.5],
+        [-0.78955078125, 0.90234375, 0.0, 0.0, 0.2734375, 0.0, 0.0, 1.0, 0.0],
+    ]
+)
+"""Full states ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` of a crowd of 4 (found by
+hypothesis in ``tests/test_hardening.py``)."""
+
+
+def test_act_batch_caps_a_linear_program3_velocity_that_leaves_the_disc() -> None:
+    """RVO2 (and ``solve``) give agent 3 of this crowd speed 1.031 for v_pref 1; ``act_batch``
+    scales that velocity back to v_pref, same direction, and leaves the others alone."""
+    states = LP3_LEAVES_THE_DISC
+    crowd = np.array(
+        [
+            np.concatenate([states[i], *(states[j, :5] for j in range(len(states)) if j != i)])
+            for i in range(len(states))
+        ],
+        dtype=np.float32,
+    )
+    policy = ORCAPolicy()
+    solution = policy.solve(crowd)
+    raw = solution.velocity.astype(np.float64)
+    reference = rvo2_batch(crowd, policy, np.array([crowdnav_pref_velocity(r) for r in crowd]))
+    assert np.abs(raw - reference).max() <= 1e-4  # RVO2 leaves the disc too
+    raw_speed = np.hypot(raw[:, 0], raw[:, 1])
+    assert raw_speed[3] > 1.03 * crowd[3, 7] and solution.used_lp3[3]
+    velocity = policy.act_batch(crowd).astype(np.float64)
+    speed = np.hypot(velocity[:, 0], velocity[:, 1])
+    assert speed[3] == pytest.approx(crowd[3, 7], rel=1e-6)
+    np.testing.assert_allclose(velocity[3] / speed[3], raw[3] / raw_speed[3], rtol=1e-6)
+    others = np.arange(len(crowd)) != 3
+    np.testing.assert_array_equal(velocity[others], raw[others])
 
 
 # --- bad input -------------------------------------------------------------------------------
