@@ -80,6 +80,25 @@ def append_text(path: Path, text: str) -> None:
         raise OSError(error.errno, f"could not append to {path} ({reason})") from None
 
 
+def check_output_directory(path: Path, option: str = "--out") -> None:
+    """A ``ValueError`` naming ``option`` unless ``path`` is a directory, or can be made one
+    (its nearest existing ancestor is a writable directory). Nothing is created here."""
+    path = Path(path)
+    if path.exists():
+        if not path.is_dir():
+            raise ValueError(f"{option} {path} exists and is not a directory")
+        if not os.access(path, os.W_OK):
+            raise ValueError(f"{option} {path}: the directory is not writable")
+        return
+    ancestor = path.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"{option} {path}: {ancestor} is not a directory")
+    if not os.access(ancestor, os.W_OK):
+        raise ValueError(f"{option} {path}: cannot create it in {ancestor} (not writable)")
+
+
 def remove_stale_temporaries(directory: Path) -> list[Path]:
     """Delete the temporary files that killed writers left in ``directory``; return them."""
     stale = sorted(Path(directory).glob(".*.tmp"))

@@ -95,7 +95,14 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
+from agents.cadrl import (
+    ROTATED_SIZE,
+    CADRLPolicy,
+    ValueNetwork,
+    evaluate,
+    joint_states,
+    rotate,
+)
 from agents.episodes import (
     HUMAN_OUTCOMES,
     AgentActor,
@@ -116,6 +123,7 @@ from agents.replay import ReplayMemory
 from agents.runfiles import (
     append_text,
     atomic_open,
+    check_output_directory,
     read_json,
     read_torch,
     remove_stale_temporaries,
@@ -156,6 +164,8 @@ CSV_COLUMNS: tuple[str, ...] = (
 ``shaping_return`` the sum of the shaping terms F, ``subgoals`` the subgoals achieved and
 ``potentials`` the shaper's potential table after the episode (JSON; empty without shaping)."""
 
+MAX_REPLAY_BYTES = 16 * 2**30
+"""Largest replay memory a learner may allocate (bytes): ``capacity`` is bounded by it."""
 CHECKPOINT_FORMAT = 2
 """Version of ``checkpoint.pt``'s layout (2: the episode rows as CSV text)."""
 _PHASE_IL = 1
@@ -233,6 +243,15 @@ class TrainConfig:
                 raise ValueError(f"{name}={value!r} must be an integer >= {low}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
+        if isinstance(self.world, CrowdNavConfig):
+            item_bytes = (self.world.num_humans * ROTATED_SIZE + 1) * 4  # float32 states, value
+            if self.capacity * item_bytes > MAX_REPLAY_BYTES:
+                raise ValueError(
+                    f"capacity={self.capacity!r} with {self.world.num_humans} human(s) needs "
+                    f"{self.capacity * item_bytes / 2**30:.3g} GiB of replay memory per "
+                    f"learner; at most {MAX_REPLAY_BYTES / 2**30:g} GiB (capacity <= "
+                    f"{MAX_REPLAY_BYTES // item_bytes})"
+                )
         for name in ("il_learning_rate", "rl_learning_rate"):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and 0 < value < np.inf):
@@ -305,15 +324,22 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """The inverse of :meth:`to_dict`; a ``ValueError`` on unknown or bad fields."""
+        if not isinstance(data, dict):
+            raise ValueError(f"training settings must be a JSON object, got {data!r}")
         data = dict(data)
-        world = dict(data.pop("world", {}))
-        reward = RewardConfig(**world.pop("reward", {}))
+        world = data.pop("world", {})
+        if not isinstance(world, dict):
+            raise ValueError(f"world must be a JSON object of world settings, got {world!r}")
+        world = dict(world)
+        reward = world.pop("reward", {})
+        if not isinstance(reward, dict):
+            raise ValueError(f"world.reward must be a JSON object, got {reward!r}")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"unknown training setting(s): {', '.join(unknown)}")
         try:
-            return cls(**data, world=CrowdNavConfig(**world, reward=reward))
+            return cls(**data, world=CrowdNavConfig(**world, reward=RewardConfig(**reward)))
         except TypeError as error:
             raise ValueError(f"bad settings: {error}") from None
 
@@ -643,6 +669,7 @@ class Trainer:
             return
         if occupied:
             raise ValueError(f"{self.out} has no config.json: it is not a run directory")
+        check_output_directory(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(config_path, record)
 
@@ -689,7 +716,7 @@ class Trainer:
             }
             self.memory.load_state_dict(memory)
         except (RuntimeError, ValueError, KeyError) as error:
-            raise ValueError(f"{path}: does not fit this run ({error})") from None
+            raise ValueError(f"{path}: does not fit this run ({_one_line(error)})") from None
         self.rng.bit_generator.state = state["rng"]
         self.rows = parse_rows(state["rows"])
         check_episodes_csv(self.paths["episodes.csv"], self.csv_columns, self.rows, path)
@@ -708,7 +735,7 @@ class Trainer:
                 learner.load_state_dict(saved)
             except (RuntimeError, ValueError, KeyError, TypeError) as error:
                 raise ValueError(
-                    f"{path}: state of {learner.name} does not fit this run ({error})"
+                    f"{path}: state of {learner.name} does not fit this run ({_one_line(error)})"
                 ) from None
         self.phase = int(state["phase"])
         return int(state["episode"])
@@ -1002,7 +1029,7 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
         network.load_state_dict(state)
     except RuntimeError as error:
         raise ValueError(
-            f"{run_dir / 'model.pt'}: does not fit the value network ({error})"
+            f"{run_dir / 'model.pt'}: does not fit the value network ({_one_line(error)})"
         ) from None
     return config, make_policy(config, network)
 
@@ -1031,7 +1058,9 @@ def load_human_policies(run_dir: Path, config: TrainConfig) -> dict[str, CADRLPo
         try:
             network.load_state_dict(read_torch(path, _check_model))
         except RuntimeError as error:
-            raise ValueError(f"{path}: does not fit the value network ({error})") from None
+            raise ValueError(
+                f"{path}: does not fit the value network ({_one_line(error)})"
+            ) from None
         policies[name] = make_human_policy(config, network)
     return policies
 
@@ -1183,6 +1212,11 @@ def _check_model(data: Any) -> str | None:
     if not isinstance(data, dict) or not all(isinstance(v, torch.Tensor) for v in data.values()):
         return "not a value-network state dict"
     return None
+
+
+def _one_line(error: BaseException) -> str:
+    """``error``'s text on one line (torch's state-dict errors span several)."""
+    return " ".join(str(error).split())
 
 
 def _differences(stored: Any, wanted: dict[str, Any]) -> str:

@@ -63,7 +63,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from agents.runfiles import atomic_open, read_json, remove_stale_temporaries, write_json
+from agents.runfiles import (
+    atomic_open,
+    check_output_directory,
+    read_json,
+    remove_stale_temporaries,
+    write_json,
+)
 from agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
 from crowdnav_pz import __version__
 from crowdnav_pz_cli.train import build_shaper
@@ -1330,6 +1336,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
         base = requested.get("methods", PAPER_METHODS)
         requested["methods"] = (*base, *(m for m in ABLATION_METHODS if m not in base))
     ExperimentConfig(**requested)  # bad values are refused before --out is looked at
+    check_output_directory(namespace.out)
     experiment, existing = resolve_experiment(namespace.out, requested, namespace.resume)
     stored = read_aggregation(namespace.out) if existing else {}
     window = namespace.window if namespace.window is not None else stored.get("window", WINDOW)

@@ -20,7 +20,7 @@ class RolloutArgs:
     """Arguments of ``crowdnav-pz rollout``."""
 
     seed: int = 0
-    """Seed of ``reset(seed=)`` (the random scenarios draw from it)."""
+    """Seed of ``reset(seed=)`` (the random scenarios draw from it), >= 0."""
     scenario: str = "paper"
     """World layout: paper, circle_crossing or square_crossing."""
     num_humans: int = 1
@@ -48,7 +48,9 @@ class RolloutResult:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the rollout options on ``parser``."""
     defaults = RolloutArgs()
-    parser.add_argument("--seed", type=int, default=defaults.seed, help="reset seed (default 0)")
+    parser.add_argument(
+        "--seed", type=int, default=defaults.seed, help="reset seed (>= 0, default 0)"
+    )
     parser.add_argument(
         "--scenario", choices=SCENARIOS, default=defaults.scenario, help="world layout"
     )
@@ -64,6 +66,8 @@ def run(args: RolloutArgs) -> RolloutResult:
     """Play one episode: a straight-to-goal robot, humans on ``args.human``."""
     if args.human not in HUMAN_POLICIES:
         raise ValueError(f"human policy {args.human!r} is unknown; accepted: orca, linear")
+    if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
+        raise ValueError(f"--seed {args.seed!r} must be an integer >= 0")
     config = CrowdNavConfig(scenario=args.scenario, num_humans=args.num_humans)
     env = parallel_env(config)
     robot_policy = LinearPolicy(time_step=config.time_step)

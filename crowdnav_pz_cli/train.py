@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.episodes import Shaper
-from agents.runfiles import read_json
+from agents.runfiles import check_output_directory, read_json
 from agents.train import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
@@ -138,7 +138,10 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         record = read_json(stored_path)
         if not isinstance(record, dict) or "train" not in record:
             raise ValueError(f"{stored_path}: not a crowdnav-pz run configuration")
-        base = TrainConfig.from_dict(record["train"])
+        try:
+            base = TrainConfig.from_dict(record["train"])
+        except ValueError as error:
+            raise ValueError(f"{stored_path}: {error}") from None
     given: dict[str, Any] = {}
     for option, (name, _, _) in _SETTINGS.items():
         value = getattr(namespace, option[2:].replace("-", "_"))
@@ -238,6 +241,7 @@ def build_human_shapers(config: TrainConfig) -> list[Shaper]:
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
+    check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
     record = None
     if namespace.record_every is not None:
         from crowdnav_pz_cli.record import training_recorder

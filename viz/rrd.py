@@ -38,6 +38,8 @@ def _check_output(path: Path) -> None:
     if path.is_dir():
         raise ValueError(f"{path} is a directory; give a file name ending in .rrd")
     parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise ValueError(f"{path}: {parent} is not a directory")
     if not parent.is_dir():
         raise ValueError(f"{path}: the directory {parent} does not exist")
     if not os.access(parent, os.W_OK):
