@@ -31,7 +31,8 @@ Holonomic agents (humans always; the robot by default) command a velocity ``(vx,
 A speed above ``v_pref`` is scaled down to ``v_pref`` with its direction kept, so any finite
 2-vector is accepted (the Box only bounds what ``sample()`` draws). A unicycle robot commands
 ``(v, rotation)``: signed speed (m/s) and heading change for the step (rad), clipped to
-``[-v_pref, v_pref]`` and ``[-pi, pi]``. A non-finite or wrongly shaped action is an error.
+``[-v_pref, v_pref]`` and ``[-pi, pi]``. A non-finite, wrongly shaped or non-real action
+(complex, bool, text) is a ``ValueError``, and the world stays as it was.
 
 Observation space
 -----------------
@@ -493,11 +494,20 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 f"actions must be a dict from agent name to a (2,) action, got {type(actions)}"
             )
         try:
-            stacked = np.asarray([actions[name] for name in live], dtype=np.float64)
-            # finite and not huge (NaN fails every comparison)
-            ok = stacked.shape == (len(live), 2) and all(
-                -_HUGE < value < _HUGE for value in stacked.reshape(-1).tolist()
+            values = [actions[name] for name in live]
+            # fast path: arrays of real numbers (not complex, bool, text), finite and not huge
+            # (NaN fails every comparison); anything else is checked one by one
+            ok = all(
+                v.dtype.kind in "fiu"
+                if type(v) is np.ndarray
+                else type(v) in _PLAIN_PAIRS and len(v) == 2 and {type(v[0]), type(v[1])} <= _REALS
+                for v in values
             )
+            if ok:
+                stacked = np.asarray(values, dtype=np.float64)
+                ok = stacked.shape == (len(live), 2) and all(
+                    -_HUGE < value < _HUGE for value in stacked.reshape(-1).tolist()
+                )
         except (KeyError, TypeError, ValueError):
             ok = False
         if not ok or len(actions) != len(live):
@@ -541,10 +551,18 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 else "(vx, vy) in m/s"
             )
             try:
-                value = np.asarray(actions[name], dtype=np.float64)
+                value = np.asarray(actions[name])
+                real = value.dtype.kind in "fiu" and not any(
+                    isinstance(part, bool | np.bool_)  # a bool in a list became a number
+                    for part in (actions[name] if isinstance(actions[name], list | tuple) else ())
+                )
+                value = value.astype(np.float64) if real else value
             except (TypeError, ValueError):
+                real = False
+            if not real:
                 raise ValueError(
-                    f"action for {name!r} is {actions[name]!r}; expected a finite {form}"
+                    f"action for {name!r} is {actions[name]!r}; expected a finite {form} "
+                    "of real numbers"
                 ) from None
             if value.shape != (2,):
                 raise ValueError(
@@ -554,6 +572,11 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 raise ValueError(
                     f"action for {name!r} is {value.tolist()}; expected finite values: {form}"
                 )
+
+
+_PLAIN_PAIRS = (tuple, list)
+_REALS = {float, int}
+"""Python types the fast path of ``step()`` takes as a coordinate (``bool`` is not one)."""
 
 
 def _build_config(

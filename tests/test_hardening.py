@@ -268,8 +268,7 @@ def test_construction_accepts_or_names_the_field_and_valid_worlds_stay_finite(
 # --------------------------------------------------------------------------- 2. step()
 
 VALID, INVALID, EITHER = "valid", "invalid", "either"
-"""Tags of a drawn action: must be accepted, must be refused, or may be either (lenient
-conversions such as numeric strings or complex numbers, which the spec does not rule on)."""
+"""Tags of a drawn action: must be accepted, must be refused, or may be either."""
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
 huge = st.sampled_from([1e30, -1e30, 1e300, -1e300, 2e6])
@@ -320,17 +319,22 @@ def action_value(draw: st.DrawFn, valid_only: bool = False) -> tuple[object, str
         return draw(
             st.sampled_from(["fast", b"ab", {"vx": 1.0}, object(), {1.0, 2.0}, iter([1.0, 2.0])])
         ), INVALID
+    # FOUND (fixed: refused now): complex numbers (imaginary part dropped with a warning),
+    # numeric strings, bools and object arrays were converted to float silently
+    if draw(st.booleans()):
+        return np.array([0.5, -0.25], dtype=np.float16), VALID
     return draw(
         st.sampled_from(
             [
                 np.array([1.0 + 1.0j, 0.0]),
+                np.array([1.0 + 0.0j, 0.0]),
                 ("1", "2"),
                 (True, False),
+                np.array([True, True]),
                 np.array([1, 2], dtype=object),
-                np.array([0.5, 0.5], dtype=np.float16),
             ]
         )
-    ), EITHER
+    ), INVALID
 
 
 def _shaped(form: str, values: list[float]) -> object:
