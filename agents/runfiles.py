@@ -16,6 +16,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import tempfile
 import zipfile
 from collections.abc import Callable, Iterator
@@ -53,12 +54,31 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
             os.fsync(handle.fileno())
         fault_point(f"write:{path.name}")
         os.replace(temporary, path)
+        sync_directory(path.parent)  # the rename itself survives a power loss
     except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
         if isinstance(error, OSError) and not isinstance(error, FileNotFoundError):
             raise _write_error(path, error) from None
         raise
+
+
+def sync_directory(directory: Path) -> None:
+    """``fsync`` a directory, so that renames and new files in it are on disk."""
+    descriptor = os.open(directory, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
+
+
+def sync_file(path: Path) -> None:
+    """``fsync`` an existing file (e.g. an append-only log before a checkpoint refers to it)."""
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
 
 
 def _write_error(path: Path, error: OSError) -> OSError:
@@ -99,9 +119,21 @@ def check_output_directory(path: Path, option: str = "--out") -> None:
         raise ValueError(f"{option} {path}: cannot create it in {ancestor} (not writable)")
 
 
+def is_temporary(path: Path) -> bool:
+    """Whether ``path`` is a temporary file of :func:`atomic_open` (``.<name>.*.tmp``)."""
+    name = Path(path).name
+    return name.startswith(".") and name.endswith(".tmp")
+
+
+def holds_files(directory: Path) -> bool:
+    """Whether ``directory`` exists and holds anything but temporaries of killed writers."""
+    directory = Path(directory)
+    return directory.is_dir() and any(not is_temporary(p) for p in directory.iterdir())
+
+
 def remove_stale_temporaries(directory: Path) -> list[Path]:
     """Delete the temporary files that killed writers left in ``directory``; return them."""
-    stale = sorted(Path(directory).glob(".*.tmp"))
+    stale = sorted(p for p in Path(directory).glob(".*.tmp") if is_temporary(p))
     for path in stale:
         with contextlib.suppress(FileNotFoundError):
             path.unlink()
@@ -116,8 +148,8 @@ def _umask() -> int:
 
 def json_digest(data: Any) -> str:
     """SHA-256 (hex) of ``data`` as canonical JSON (sorted keys, no spaces)."""
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode("ascii")).hexdigest()
 
 
 def write_json(path: Path, data: Any, *, checksum: bool = True) -> None:
@@ -129,7 +161,8 @@ def write_json(path: Path, data: Any, *, checksum: bool = True) -> None:
     if checksum:
         if not isinstance(data, dict) or CHECKSUM_KEY in data:
             raise ValueError(f"{path}: a checksummed JSON file holds a dict without {CHECKSUM_KEY}")
-        data = {**data, CHECKSUM_KEY: json_digest(data)}
+        data = json.loads(json.dumps(data))  # as it reads back: str keys, lists for tuples
+        data[CHECKSUM_KEY] = json_digest(data)
     with atomic_open(path) as handle:
         json.dump(data, handle, indent=2, sort_keys=True)
         handle.write("\n")
@@ -145,7 +178,11 @@ def read_json(path: Path, *, checksum: bool = True) -> Any:
         data = json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ValueError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    except (IsADirectoryError, NotADirectoryError):
+        raise ValueError(f"{path}: not a file") from None
+    except OSError as error:  # the machine or the permissions, not the file's contents
+        raise OSError(error.errno, f"could not read {path} ({error.strerror})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as error:
         raise ValueError(f"{path}: not a readable JSON file ({error})") from None
     if not checksum:
         return data
@@ -177,6 +214,10 @@ def read_torch(path: Path, check: Callable[[Any], str | None] | None = None) -> 
             damaged = archive.testzip()
     except FileNotFoundError:
         raise ValueError(f"{path}: no such file") from None
+    except (IsADirectoryError, NotADirectoryError):
+        raise ValueError(f"{path}: not a file") from None
+    except OSError as error:  # the machine or the permissions, not the file's contents
+        raise OSError(error.errno, f"could not read {path} ({error.strerror})") from None
     except Exception as error:  # zipfile raises several kinds for a damaged archive
         problem = f"damaged or truncated (not a whole torch file: {error})"
         raise ValueError(f"{path}: {problem}") from None
@@ -187,8 +228,9 @@ def read_torch(path: Path, check: Callable[[Any], str | None] | None = None) -> 
     except FileNotFoundError:
         raise ValueError(f"{path}: no such file") from None
     except Exception as error:  # torch raises many kinds for a damaged file
+        text = re.sub(r"\x1b\[[0-9;]*m", "", " ".join(str(error).split()))  # one plain line
         raise ValueError(
-            f"{path}: not a readable checkpoint ({type(error).__name__}: {error})"
+            f"{path}: not a readable checkpoint ({type(error).__name__}: {text[:300]})"
         ) from None
     problem = check(data) if check is not None else None
     if problem:

@@ -18,10 +18,11 @@ CrowdNav's procedure as the paper ran it (SPEC, "CADRL"):
 Run directory: ``config.json`` (every setting and the package version), ``episodes.csv`` (one
 row per RL episode), ``checkpoint.pt`` (everything needed to continue: networks, optimiser,
 replay memory, generator state, CSV rows), ``model.pt`` (the final value network),
-``evaluation.json``. Every file is written atomically; a run killed at any moment and resumed
-ends with the same bytes as an uninterrupted one. Resuming checks what it reads and refuses a
-damaged file by name (:mod:`agents.runfiles`; ``episodes.csv`` against the checkpoint's rows,
-:func:`check_episodes_csv`).
+``evaluation.json``. Every file is written atomically except ``episodes.csv``, an append-only
+log (synced before each checkpoint, which records its rows); a run killed at any moment and
+resumed ends with the same bytes as an uninterrupted one. Resuming checks what it reads and
+refuses a damaged file by name (:mod:`agents.runfiles`; ``episodes.csv`` against the
+checkpoint's rows, :func:`check_episodes_csv`).
 
 Randomness: one ``numpy.random.Generator`` (exploration and replay sampling) and one
 ``torch.Generator`` (network initialisation), both from ``seed``; each episode's env seed is
@@ -124,9 +125,11 @@ from agents.runfiles import (
     append_text,
     atomic_open,
     check_output_directory,
+    holds_files,
     read_json,
     read_torch,
     remove_stale_temporaries,
+    sync_file,
     write_json,
     write_torch,
 )
@@ -165,7 +168,7 @@ CSV_COLUMNS: tuple[str, ...] = (
 ``potentials`` the shaper's potential table after the episode (JSON; empty without shaping)."""
 
 MAX_REPLAY_BYTES = 16 * 2**30
-"""Largest replay memory a learner may allocate (bytes): ``capacity`` is bounded by it."""
+"""Largest replay memory of a run, all learners together (bytes): it bounds ``capacity``."""
 CHECKPOINT_FORMAT = 2
 """Version of ``checkpoint.pt``'s layout (2: the episode rows as CSV text)."""
 _PHASE_IL = 1
@@ -244,12 +247,13 @@ class TrainConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
         if isinstance(self.world, CrowdNavConfig):
-            item_bytes = (self.world.num_humans * ROTATED_SIZE + 1) * 4  # float32 states, value
+            learners = 1 + (self.world.num_humans if self.human == "cadrl" else 0)
+            item_bytes = (self.world.num_humans * ROTATED_SIZE + 1) * 4 * learners  # float32
             if self.capacity * item_bytes > MAX_REPLAY_BYTES:
                 raise ValueError(
-                    f"capacity={self.capacity!r} with {self.world.num_humans} human(s) needs "
-                    f"{self.capacity * item_bytes / 2**30:.3g} GiB of replay memory per "
-                    f"learner; at most {MAX_REPLAY_BYTES / 2**30:g} GiB (capacity <= "
+                    f"capacity={self.capacity!r} with {self.world.num_humans} human(s) and "
+                    f"{learners} learner(s) needs {self.capacity * item_bytes / 2**30:.3g} GiB "
+                    f"of replay memory; at most {MAX_REPLAY_BYTES / 2**30:g} GiB (capacity <= "
                     f"{MAX_REPLAY_BYTES // item_bytes})"
                 )
         for name in ("il_learning_rate", "rl_learning_rate"):
@@ -649,7 +653,7 @@ class Trainer:
         config_path = self.paths["config.json"]
         if self.out.exists() and not self.out.is_dir():
             raise ValueError(f"--out {self.out} exists and is not a directory")
-        occupied = self.out.exists() and any(self.out.iterdir())
+        occupied = holds_files(self.out)  # a killed writer's temporary file does not count
         if occupied and not resume:
             raise ValueError(
                 f"--out {self.out} is not empty; pass --resume to continue that run, or "
@@ -665,7 +669,6 @@ class Trainer:
                     f"{config_path} holds another run's settings ({differing}); resume with the "
                     "same settings or choose another --out"
                 )
-            remove_stale_temporaries(self.out)  # left by a writer killed before its rename
             return
         if occupied:
             raise ValueError(f"{self.out} has no config.json: it is not a run directory")
@@ -675,6 +678,9 @@ class Trainer:
 
     # ------------------------------------------------------------------ checkpoint
     def _checkpoint(self, episode: int) -> None:
+        csv_path = self.paths["episodes.csv"]
+        if csv_path.exists():  # on disk before the checkpoint that records its rows
+            sync_file(csv_path)
         write_torch(
             self.paths["checkpoint.pt"],
             {
@@ -718,7 +724,7 @@ class Trainer:
         except (RuntimeError, ValueError, KeyError) as error:
             raise ValueError(f"{path}: does not fit this run ({_one_line(error)})") from None
         self.rng.bit_generator.state = state["rng"]
-        self.rows = parse_rows(state["rows"])
+        self.rows = parse_rows(state["rows"], path)
         check_episodes_csv(self.paths["episodes.csv"], self.csv_columns, self.rows, path)
         try:
             self.shaper.load_state_dict(state["shaper"])
@@ -752,6 +758,7 @@ class Trainer:
         if resume and evaluation_path.exists():
             return read_json(evaluation_path)
         done = self._restore() if resume else 0
+        remove_stale_temporaries(self.out)  # left by a writer killed before its rename
         previous = _install_sigint(self._request_stop)
         try:
             if self.phase < _PHASE_IL:
@@ -1120,9 +1127,13 @@ def csv_text(columns: Sequence[str], rows: Sequence[dict[str, str]], *, header: 
     return buffer.getvalue()
 
 
-def parse_rows(text: str) -> list[dict[str, str]]:
-    """The rows of :func:`csv_text` output, as dicts of strings."""
-    return list(csv.DictReader(io.StringIO(text, newline="")))
+def parse_rows(text: str, source: Path) -> list[dict[str, str]]:
+    """The rows of :func:`csv_text` output, as dicts of strings; a ``ValueError`` naming
+    ``source`` when they are not CSV."""
+    try:
+        return list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as error:
+        raise ValueError(f"{source}: its episode rows are not CSV ({error})") from None
 
 
 def check_episodes_csv(
@@ -1155,7 +1166,13 @@ def check_episodes_csv(
             f"(the file is truncated, damaged or edited); {remedy}"
         )
     *whole, _ = text[len(expected) :].split("\n")  # the last piece: "" or a cut-off row
-    for offset, line in enumerate(csv.reader(whole)):
+    try:
+        parsed = list(csv.reader(whole))
+    except csv.Error as error:
+        raise ValueError(
+            f"{path}: not CSV after the checkpoint's rows ({error}); {remedy}"
+        ) from None
+    for offset, line in enumerate(parsed):
         episode = str(len(rows) + offset)
         if len(line) != len(columns) or line[0] != episode:
             raise ValueError(
@@ -1173,7 +1190,7 @@ def read_episodes(run_dir: Path) -> list[dict[str, str]]:
         raise ValueError(f"{path}: no such file")
     config, _ = load_run_config(run_dir)
     columns = csv_columns(config)
-    rows = parse_rows(read_torch(checkpoint, _check_checkpoint)["rows"])
+    rows = parse_rows(read_torch(checkpoint, _check_checkpoint)["rows"], checkpoint)
     check_episodes_csv(path, columns, rows, checkpoint)
     if path.stat().st_size != len(csv_text(columns, rows).encode("utf-8")):
         raise ValueError(

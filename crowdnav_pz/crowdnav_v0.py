@@ -113,6 +113,7 @@ Version history
 from __future__ import annotations
 
 import dataclasses
+import reprlib
 import warnings
 from collections.abc import Mapping
 from typing import Any
@@ -508,7 +509,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 ok = stacked.shape == (len(live), 2) and all(
                     -_HUGE < value < _HUGE for value in stacked.reshape(-1).tolist()
                 )
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             ok = False
         if not ok or len(actions) != len(live):
             self._check_actions(actions, live)  # raises on anything it cannot accept
@@ -550,19 +551,25 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
                 if name == ROBOT and self.config.robot_kinematics == "unicycle"
                 else "(vx, vy) in m/s"
             )
+            action = actions[name]
+            parts = action if isinstance(action, list | tuple) else ()
             try:
-                value = np.asarray(actions[name])
-                real = value.dtype.kind in "fiu" and not any(
-                    isinstance(part, bool | np.bool_)  # a bool in a list became a number
-                    for part in (actions[name] if isinstance(actions[name], list | tuple) else ())
-                )
-                value = value.astype(np.float64) if real else value
-            except (TypeError, ValueError):
+                if len(parts) == 2 and {type(part) for part in parts} <= _REALS:
+                    value = np.array([float(part) for part in parts])  # Python ints of any size
+                    real = True
+                else:
+                    value = np.asarray(action)
+                    real = value.dtype.kind in "fiu" and not any(
+                        isinstance(part, bool | np.bool_)
+                        for part in parts  # bool became 1.0
+                    )
+                    value = value.astype(np.float64) if real else value
+            except (TypeError, ValueError, OverflowError):
                 real = False
             if not real:
                 raise ValueError(
-                    f"action for {name!r} is {actions[name]!r}; expected a finite {form} "
-                    "of real numbers"
+                    f"action for {name!r} is {reprlib.repr(actions[name])}; expected a finite "
+                    f"{form} of real numbers"
                 ) from None
             if value.shape != (2,):
                 raise ValueError(
@@ -575,8 +582,9 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
 
 
 _PLAIN_PAIRS = (tuple, list)
-_REALS = {float, int}
-"""Python types the fast path of ``step()`` takes as a coordinate (``bool`` is not one)."""
+_REALS = {float, int} | {np.dtype(code).type for code in "efdgbhilqBHILQ"}
+"""Types the fast path of ``step()`` takes as a coordinate: Python's and numpy's floats and
+integers (``bool`` is not one)."""
 
 
 def _build_config(

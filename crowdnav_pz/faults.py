@@ -1,8 +1,9 @@
 """Named fault points, so that crash tests kill a run at an exact place instead of a moment.
 
 Long work (training, the experiment runner, recordings) calls :func:`fault_point` at the
-places where a crash matters: every imitation epoch, every RL episode, every test episode,
-just before a file's atomic rename. Normally it does nothing (one environment lookup). With
+places where a crash matters: every imitation epoch of the robot, every RL episode, every
+test episode, just before a file's atomic rename. Normally it does nothing (one environment
+lookup). With
 
     CROWDNAV_PZ_FAULT=<point>@<n>[:<action>]
 
@@ -16,7 +17,8 @@ in the environment, the ``n``-th time (1-based, counted per process) this proces
 * ``enospc``: raise ``OSError(ENOSPC)`` (a full disk).
 
 Points: ``imitation.epoch``, ``rl.episode`` (an RL episode played and learned from, before
-its row is written), ``evaluation.episode``, and ``write:<file name>`` (the file's contents are
+its row is written), ``evaluation.episode``, ``experiment.wait`` (the experiment runner's
+main process, once a second while learnings run), and ``write:<file name>`` (the file's contents are
 written and synced to a temporary sibling, not yet renamed over the file), e.g.
 ``write:checkpoint.pt`` or ``write:rl_episodes_0.rrd``.
 

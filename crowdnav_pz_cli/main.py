@@ -2,7 +2,8 @@
 
 Bad input (a ``ValueError`` from any config, file or argument check) becomes a one-line
 message on stderr and exit status 2, with no traceback; a failure of the machine (an
-``OSError`` such as a full disk, whose files are left as they were) exit status 1; Ctrl-C 130.
+``OSError`` such as a full disk, whose files are left as they were, or a ``MemoryError``)
+exit status 1; Ctrl-C 130.
 """
 
 from __future__ import annotations
@@ -77,6 +78,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except OSError as error:  # the machine, not the input: a full disk, a read-only folder
         print(f"crowdnav-pz {namespace.command}: error: {error}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(
+            f"crowdnav-pz {namespace.command}: error: out of memory (a smaller --capacity, "
+            "fewer humans or fewer --workers need less)",
+            file=sys.stderr,
+        )
         return 1
 
 

@@ -66,12 +66,14 @@ import numpy as np
 from agents.runfiles import (
     atomic_open,
     check_output_directory,
+    holds_files,
     read_json,
     remove_stale_temporaries,
     write_json,
 )
 from agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
 from crowdnav_pz import __version__
+from crowdnav_pz.faults import fault_point
 from crowdnav_pz_cli.train import build_shaper
 from shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
 
@@ -398,7 +400,7 @@ def resolve_experiment(
         raise ValueError(f"--out {out} exists and is not a directory")
     stored = read_experiment(out)
     if stored is None:
-        if out.exists() and any(out.iterdir()):
+        if holds_files(out):  # a killed writer's temporary file does not count
             raise ValueError(
                 f"--out {out} is not empty and holds no experiment.json: it is not an "
                 "experiment directory; choose another --out"
@@ -503,8 +505,10 @@ def run_learning(learning: Learning) -> LearningResult:
     return LearningResult(learning.name, "finished", evaluation=evaluation)
 
 
-def _init_worker(stop: Any) -> None:
-    """Pool worker set-up: ignore SIGINT when idle; turn the stop event into SIGINTs.
+def _init_worker(stop: Any, runner: int) -> None:
+    """Pool worker set-up: ignore SIGINT when idle; turn the stop event into SIGINTs; die with
+    the runner (a worker whose parent process is gone kills itself within 0.5 s, so that a
+    ``kill -9`` of the runner cannot leave a learning writing while ``--resume`` starts it again).
 
     The Trainer installs its own SIGINT handler while it runs (a stop at the next episode
     boundary with a checkpoint); a watcher thread sends this process SIGINT every 0.2 s once
@@ -520,7 +524,13 @@ def _init_worker(stop: Any) -> None:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.2)
 
+    def watch_parent() -> None:  # a killed runner must not leave learnings running on
+        while os.getppid() == runner:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)  # as if killed with it: checkpoints are atomic
+
     threading.Thread(target=watch, name="crowdnav-pz-stop", daemon=True).start()
+    threading.Thread(target=watch_parent, name="crowdnav-pz-parent", daemon=True).start()
 
 
 # ---------------------------------------------------------------------- backends
@@ -557,7 +567,10 @@ class LocalBackend:
         self.slots = slots
         self._stop = context.Event()
         self._pool = futures.ProcessPoolExecutor(
-            max_workers=slots, mp_context=context, initializer=_init_worker, initargs=(self._stop,)
+            max_workers=slots,
+            mp_context=context,
+            initializer=_init_worker,
+            initargs=(self._stop, os.getpid()),
         )
 
     def submit(self, learning: Learning) -> futures.Future[LearningResult]:
@@ -720,6 +733,7 @@ def execute(
                     learning = queue.popleft()
                     running[backend.submit(learning)] = learning
                 bar.set_postfix_str(f"running={len(running)} left={len(queue)}")
+                fault_point("experiment.wait")
                 for handle in backend.wait(list(running), timeout=1.0):
                     _collect(backend, handle, running.pop(handle), report)
                     bar.set_postfix_str(f"running={len(running)} left={len(queue)}", refresh=False)

@@ -16,6 +16,7 @@ import signal
 import struct
 import subprocess
 import sys
+import time
 import zipfile
 from pathlib import Path
 
@@ -44,14 +45,17 @@ def _run(command: list[str], fault: str | None = None) -> subprocess.CompletedPr
     env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
     if fault is not None:
         env[ENV_VAR] = fault
-    return subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", *command, "--no-progress"],
-        capture_output=True,
-        text=True,
-        env=env,
+    argv = [sys.executable, "-m", "crowdnav_pz_cli.main", *command, "--no-progress"]
+    with subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         start_new_session=True,
-        timeout=600,
-    )
+    ) as process:  # fmt: skip
+        try:
+            stdout, stderr = process.communicate(timeout=300)
+        except subprocess.TimeoutExpired:  # take its worker processes down with it
+            os.killpg(process.pid, signal.SIGKILL)
+            raise
+    return subprocess.CompletedProcess(argv, process.returncode, stdout, stderr)
 
 
 def _files(root: Path) -> dict[str, bytes]:
@@ -125,6 +129,7 @@ def test_an_armed_point_fires_on_its_nth_arrival_only(monkeypatch):
 @pytest.mark.parametrize(
     ("fault", "during"),
     [
+        ("write:config.json@1", "the first write, of config.json"),
         ("imitation.epoch@2", "imitation"),
         ("rl.episode@7", "RL, three episodes after a checkpoint"),
         ("write:checkpoint.pt@3", "the checkpoint write after RL episode 8"),
@@ -154,6 +159,7 @@ def test_sigkill_of_train_then_resume_gives_the_same_bytes(reference, tmp_path, 
 @pytest.mark.parametrize(
     "fault",
     [
+        "write:experiment.json@1:killgroup",  # the experiment's first file
         "imitation.epoch@30:killgroup",  # the first learning's imitation (50 epochs)
         "rl.episode@9:killgroup",  # the second learning's RL (its 3rd episode)
         "write:checkpoint.pt@2:killgroup",  # the first learning's checkpoint after RL
@@ -167,9 +173,41 @@ def test_sigkill_of_reproduce_then_resume_gives_the_same_bytes(experiment, tmp_p
     killed = _run(["reproduce", *EXPERIMENT, "--out", str(out)], fault)
     assert killed.returncode == -signal.SIGKILL, killed.stderr
     assert not (out / "curves_navigation_time.png").exists()  # the last output
-    resumed = _run(["reproduce", "--out", str(out), "--resume"])
+    # the settings again: a kill before experiment.json landed leaves none stored
+    resumed = _run(["reproduce", *EXPERIMENT, "--out", str(out), "--resume"])
     assert resumed.returncode == 0, resumed.stderr
     assert _files(out) == _files(experiment)
+
+
+def test_sigkill_of_the_runner_alone_stops_its_workers(tmp_path):
+    """``kill -9`` of the main process only, while a worker trains (a learning of 400 RL
+    episodes, about 15 s): the worker notices within a second and dies too, so no learning
+    goes on writing behind the next --resume (whose bytes the kills above check)."""
+    fault = "experiment.wait@3:kill"
+    command = [*EXPERIMENT, "--episodes", "400", "--out", str(tmp_path / "killed")]
+    try:
+        killed = _run(["reproduce", *command], fault)
+        assert killed.returncode == -signal.SIGKILL, killed.stderr
+        deadline = time.monotonic() + 3
+        while _workers_of(fault) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _workers_of(fault), "a worker outlived its runner"
+    finally:
+        for pid in _workers_of(fault):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _workers_of(fault: str) -> list[int]:
+    """Live processes started with ``CROWDNAV_PZ_FAULT=fault`` (the runner's workers)."""
+    marker = f"{ENV_VAR}={fault}".encode()
+    found = []
+    for environ in Path("/proc").glob("[0-9]*/environ"):
+        try:
+            if marker in environ.read_bytes().split(b"\0"):
+                found.append(int(environ.parent.name))
+        except OSError:  # gone, or not ours
+            continue
+    return found
 
 
 # ---------------------------------------------------------------------- SIGINT
@@ -203,14 +241,20 @@ def test_sigint_stops_cleanly_and_resumes_to_the_same_bytes(
 
 
 # ---------------------------------------------------------------------- damaged files
-@pytest.fixture
-def half_run(tmp_path) -> Path:
+@pytest.fixture(scope="module")
+def killed_run(tmp_path_factory) -> Path:
     """A run killed during RL episode 6: checkpoint after episode 4, episodes.csv has 6 rows."""
-    out = tmp_path / "half"
+    out = tmp_path_factory.mktemp("faults") / "half"
     killed = _run(["train", *TINY, "--out", str(out)], "rl.episode@7")
     assert killed.returncode == -signal.SIGKILL
     assert len((out / "episodes.csv").read_text().splitlines()) == 1 + 6
     return out
+
+
+@pytest.fixture
+def half_run(killed_run, tmp_path) -> Path:
+    """A fresh copy of :func:`killed_run` to damage."""
+    return Path(shutil.copytree(killed_run, tmp_path / "half"))
 
 
 def _refused(out: Path, capsys, *names: str) -> str:
@@ -284,6 +328,21 @@ def test_a_damaged_row_after_the_checkpoint_is_refused(half_run, capsys):
     lines[6] = "garbage\n"  # episode 5's row: after the checkpoint, still never silently used
     csv.write_text("".join(lines))
     assert "line 7 is not the row of episode 5" in _refused(half_run, capsys, "episodes.csv")
+
+
+def test_a_row_too_long_for_csv_after_the_checkpoint_is_refused(half_run, capsys):
+    csv = half_run / "episodes.csv"
+    lines = csv.read_text().splitlines(keepends=True)
+    lines[6] = '"' + "x" * 200_000 + '"\n'  # beyond the csv module's field size limit
+    csv.write_text("".join(lines))
+    assert "not CSV after the checkpoint's rows" in _refused(half_run, capsys, "episodes.csv")
+
+
+def test_a_refused_resume_leaves_even_the_temporary_files(half_run, capsys):
+    (half_run / ".checkpoint.pt.abc123.tmp").write_bytes(b"a killed writer's leftovers")
+    config = half_run / "config.json"
+    config.write_text(config.read_text().replace('"seed": 3', '"seed": 4'))
+    assert "checksum mismatch" in _refused(half_run, capsys, "config.json")
 
 
 def test_a_row_cut_off_by_the_kill_is_fine(reference, half_run):

@@ -885,7 +885,7 @@ def test_orca_velocities_refuses_bad_values_and_shapes(
             velocity = orca_velocities(**arguments, **ORCA_KWARGS)
     except ValueError as error:
         assert corrupted is not None, f"valid arguments refused: {error}"
-        assert corrupted.split("_")[-1] in str(error), (corrupted, str(error))
+        assert str(error).startswith(f"{corrupted} "), (corrupted, str(error))
         return
     assert corrupted is None, f"corrupted {corrupted!r} accepted, gave {velocity.tolist()}"
     assert np.isfinite(velocity).all()
