@@ -1341,9 +1341,8 @@ class ORCAPolicy:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
-        velocity, _, used_lp3, _ = self._solve(observations)
+        velocity, _, used_lp3, _, max_speed = self._solve(observations)
         if used_lp3 is not None:  # only linearProgram3 can leave the max-speed disc
-            max_speed = np.asarray(observations, dtype=np.float32)[:, 7]
             velocity = _cap_lp3_speed(velocity, max_speed, used_lp3)
         return np.ascontiguousarray(velocity.T)
 
@@ -1365,20 +1364,20 @@ class ORCAPolicy:
         Raises:
             ValueError: as :meth:`act_batch`.
         """
-        return _solution(*self._solve(observations))
+        return _solution(*self._solve(observations)[:4])
 
     def _solve(
         self, observations: ArrayLike
-    ) -> tuple[FloatArray, IntArray | None, BoolArray | None, int]:
-        """:meth:`solve` as :func:`_solve` returns it, plus the line count ``L``: the float32
-        (2, B) velocities, ``lp2_fail_line`` and ``used_lp3`` (None when ``linearProgram2``
-        never failed), ``L``."""
+    ) -> tuple[FloatArray, IntArray | None, BoolArray | None, int, FloatArray]:
+        """:meth:`solve` as :func:`_solve` returns it, plus the line count ``L`` and the
+        speed limits: the float32 (2, B) velocities, ``lp2_fail_line`` and ``used_lp3`` (None
+        when ``linearProgram2`` never failed), ``L``, the (B,) float32 ``v_pref``."""
         columns = _observation_columns(observations)  # (9 + 5k, B) float32
         setup = self._setup
         width, batch = columns.shape
         count = (width - OBSERVATION_OWN_SIZE) // OBSERVATION_OTHER_SIZE
         if not batch:
-            return np.zeros((2, 0), dtype=np.float32), None, None, 0
+            return np.zeros((2, 0), dtype=np.float32), None, None, 0, columns[7]
         others = columns[OBSERVATION_OWN_SIZE:].reshape(count, OBSERVATION_OTHER_SIZE, batch)
         others = others.transpose(1, 0, 2)  # (5, k, B): px, py, vx, vy, r of every other
         # CrowdNav works in double precision (the radius margins, the preferred velocity);
@@ -1404,7 +1403,7 @@ class ORCAPolicy:
         velocity, fail_line, used_lp3 = _solve(
             lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0
         )
-        return velocity, fail_line, used_lp3, lines.shape[1]
+        return velocity, fail_line, used_lp3, lines.shape[1], max_speed
 
 
 LP3_SPEED_TOLERANCE = 1e-5

@@ -54,7 +54,7 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
             os.fsync(handle.fileno())
         fault_point(f"write:{path.name}")
         os.replace(temporary, path)
-        sync_directory(path.parent)  # the rename itself survives a power loss
+        sync(path.parent)  # the rename itself survives a power loss
     except BaseException as error:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
@@ -63,17 +63,9 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         raise
 
 
-def sync_directory(directory: Path) -> None:
-    """``fsync`` a directory, so that renames and new files in it are on disk."""
-    descriptor = os.open(directory, os.O_RDONLY)
-    try:
-        os.fsync(descriptor)
-    finally:
-        os.close(descriptor)
-
-
-def sync_file(path: Path) -> None:
-    """``fsync`` an existing file (e.g. an append-only log before a checkpoint refers to it)."""
+def sync(path: Path) -> None:
+    """``fsync`` an existing file or directory (a directory: its renames and new files; a file:
+    e.g. an append-only log before a checkpoint refers to it)."""
     descriptor = os.open(path, os.O_RDONLY)
     try:
         os.fsync(descriptor)

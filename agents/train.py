@@ -129,7 +129,7 @@ from agents.runfiles import (
     read_json,
     read_torch,
     remove_stale_temporaries,
-    sync_file,
+    sync,
     write_json,
     write_torch,
 )
@@ -680,7 +680,7 @@ class Trainer:
     def _checkpoint(self, episode: int) -> None:
         csv_path = self.paths["episodes.csv"]
         if csv_path.exists():  # on disk before the checkpoint that records its rows
-            sync_file(csv_path)
+            sync(csv_path)
         write_torch(
             self.paths["checkpoint.pt"],
             {

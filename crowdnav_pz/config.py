@@ -6,10 +6,10 @@ Defaults are the paper's experiment (see ``SPEC.md``, "The world"). Every bad va
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 
 from crowdnav_pz.dynamics import KINEMATICS
+from crowdnav_pz.numbers import finite_float
 from crowdnav_pz.rewards import RewardConfig
 from crowdnav_pz.scenarios import SCENARIOS, scenario_extent
 
@@ -36,13 +36,8 @@ MAX_HUMANS = 1000
 
 def _number(name: str, value: object, unit: str, low: str) -> float:
     """``value`` as a float if it is a finite real number (not a bool), else a ``ValueError``."""
-    try:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise TypeError
-        number = float(value)  # OverflowError for an int beyond float's range
-    except (TypeError, OverflowError):
-        raise ValueError(f"{name}={value!r} must be a finite number {low} ({unit})") from None
-    if not math.isfinite(number):
+    number = finite_float(value)
+    if number is None:
         raise ValueError(f"{name}={value!r} must be a finite number {low} ({unit})")
     return number
 

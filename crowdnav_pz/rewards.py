@@ -24,11 +24,12 @@ All functions here are pure and broadcast over any leading axes, so that a polic
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+
+from crowdnav_pz.numbers import finite_float
 
 REWARD_PRESETS: tuple[str, ...] = ("paper", "crowdnav", "scr")
 """Names accepted by :attr:`RewardConfig.preset`."""
@@ -58,13 +59,8 @@ class RewardConfig:
             )
         for name in ("success_reward", "collision_penalty", "discomfort_dist", "discomfort_factor"):
             value = getattr(self, name)
-            try:
-                if isinstance(value, bool) or not isinstance(value, int | float):
-                    raise TypeError
-                finite = math.isfinite(value)  # OverflowError for an int beyond float's range
-            except (TypeError, OverflowError):
-                finite = False
-            if not finite or abs(value) > MAX_REWARD_PARAMETER:
+            number = finite_float(value)
+            if number is None or abs(number) > MAX_REWARD_PARAMETER:
                 raise ValueError(
                     f"reward {name}={value!r} must be a finite number within "
                     f"+-{MAX_REWARD_PARAMETER:g}"

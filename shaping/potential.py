@@ -8,11 +8,10 @@ never to the reported return.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from crowdnav_pz import OUTCOMES
+from crowdnav_pz.numbers import REALS, finite_float
 
 
 def shaping_term(
@@ -47,14 +46,10 @@ def check_unit_interval(name: str, value: object) -> float:
     Raises:
         ValueError: naming ``name``, the value and the accepted range.
     """
-    if (
-        isinstance(value, bool | np.bool_)
-        or not isinstance(value, int | float | np.integer | np.floating)
-        or not math.isfinite(value)
-        or not 0.0 < value <= 1.0
-    ):
+    number = finite_float(value, REALS)
+    if number is None or not 0.0 < number <= 1.0:
         raise ValueError(f"{name}={value!r} must be a number in (0, 1]")
-    return float(value)
+    return number
 
 
 def check_finite(name: str, value: object) -> float:
@@ -63,15 +58,8 @@ def check_finite(name: str, value: object) -> float:
     Raises:
         ValueError: naming ``name`` and the value.
     """
-    try:
-        if isinstance(value, bool | np.bool_) or not isinstance(
-            value, int | float | np.integer | np.floating
-        ):
-            raise TypeError
-        number = float(value)  # OverflowError for an int beyond float's range
-    except (TypeError, OverflowError):
-        raise ValueError(f"{name}={value!r} must be a finite number") from None
-    if not math.isfinite(number):
+    number = finite_float(value, REALS)
+    if number is None:
         raise ValueError(f"{name}={value!r} must be a finite number")
     return number
 

@@ -711,26 +711,6 @@ def paths(pieces: dict[str, PieceMaker]) -> list[str]:
     return [kind for kind in pieces if kind.startswith(("out:", "run:"))]
 
 
-@pytest.mark.parametrize("kind", values(TRAIN_PIECES))
-@settings(max_examples=20, deadline=None)
-@given(data=st.data())
-def test_train_rejects_bad_values_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("train", train_valid(), TRAIN_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
-@pytest.mark.parametrize("kind", paths(TRAIN_PIECES))
-@settings(max_examples=5, deadline=None)
-@given(data=st.data())
-def test_train_rejects_bad_paths_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("train", train_valid(), TRAIN_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
 JSON = st.recursive(
     st.none()
     | st.booleans()
@@ -836,26 +816,6 @@ def evaluate_valid(draw: st.DrawFn) -> dict[str, str | None]:
     return options
 
 
-@pytest.mark.parametrize("kind", values(RUN_PIECES))
-@settings(max_examples=20, deadline=None)
-@given(data=st.data())
-def test_evaluate_rejects_bad_values_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("evaluate", evaluate_valid(), RUN_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
-@pytest.mark.parametrize("kind", paths(RUN_PIECES))
-@settings(max_examples=4, deadline=None)
-@given(data=st.data())
-def test_evaluate_rejects_bad_paths_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("evaluate", evaluate_valid(), RUN_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
 @st.composite
 def record_valid(draw: st.DrawFn) -> dict[str, str | None]:
     options: dict[str, str | None] = {"<run>": f"{ARENA}/run", "--out": f"{ARENA}/new.rrd"}
@@ -884,26 +844,6 @@ RECORD_PIECES: dict[str, PieceMaker] = {
     "out_missing": lambda draw: Piece({}, ("--out",), frozenset({"--out"})),
     "viewer_choice": _value("--viewer", bad_choice(VIEWERS)),
 }
-
-
-@pytest.mark.parametrize("kind", values(RECORD_PIECES))
-@settings(max_examples=20, deadline=None)
-@given(data=st.data())
-def test_record_rejects_bad_values_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("record", record_valid(), RECORD_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
-@pytest.mark.parametrize("kind", paths(RECORD_PIECES))
-@settings(max_examples=4, deadline=None)
-@given(data=st.data())
-def test_record_rejects_bad_paths_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("record", record_valid(), RECORD_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
 
 
 # ---------------------------------------------------------------------- inspect
@@ -1078,26 +1018,6 @@ REPRODUCE_PIECES: dict[str, PieceMaker] = {
 }
 
 
-@pytest.mark.parametrize("kind", values(REPRODUCE_PIECES))
-@settings(max_examples=20, deadline=None)
-@given(data=st.data())
-def test_reproduce_rejects_bad_values_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("reproduce", reproduce_valid(), REPRODUCE_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
-@pytest.mark.parametrize("kind", paths(REPRODUCE_PIECES))
-@settings(max_examples=5, deadline=None)
-@given(data=st.data())
-def test_reproduce_rejects_bad_paths_before_any_work(
-    kind: str, data: st.DataObject, template: Path
-) -> None:
-    case = data.draw(_bad_cases("reproduce", reproduce_valid(), REPRODUCE_PIECES[kind]))
-    check_rejected(case.argv, case.mentions, template)
-
-
 EXPERIMENT_SECTIONS = st.one_of(
     JSON,
     st.dictionaries(
@@ -1124,6 +1044,44 @@ def test_damaged_experiment_records_are_rejected_naming_the_file(
             outcome = invoke(argv)
         assert_rejected(outcome, "reproduce", [str(folder)], argv)
         assert snapshot(root) == before
+
+
+# ---------------------------------------------------------------------- one bad piece each
+REJECTING = {
+    "train": (train_valid, TRAIN_PIECES),
+    "evaluate": (evaluate_valid, RUN_PIECES),
+    "record": (record_valid, RECORD_PIECES),
+    "reproduce": (reproduce_valid, REPRODUCE_PIECES),
+}
+"""Per subcommand: its valid options and its bad pieces (values and paths)."""
+
+
+def _commands_and_kinds(select: Any) -> list[tuple[str, str]]:
+    return [
+        (command, kind) for command, (_, pieces) in REJECTING.items() for kind in select(pieces)
+    ]
+
+
+@pytest.mark.parametrize(("command", "kind"), _commands_and_kinds(values))
+@settings(max_examples=20, deadline=None)
+@given(data=st.data())
+def test_bad_values_are_rejected_before_any_work(
+    command: str, kind: str, data: st.DataObject, template: Path
+) -> None:
+    valid, pieces = REJECTING[command]
+    case = data.draw(_bad_cases(command, valid(), pieces[kind]))
+    check_rejected(case.argv, case.mentions, template)
+
+
+@pytest.mark.parametrize(("command", "kind"), _commands_and_kinds(paths))
+@settings(max_examples=5, deadline=None)
+@given(data=st.data())
+def test_bad_paths_are_rejected_before_any_work(
+    command: str, kind: str, data: st.DataObject, template: Path
+) -> None:
+    valid, pieces = REJECTING[command]
+    case = data.draw(_bad_cases(command, valid(), pieces[kind]))
+    check_rejected(case.argv, case.mentions, template)
 
 
 # ---------------------------------------------------------------------- every command
@@ -1215,7 +1173,6 @@ FOUND_BUGS = [
 """The package bugs these tests found (all fixed), each as the smallest argv that showed it."""
 
 
-@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc (Linux)")
 @pytest.mark.parametrize(("argv", "mentions"), FOUND_BUGS)
 def test_found_bugs_stay_fixed(argv: list[str], mentions: list[str], template: Path) -> None:
     with address_space_limit():
