@@ -27,6 +27,9 @@ import torch
 
 from agents.cadrl import ROTATED_SIZE, ValueNetwork
 
+_ALIGN = 16
+"""Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""
+
 _threshold_backward_out = torch.ops.aten.threshold_backward.grad_input
 """``threshold_backward(grad, activation, 0, grad_input=out)``: ReLU's backward, into ``out``."""
 
@@ -75,14 +78,18 @@ class ValueLearner:
         self._widths = (linears[0].in_features, *(layer.out_features for layer in linears))
         shapes = [w.shape for w in self._weights] + [b.shape for b in self._biases]
         sizes = [int(np.prod(shape)) for shape in shapes]
-        total = sum(sizes)
+        # Each piece starts on a 64-byte boundary, as a fresh tensor does: MKL's result for a
+        # product written into ``out=`` depends on the output's alignment on some CPUs (AVX2
+        # kernels), and aligned pieces give autograd's bits there too. The padding stays zero.
+        padded = [-(-size // _ALIGN) * _ALIGN for size in sizes]
+        starts = np.concatenate(([0], np.cumsum(padded)[:-1])).tolist()
         # momentum buffers and gradients: one flat vector each, cut into per-parameter views
-        self._flat_buffer = torch.zeros(total)
-        self._flat_grad = torch.zeros(total)
+        self._flat_buffer = torch.zeros(sum(padded))
+        self._flat_grad = torch.zeros(sum(padded))
         buffer_views, grad_views = [], []
         for flat, views in ((self._flat_buffer, buffer_views), (self._flat_grad, grad_views)):
-            for piece, shape in zip(flat.split(sizes), shapes, strict=True):
-                views.append(piece.view(shape))
+            for start, size, shape in zip(starts, sizes, shapes, strict=True):
+                views.append(flat[start : start + size].view(shape))
         count = len(self._weights)
         self._weight_buffers = buffer_views[:count]
         self._bias_buffers = buffer_views[count:]

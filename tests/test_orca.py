@@ -482,8 +482,9 @@ crowd_arrays = st.integers(0, 5).flatmap(
     lambda others: hnp.arrays(
         np.float32,
         (st.integers(1, 4).map(lambda batch: (batch, OWN + OTHER * others))),
-        # A 1 cm grid: exact coincidences and zeros happen, float underflow does not.
-        elements=st.integers(-300, 300).map(lambda centimetres: centimetres / 100),
+        # A 1 cm grid: exact coincidences and zeros happen, float underflow does not. Rounded
+        # to float32 here, so that hypothesis is given values the array can hold exactly.
+        elements=st.integers(-300, 300).map(lambda centimetres: np.float32(centimetres / 100)),
     )
 )
 
