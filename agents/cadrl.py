@@ -38,7 +38,7 @@ from crowdnav_pz.rewards import RewardConfig, reward_terms
 from crowdnav_pz.transition import step_outcome
 
 if TYPE_CHECKING:
-    from agents.orca import ORCAPolicy
+    from crowdnav_pz.agents.orca import ORCAPolicy
 
 JOINT_SIZE = 14
 """Length of a pairwise joint state (robot full state + one human's observable state)."""
@@ -376,7 +376,7 @@ class CADRLPolicy:
                 f"human_model {self.human_model!r} is unknown; accepted: {', '.join(HUMAN_MODELS)}"
             )
         if self.human_model == "orca" and self.orca is None:
-            from agents.orca import ORCAPolicy
+            from crowdnav_pz.agents.orca import ORCAPolicy
 
             self.orca = ORCAPolicy(time_step=self.time_step)
         self._velocities: dict[float, np.ndarray] = {}

@@ -197,8 +197,9 @@ def play_episode(
 ) -> Episode:
     """Play one episode from ``env.reset(seed=seed)`` until the robot's episode ends.
 
-    ``env`` may be any parallel wrapper of the env (e.g. :class:`viz.recorder.RecordingWrapper`);
-    ``annotate``, when given, is called after every step (see :data:`Annotate`).
+    ``env`` may be any parallel wrapper of the env (e.g.
+    :class:`crowdnav_pz.viz.recorder.RecordingWrapper`); ``annotate``, when given, is called after
+    every step (see :data:`Annotate`).
 
     Args:
         learned: actors of the learned humans by name; the other humans are driven by

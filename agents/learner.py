@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from agents.cadrl import ROTATED_SIZE, ValueNetwork
+from crowdnav_pz.agents.cadrl import ROTATED_SIZE, ValueNetwork
 
 _ALIGN = 16
 """Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""

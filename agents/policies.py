@@ -1,11 +1,11 @@
 """One interface for every policy, a loader for trained runs, and a driver for parallel envs.
 
-Every policy of this package (:class:`~agents.orca.ORCAPolicy`,
-:class:`~agents.linear.LinearPolicy`, :class:`~agents.cadrl.CADRLPolicy`) satisfies
-:class:`Policy`: it maps one agent's observation in the env's layout (float32 ``(9 + 5 k,)``:
-own ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` then ``[px, py, vx, vy, r]`` of every
-other agent; m, m/s, rad) to that agent's action ``(2,)`` (a velocity ``(vx, vy)`` in m/s,
-or ``(v, rotation)`` for a unicycle robot), and a batch ``(B, 9 + 5 k)`` to ``(B, 2)``.
+Every policy of this package (:class:`~crowdnav_pz.agents.orca.ORCAPolicy`,
+:class:`~crowdnav_pz.agents.linear.LinearPolicy`, :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy`)
+satisfies :class:`Policy`: it maps one agent's observation in the env's layout (float32 ``(9 + 5
+k,)``: own ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` then ``[px, py, vx, vy, r]`` of every
+other agent; m, m/s, rad) to that agent's action ``(2,)`` (a velocity ``(vx, vy)`` in m/s, or ``(v,
+rotation)`` for a unicycle robot), and a batch ``(B, 9 + 5 k)`` to ``(B, 2)``.
 
 * :func:`make_policy` builds one from a name (``"orca"``, ``"linear"``) or a trained run
   directory; :func:`load_policy` loads a run directory and refuses one whose world does not
@@ -40,7 +40,7 @@ from crowdnav_pz.config import ROBOT, CrowdNavConfig
 from crowdnav_pz.observation import observation_size
 
 if TYPE_CHECKING:
-    from agents.cadrl import CADRLPolicy
+    from crowdnav_pz.agents.cadrl import CADRLPolicy
 
 __all__ = [
     "POLICY_NAMES",
@@ -129,8 +129,8 @@ def load_policy(
             robot, holonomic for a human).
 
     Returns:
-        The run's :class:`~agents.cadrl.CADRLPolicy` with the run's own settings (time step,
-        discount, reward, lookahead model of the humans); it imports torch.
+        The run's :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy` with the run's own settings (time
+        step, discount, reward, lookahead model of the humans); it imports torch.
 
     Raises:
         ValueError: when the directory is not a finished run (the message names the file),
@@ -140,7 +140,7 @@ def load_policy(
             both values. Other differences (speeds, radii, rewards) are accepted: the policy
             then scores with the run's own settings.
     """
-    from agents.train import load_run  # torch: only when a run is loaded
+    from crowdnav_pz.agents.train import load_run  # torch: only when a run is loaded
 
     config, policy = load_run(Path(run_dir))
     if world is None:
@@ -175,10 +175,10 @@ def make_policy(
     """A policy for ``agent`` of ``world`` from a name, a run directory, or a policy object.
 
     Args:
-        name_or_path: ``"orca"`` (:class:`~agents.orca.ORCAPolicy`, CrowdNav's parameters),
-            ``"linear"`` (:class:`~agents.linear.LinearPolicy`, straight to the goal), a
-            trained run directory (:func:`load_policy`), or an object satisfying
-            :class:`Policy` (returned as it is).
+        name_or_path: ``"orca"`` (:class:`~crowdnav_pz.agents.orca.ORCAPolicy`, CrowdNav's
+            parameters), ``"linear"`` (:class:`~crowdnav_pz.agents.linear.LinearPolicy`,
+            straight to the goal), a trained run directory (:func:`load_policy`), or an object
+            satisfying :class:`Policy` (returned as it is).
         world: the world (default: the paper's); its time step is ORCA's and the straight
             policy's, and a run directory must fit it.
         agent: the agent to drive (default ``robot_0``). A velocity policy (``orca``,
@@ -201,11 +201,11 @@ def make_policy(
     unicycle = agent == ROBOT and world.robot_kinematics == "unicycle"
     if isinstance(name_or_path, str) and name_or_path in POLICY_NAMES:
         if name_or_path == "orca":
-            from agents.orca import ORCAPolicy
+            from crowdnav_pz.agents.orca import ORCAPolicy
 
             policy: Policy = ORCAPolicy(time_step=world.time_step)
         else:
-            from agents.linear import LinearPolicy
+            from crowdnav_pz.agents.linear import LinearPolicy
 
             policy = LinearPolicy(time_step=world.time_step)
         return UnicycleAdapter(policy) if unicycle else policy
@@ -225,9 +225,10 @@ def _accepted() -> str:
 def _needs_world_state(policy: object) -> bool:
     """True for CADRL whose lookahead predicts the others' ORCA replies (needs the full state).
 
-    Without ``agents.cadrl`` imported no CADRL policy exists, so torch is never imported here.
+    Without ``crowdnav_pz.agents.cadrl`` imported no CADRL policy exists, so torch is never imported
+    here.
     """
-    cadrl = sys.modules.get("agents.cadrl")
+    cadrl = sys.modules.get("crowdnav_pz.agents.cadrl")
     return (
         cadrl is not None and isinstance(policy, cadrl.CADRLPolicy) and policy.human_model == "orca"
     )

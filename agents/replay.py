@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.cadrl import ROTATED_SIZE
+from crowdnav_pz.agents.cadrl import ROTATED_SIZE
 
 
 class ReplayMemory:

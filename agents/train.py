@@ -21,7 +21,7 @@ replay memory, generator state, CSV rows), ``model.pt`` (the final value network
 ``evaluation.json``. Every file is written atomically except ``episodes.csv``, an append-only
 log (synced before each checkpoint, which records its rows); a run killed at any moment and
 resumed ends with the same bytes as an uninterrupted one. Resuming checks what it reads and
-refuses a damaged file by name (:mod:`agents.runfiles`; ``episodes.csv`` against the
+refuses a damaged file by name (:mod:`crowdnav_pz.agents.runfiles`; ``episodes.csv`` against the
 checkpoint's rows, :func:`check_episodes_csv`).
 
 Randomness: one ``numpy.random.Generator`` (exploration and replay sampling) and one
@@ -35,17 +35,17 @@ Every human ``human_<i>`` (env agent index ``1 + i``) gets its own CADRL learner
 (:class:`HumanLearner`), trained in the same episodes as the robot, every agent acting through
 the parallel env on the same pre-step state:
 
-* its own :class:`~agents.cadrl.ValueNetwork` initialised from a ``torch.Generator`` seeded
-  by ``SeedSequence([seed, 0, 1 + i])`` (the robot's is ``[seed, 0]``), its own target network,
-  replay memory (same capacity), SGD learner (same rates and momentum), shaper, and its own
-  ``numpy.random.Generator`` from ``SeedSequence([seed, 1 + i])`` for its exploration and
-  replay sampling. The robot's generators are untouched, so its random stream is the one it
-  would draw anyway (its *episodes* differ, since the humans do);
-* its policy: :class:`~agents.cadrl.CADRLPolicy` on the human's own observation (the others:
-  robot first, then the other humans), holonomic, the full circle of headings (the humans are
-  holonomic; ``constrained_actions`` is the robot's), the config's ``human_model`` as its
-  lookahead of the others (constant velocity by default; ``orca`` uses ``env.world_state``
-  and its ``agent_index``), epsilon-greedy on the robot's schedule during RL, greedy in tests;
+* its own :class:`~crowdnav_pz.agents.cadrl.ValueNetwork` initialised from a ``torch.Generator``
+  seeded by ``SeedSequence([seed, 0, 1 + i])`` (the robot's is ``[seed, 0]``), its own target
+  network, replay memory (same capacity), SGD learner (same rates and momentum), shaper, and its own
+  ``numpy.random.Generator`` from ``SeedSequence([seed, 1 + i])`` for its exploration and replay
+  sampling. The robot's generators are untouched, so its random stream is the one it would draw
+  anyway (its *episodes* differ, since the humans do);
+* its policy: :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy` on the human's own observation (the
+  others: robot first, then the other humans), holonomic, the full circle of headings (the humans
+  are holonomic; ``constrained_actions`` is the robot's), the config's ``human_model`` as its
+  lookahead of the others (constant velocity by default; ``orca`` uses ``env.world_state`` and its
+  ``agent_index``), epsilon-greedy on the robot's schedule during RL, greedy in tests;
 * its step discount ``gamma^(dt v_pref_human)``; TD targets ``r + F + gamma_step
   V_target(s')`` over its own steps (``r + F`` at a terminal last step) with the env's
   reward *of that human*;
@@ -54,13 +54,13 @@ the parallel env on the same pre-step state:
   the robot's: only episodes the human ends in ``success`` or ``collision``, unless
   ``store_timeouts``), then ``il_epochs`` epochs of SGD at ``il_learning_rate``, after the
   robot's epochs, one human after the other;
-* **which RL episodes are stored**: a human's own episode (:class:`~agents.episodes.AgentTrack`)
-  ends in ``success`` (it reached its goal: the env parks it), ``collision`` (the robot collided
-  with it), ``timeout`` (time limit while it walks) or ``truncated`` (the robot's episode
-  terminated while it walks). As for the robot, only ``success`` and ``collision`` are stored,
-  unless ``store_timeouts`` (then ``timeout`` and ``truncated`` are stored too, bootstrapped
-  at the cut). Each human then trains ``train_batches`` batches and copies its target network
-  every ``target_update`` episodes, exactly as the robot;
+* **which RL episodes are stored**: a human's own episode
+  (:class:`~crowdnav_pz.agents.episodes.AgentTrack`) ends in ``success`` (it reached its goal: the
+  env parks it), ``collision`` (the robot collided with it), ``timeout`` (time limit while it walks)
+  or ``truncated`` (the robot's episode terminated while it walks). As for the robot, only
+  ``success`` and ``collision`` are stored, unless ``store_timeouts`` (then ``timeout`` and
+  ``truncated`` are stored too, bootstrapped at the cut). Each human then trains ``train_batches``
+  batches and copies its target network every ``target_update`` episodes, exactly as the robot;
 * **shaping** (``human_shaping``): the same plug-in as the robot's, asked for ``F`` on the
   human's own transitions; ``truncated`` is reported to it as ``timeout``. For ``dta``/``nrs``
   the CLI's series for human ``i`` is "pass behind each other agent" (the robot first, then
@@ -96,7 +96,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.cadrl import (
+from crowdnav_pz import CrowdNavConfig, RewardConfig, __version__, parallel_env
+from crowdnav_pz.agents.cadrl import (
     ROTATED_SIZE,
     CADRLPolicy,
     ValueNetwork,
@@ -104,7 +105,7 @@ from agents.cadrl import (
     joint_states,
     rotate,
 )
-from agents.episodes import (
+from crowdnav_pz.agents.episodes import (
     HUMAN_OUTCOMES,
     AgentActor,
     AgentTrack,
@@ -117,11 +118,11 @@ from agents.episodes import (
     returns_to_go,
     summarise,
 )
-from agents.learner import ValueLearner
-from agents.linear import LinearPolicy
-from agents.orca import ORCAPolicy
-from agents.replay import ReplayMemory
-from agents.runfiles import (
+from crowdnav_pz.agents.learner import ValueLearner
+from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.replay import ReplayMemory
+from crowdnav_pz.agents.runfiles import (
     append_text,
     atomic_open,
     check_output_directory,
@@ -133,7 +134,6 @@ from agents.runfiles import (
     write_json,
     write_torch,
 )
-from crowdnav_pz import CrowdNavConfig, RewardConfig, __version__, parallel_env
 from crowdnav_pz.config import human_name
 from crowdnav_pz.faults import fault_point
 
@@ -560,8 +560,9 @@ def td_targets(
 def shaped_lookahead(
     shaper: Shaper, discount: float
 ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-    """The ``shape_lookahead`` hook of :class:`~agents.cadrl.CADRLPolicy`: ``F = discount
-    Phi(s') - Phi(s)`` of candidate next states ``(B, D)``, from the shaper's current state."""
+    """The ``shape_lookahead`` hook of :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy`: ``F =
+    discount Phi(s') - Phi(s)`` of candidate next states ``(B, D)``, from the shaper's current
+    state."""
 
     def lookahead(
         observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
@@ -576,11 +577,12 @@ class Trainer:
     """One learning in one run directory: ``Trainer(config, out).run(resume=...)``.
 
     ``shaper`` is the plug-in that adds ``F`` to the learner's targets; without one,
-    :class:`~agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the CSV's
-    ``subgoals`` column is 0). The CLI passes ``shaping.make_shaper(config.shaping, ...)``,
-    whose ``none`` method also counts the subgoals that plain CADRL happens to achieve.
-    ``human_shapers`` (one per human, with ``human="cadrl"``) are the learned humans'
-    plug-ins; ``NoShaping`` for each when None (required for ``human_shaping != "none"``).
+    :class:`~crowdnav_pz.agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the
+    CSV's ``subgoals`` column is 0). The CLI passes
+    ``crowdnav_pz.shaping.make_shaper(config.shaping, ...)``, whose ``none`` method also counts the
+    subgoals that plain CADRL happens to achieve. ``human_shapers`` (one per human, with
+    ``human="cadrl"``) are the learned humans' plug-ins; ``NoShaping`` for each when None (required
+    for ``human_shaping != "none"``).
     """
 
     def __init__(
@@ -600,14 +602,14 @@ class Trainer:
         if shaper is None and config.shaping != "none":
             raise ValueError(
                 f"shaping {config.shaping!r} needs its shaper (build it with "
-                "shaping.make_shaper from the config's shaping and shaping_options)"
+                "crowdnav_pz.shaping.make_shaper from the config's shaping and shaping_options)"
             )
         self.shaper: Shaper = shaper if shaper is not None else NoShaping()
         learned = config.learned_humans
         if human_shapers is None and config.human_shaping != "none":
             raise ValueError(
                 f"human_shaping {config.human_shaping!r} needs the humans' shapers (build them "
-                "with crowdnav_pz_cli.train.build_human_shapers)"
+                "with crowdnav_pz.cli.train.build_human_shapers)"
             )
         if human_shapers is not None and len(human_shapers) != len(learned):
             raise ValueError(

@@ -12,8 +12,8 @@ or, without importing first, ``gymnasium.make("crowdnav_pz:crowdnav_pz/RobotNav-
 keyword of :func:`crowdnav_pz.parallel_env` (``config``, ``num_humans``, ``scenario``,
 ``reward``, ``max_cycles``, ``render_mode``, ...) passes through. The spaces, rewards,
 observations and infos are the acting agent's in the parallel env, unchanged; the other
-agents are driven by :class:`agents.policies.PolicyDriver` (all ORCA humans in one batched
-call per step).
+agents are driven by :class:`crowdnav_pz.agents.policies.PolicyDriver` (all ORCA humans in one
+batched call per step).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import gymnasium
 import numpy as np
 from gymnasium.utils import EzPickle
 
-from agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
+from crowdnav_pz.agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
 
@@ -38,7 +38,8 @@ HUMAN_NAV_ID = "crowdnav_pz/HumanNav-v0"
 
 PolicySpec = str | os.PathLike[str] | Policy
 """A policy as the views take it: ``"orca"``, ``"linear"``, a trained run directory, or an
-object with ``act``/``act_batch``/``reset`` (see :func:`agents.policies.make_policy`)."""
+object with ``act``/``act_batch``/``reset`` (see
+:func:`crowdnav_pz.agents.policies.make_policy`)."""
 
 
 class _AgentView(gymnasium.Env[np.ndarray, np.ndarray], EzPickle):
@@ -228,7 +229,7 @@ class RobotNavEnv(_AgentView):
       ``crowdnav_pz.parallel_env`` (e.g. ``num_humans=5, scenario="circle_crossing"``).
     * ``humans``: the humans' policy, one object for all: ``"orca"`` (default), ``"linear"``
       (straight to the goal), a trained run directory (its CADRL policy, which must fit the
-      world), or a :class:`~agents.policies.Policy` object.
+      world), or a :class:`~crowdnav_pz.agents.policies.Policy` object.
     * ``render_mode``: None or ``"rgb_array"`` (the parallel env's 480 x 480 frames).
 
     Version History
@@ -334,7 +335,7 @@ class HumanNavEnv(_AgentView):
     * ``robot``: the robot's policy: ``"orca"`` (default; wrapped for a unicycle robot),
       ``"linear"``, a trained run directory (``crowdnav-pz train --out DIR``: its greedy CADRL
       policy; refused when its world has another observation size or kinematics), or a
-      :class:`~agents.policies.Policy` object.
+      :class:`~crowdnav_pz.agents.policies.Policy` object.
     * ``humans``: the other humans' policy, one object for all (same choices; default ORCA).
     * ``render_mode``: None or ``"rgb_array"``.
 

@@ -1,1 +1,2 @@
-"""Micro-benchmarks of crowdnav-pz hot paths (run a module with ``python -m benchmarks.<name>``)."""
+"""Micro-benchmarks of crowdnav-pz hot paths (run a module with ``python -m
+crowdnav_pz.benchmarks.<name>``)."""

@@ -1,6 +1,7 @@
-"""``python -m benchmarks``: every benchmark in one table and ``benchmarks/results.json``."""
+"""``python -m crowdnav_pz.benchmarks``: every benchmark in one table and
+``benchmarks/results.json``."""
 
-from benchmarks.suite import main
+from crowdnav_pz.benchmarks.suite import main
 
 if __name__ == "__main__":
     main()

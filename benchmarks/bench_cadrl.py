@@ -1,7 +1,7 @@
 """CADRL speed: one greedy decision, one training batch, one RL episode, one full learning.
 
-Run ``python -m benchmarks.bench_cadrl`` (add ``--full`` for a whole default learning: IL 300
-+ RL 1001 + 500 tests, about a minute or two). Single-threaded torch, as training runs. Each
+Run ``python -m crowdnav_pz.benchmarks.bench_cadrl`` (add ``--full`` for a whole default learning:
+IL 300 + RL 1001 + 500 tests, about a minute or two). Single-threaded torch, as training runs. Each
 micro figure is the best of several timed loops.
 
 Targets (issue 4): a decision <= 100 us; a full learning < 60 s on one core. The authors'
@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.cadrl import CADRLPolicy, ValueNetwork
-from agents.episodes import play_episode
-from agents.learner import ValueLearner
-from agents.orca import ORCAPolicy
-from agents.train import TrainConfig, Trainer
 from crowdnav_pz import parallel_env
+from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.learner import ValueLearner
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.train import TrainConfig, Trainer
 
 
 def best_us(function, number: int, repeat: int) -> float:
@@ -100,11 +100,12 @@ def bench_full(seed: int) -> dict[str, float]:
 
 
 def figures(quick: bool = True, full: bool = False, seed: int = 4) -> list:
-    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (``full``: the whole learning).
+    """:func:`main`'s rows as :class:`crowdnav_pz.benchmarks.suite.Figure` (``full``: the whole
+    learning).
 
     Quick: half the calls per timed loop and 3 timed loops (3 episodes).
     """
-    from benchmarks.suite import Figure
+    from crowdnav_pz.benchmarks.suite import Figure
 
     torch.set_num_threads(1)
     scale, repeat = (0.5, 3) if quick else (1.0, 5)

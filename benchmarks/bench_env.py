@@ -1,7 +1,7 @@
 """Environment speed: parallel ``step()`` and the batched 81-action lookahead.
 
-Run ``python -m benchmarks.bench_env``. Each figure is the best of several repeats of a timed
-loop (the least disturbed by other work on the machine), in microseconds per call.
+Run ``python -m crowdnav_pz.benchmarks.bench_env``. Each figure is the best of several repeats of a
+timed loop (the least disturbed by other work on the machine), in microseconds per call.
 
 Targets (issue 2): <= 30 us per parallel step with 2 agents; <= 30 us for the 81-action
 batched evaluation (transition + reward) against one human.
@@ -96,8 +96,9 @@ def run(number: int = 3000, repeat: int = 7) -> list[tuple[str, float, str, floa
 
 
 def figures(quick: bool = True, number: int | None = None, repeat: int | None = None) -> list:
-    """The ``run()`` rows as :class:`benchmarks.suite.Figure` (quick: fewer, shorter loops)."""
-    from benchmarks.suite import Figure
+    """The ``run()`` rows as :class:`crowdnav_pz.benchmarks.suite.Figure` (quick: fewer, shorter
+    loops)."""
+    from crowdnav_pz.benchmarks.suite import Figure
 
     number = number or (1000 if quick else 3000)
     repeat = repeat or (5 if quick else 7)

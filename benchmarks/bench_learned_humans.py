@@ -1,8 +1,8 @@
 """Learned humans' cost: time per RL episode and per greedy step, ORCA human vs learned human.
 
-Run ``python -m benchmarks.bench_learned_humans``. An RL episode is one play plus its storage
-plus 100 SGD batches per learner (the robot's, and the human's when it learns); each figure is
-the best of ``--repeat`` runs of ``--episodes`` episodes, seed 0 of the paper's world.
+Run ``python -m crowdnav_pz.benchmarks.bench_learned_humans``. An RL episode is one play plus its
+storage plus 100 SGD batches per learner (the robot's, and the human's when it learns); each figure
+is the best of ``--repeat`` runs of ``--episodes`` episodes, seed 0 of the paper's world.
 """
 
 from __future__ import annotations
@@ -15,11 +15,17 @@ from pathlib import Path
 
 import torch
 
-from agents.cadrl import ValueNetwork
-from agents.episodes import play_episode
-from agents.orca import ORCAPolicy
-from agents.train import TrainConfig, Trainer, greedy_actors, make_human_policy, make_policy
 from crowdnav_pz import parallel_env
+from crowdnav_pz.agents.cadrl import ValueNetwork
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.train import (
+    TrainConfig,
+    Trainer,
+    greedy_actors,
+    make_human_policy,
+    make_policy,
+)
 
 
 def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]:
@@ -68,8 +74,9 @@ def greedy_step_us(repeat: int) -> dict[str, float]:
 
 
 def figures(quick: bool = True, repeat: int | None = None, episodes: int | None = None) -> list:
-    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (quick: 3 repeats x 10 episodes)."""
-    from benchmarks.suite import Figure
+    """:func:`main`'s rows as :class:`crowdnav_pz.benchmarks.suite.Figure` (quick: 3 repeats x 10
+    episodes)."""
+    from crowdnav_pz.benchmarks.suite import Figure
 
     torch.set_num_threads(1)
     repeat = repeat or 3

@@ -1,6 +1,6 @@
 """Time the numpy ORCA (agents/orca.py) against RVO2 (pyrvo), per decision.
 
-Run with ``python -m benchmarks.bench_orca`` (pyrvo is the test oracle: ``pip install
+Run with ``python -m crowdnav_pz.benchmarks.bench_orca`` (pyrvo is the test oracle: ``pip install
 --no-deps pyrvo==0.4.3``). RVO2 is timed the way CrowdNav's ``ORCA.predict`` uses it: per
 decision, build a simulator holding the deciding agent and every other agent, set the
 preferred velocities, ``doStep`` (which computes every simulated agent's velocity, as
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyrvo
 
-from agents.orca import ORCAPolicy, preferred_velocity
+from crowdnav_pz.agents.orca import ORCAPolicy, preferred_velocity
 
 OWN, OTHER = 9, 5
 POLICY = ORCAPolicy()
@@ -143,11 +143,12 @@ def measure(
 
 
 def figures(quick: bool = True, scale: float | None = None, repeats: int | None = None) -> list:
-    """:func:`main`'s rows as :class:`benchmarks.suite.Figure`, RVO2 (pyrvo) as the anchor.
+    """:func:`main`'s rows as :class:`crowdnav_pz.benchmarks.suite.Figure`, RVO2 (pyrvo) as the
+    anchor.
 
     Quick: half the calls per timed loop (``scale``) and 5 timed loops (``repeats``).
     """
-    from benchmarks.suite import Figure
+    from crowdnav_pz.benchmarks.suite import Figure
 
     scale = scale or (0.5 if quick else 1.0)
     repeats = repeats or (5 if quick else 7)

@@ -1,9 +1,10 @@
 """Recording cost: per env step, per episode, and per RL training episode (``--record-every 1``).
 
-Run ``python -m benchmarks.bench_record``. Three figures, each the best of several repeats:
+Run ``python -m crowdnav_pz.benchmarks.bench_record``. Three figures, each the best of several
+repeats:
 
 * an ORCA-driven episode of the default world played plain and through
-  :class:`viz.recorder.RecordingWrapper` (the added time per step and per episode);
+  :class:`crowdnav_pz.viz.recorder.RecordingWrapper` (the added time per step and per episode);
 * RL training episodes (CADRL decisions, 100 SGD batches each, DTA shaping) with and without
   ``Trainer(record=...)`` recording every episode, each to its own ``.rrd`` file as
   ``train --record-every 1`` does: the ratio is the issue's target (<= 1.25).
@@ -18,13 +19,13 @@ from pathlib import Path
 
 import torch
 
-from agents.episodes import play_episode
-from agents.orca import ORCAPolicy
-from agents.train import TrainConfig, Trainer
 from crowdnav_pz import parallel_env
-from crowdnav_pz_cli.record import training_recorder
-from crowdnav_pz_cli.train import build_shaper
-from viz.rrd import recorded_env
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.train import TrainConfig, Trainer
+from crowdnav_pz.cli.record import training_recorder
+from crowdnav_pz.cli.train import build_shaper
+from crowdnav_pz.viz.rrd import recorded_env
 
 
 def bench_episode(repeat: int, episodes: int) -> tuple[float, float, int]:
@@ -74,8 +75,9 @@ def bench_training(repeat: int, episodes: int) -> tuple[float, float]:
 
 
 def figures(quick: bool = True, repeat: int | None = None, episodes: int | None = None) -> list:
-    """:func:`main`'s rows as :class:`benchmarks.suite.Figure` (quick: 3 repeats x 10 episodes)."""
-    from benchmarks.suite import Figure
+    """:func:`main`'s rows as :class:`crowdnav_pz.benchmarks.suite.Figure` (quick: 3 repeats x 10
+    episodes)."""
+    from crowdnav_pz.benchmarks.suite import Figure
 
     torch.set_num_threads(1)
     repeat = repeat or (3 if quick else 5)

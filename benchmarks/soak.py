@@ -1,6 +1,7 @@
 """Soak: a million env steps and thousands of training episodes, watching memory and numbers.
 
-Run ``python -m benchmarks.soak`` (not in CI; about 5-10 minutes on one core). Two phases:
+Run ``python -m crowdnav_pz.benchmarks.soak`` (not in CI; about 5-10 minutes on one core). Two
+phases:
 
 1. ``--steps`` (1,000,000) parallel-env steps in rotating worlds (the paper's, circle crossing
    with 5 humans, square crossing with 3), actions alternating per episode between uniform
@@ -28,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.orca import ORCAPolicy
-from agents.train import TrainConfig, Trainer
 from crowdnav_pz import parallel_env
-from crowdnav_pz_cli.train import build_shaper
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.train import TrainConfig, Trainer
+from crowdnav_pz.cli.train import build_shaper
 
 WORLDS = (
     {},

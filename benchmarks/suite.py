@@ -1,8 +1,9 @@
 """The whole benchmark suite: every module's figures in one table and one JSON file.
 
-Each ``benchmarks.bench_*`` module exposes ``figures(quick=True) -> list[Figure]``; this module
-runs the selected ones, prints one markdown table (figure, ours, anchor, ratio, unit) and writes
-the figures with the machine they ran on to a JSON file (atomically: temp file + ``os.replace``).
+Each ``crowdnav_pz.benchmarks.bench_*`` module exposes ``figures(quick=True) -> list[Figure]``; this
+module runs the selected ones, prints one markdown table (figure, ours, anchor, ratio, unit) and
+writes the figures with the machine they ran on to a JSON file (atomically: temp file +
+``os.replace``).
 
 The anchor of a figure is the reference it is read against: RVO2 (pyrvo) timed in the same run
 for the ORCA figures, otherwise the target of the issue / SPEC when there is one. The ratio is
@@ -27,11 +28,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 MODULES = {
-    "env": "benchmarks.bench_env",
-    "orca": "benchmarks.bench_orca",
-    "cadrl": "benchmarks.bench_cadrl",
-    "record": "benchmarks.bench_record",
-    "learned_humans": "benchmarks.bench_learned_humans",
+    "env": "crowdnav_pz.benchmarks.bench_env",
+    "orca": "crowdnav_pz.benchmarks.bench_orca",
+    "cadrl": "crowdnav_pz.benchmarks.bench_cadrl",
+    "record": "crowdnav_pz.benchmarks.bench_record",
+    "learned_humans": "crowdnav_pz.benchmarks.bench_learned_humans",
 }
 DEFAULT_OUT = Path(__file__).with_name("results.json")
 
@@ -254,7 +255,7 @@ def parse_only(text: str | None) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> dict:
     """Command line: run the suite, print the table, write the JSON; returns the payload."""
     parser = argparse.ArgumentParser(
-        prog="python -m benchmarks", description=__doc__.splitlines()[0]
+        prog="python -m crowdnav_pz.benchmarks", description=__doc__.splitlines()[0]
     )
     parser.add_argument(
         "--only", type=parse_only, default=None, help=f"comma-separated subset of {list(MODULES)}"

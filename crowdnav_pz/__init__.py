@@ -5,7 +5,8 @@ Importing the package registers ``crowdnav/CrowdNav-v0`` with PettingZoo's regis
     import crowdnav_pz, pettingzoo
     env = pettingzoo.make("parallel", "crowdnav/CrowdNav-v0")
 
-and two single-agent views with Gymnasium's (``agents.views``; imported only by ``make``)::
+and two single-agent views with Gymnasium's (``crowdnav_pz.agents.views``; imported only by
+``make``)::
 
     import crowdnav_pz, gymnasium
     env = gymnasium.make("crowdnav_pz/RobotNav-v0")   # the robot acts, ORCA humans
@@ -32,8 +33,8 @@ from crowdnav_pz.scenarios import SCENARIOS
 ENV_ID = "crowdnav/CrowdNav-v0"
 """The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``)."""
 GYMNASIUM_IDS: dict[str, str] = {
-    "crowdnav_pz/RobotNav-v0": "agents.views:RobotNavEnv",
-    "crowdnav_pz/HumanNav-v0": "agents.views:HumanNavEnv",
+    "crowdnav_pz/RobotNav-v0": "crowdnav_pz.agents.views:RobotNavEnv",
+    "crowdnav_pz/HumanNav-v0": "crowdnav_pz.agents.views:HumanNavEnv",
 }
 """Gymnasium ids of the single-agent views and their entry points (strings: registering them
 imports nothing from ``agents``)."""

@@ -21,8 +21,8 @@ The world of Okudo & Yamada, "Reward Shaping with Subgoals for Social Navigation
 CrowdNav, Chen et al. 2019): discs on an open plane, each with a start, a goal and a preferred
 speed. By default one robot crosses from (0, -4) to (0, 4) while one human crosses its path.
 The robot and every human are agents of the parallel env and receive actions every step; the
-humans are usually driven by ORCA (``agents.orca.ORCAPolicy``), but a learned human is driven the
-same way. The mechanics are pure functions (``dynamics``, ``geometry``, ``rewards``,
+humans are usually driven by ORCA (``crowdnav_pz.agents.orca.ORCAPolicy``), but a learned human is
+driven the same way. The mechanics are pure functions (``dynamics``, ``geometry``, ``rewards``,
 ``observation``) that ``step()`` only composes; a planner calls the same functions, batched.
 
 Action space

@@ -1,8 +1,8 @@
 """The plain PettingZoo parallel loop: a straight-to-goal robot among ORCA humans.
 
 Every agent of the parallel env acts each step: the robot heads for its goal at its preferred
-speed (read from its own observation), and ORCA (``agents.orca.ORCAPolicy``) decides every live
-human in one batched call. A human that reaches its goal leaves ``env.agents`` (it stands
+speed (read from its own observation), and ORCA (``crowdnav_pz.agents.orca.ORCAPolicy``) decides
+every live human in one batched call. A human that reaches its goal leaves ``env.agents`` (it stands
 there) while the robot's episode goes on; the loop runs while ``env.agents`` is not empty.
 
 Run it (needs only ``pip install -e .``)::
@@ -24,8 +24,8 @@ import numpy as np
 import pettingzoo
 
 import crowdnav_pz
-from agents.orca import ORCAPolicy
 from crowdnav_pz import ROBOT
+from crowdnav_pz.agents.orca import ORCAPolicy
 
 
 @dataclass(frozen=True)

@@ -3,20 +3,20 @@
 Potential-based shaping adds ``F(s, s') = gamma Phi(s') - Phi(s)`` to the reward the learner
 trains on (never to the reported return). The pieces, each in a small module:
 
-* :mod:`shaping.subgoals`: the paper's subgoal "pass behind the human" as pure, batched
+* :mod:`crowdnav_pz.shaping.subgoals`: the paper's subgoal "pass behind the human" as pure, batched
   predicates on observations (:func:`behind_angle`, :func:`behind_human`, :class:`Subgoal`);
-* :mod:`shaping.series`: subgoal series, chains and DAGs, their abstract states
+* :mod:`crowdnav_pz.shaping.series`: subgoal series, chains and DAGs, their abstract states
   (:class:`SubgoalSeries`, :func:`default_series`);
-* :mod:`shaping.potential`: the pure shaping term :func:`shaping_term`;
-* :mod:`shaping.base`: the shaper lifecycle and the ``none`` method (:class:`NoShaper`);
-* :mod:`shaping.dta`: SARSA-RS with subgoal-based dynamic trajectory aggregation
+* :mod:`crowdnav_pz.shaping.potential`: the pure shaping term :func:`shaping_term`;
+* :mod:`crowdnav_pz.shaping.base`: the shaper lifecycle and the ``none`` method (:class:`NoShaper`);
+* :mod:`crowdnav_pz.shaping.dta`: SARSA-RS with subgoal-based dynamic trajectory aggregation
   (:class:`DTAShaper`, Algorithm 1 of the paper);
-* :mod:`shaping.nrs`: naive reward shaping (:class:`NRSShaper`);
-* :mod:`shaping.factory`: :func:`make_shaper` by name, :data:`SHAPING_OPTIONS`.
+* :mod:`crowdnav_pz.shaping.nrs`: naive reward shaping (:class:`NRSShaper`);
+* :mod:`crowdnav_pz.shaping.factory`: :func:`make_shaper` by name, :data:`SHAPING_OPTIONS`.
 
 Quick start::
 
-    from shaping import make_shaper
+    from crowdnav_pz.shaping import make_shaper
     shaper = make_shaper("dta", gamma=0.9 ** 0.25, num_humans=1)
     shaper.reset(obs)
     f = shaper.step(obs, reward, next_obs, done, outcome=outcome_or_none)
@@ -25,19 +25,19 @@ Quick start::
 Depends on numpy and ``crowdnav_pz`` only (no torch, no ``agents``).
 """
 
-from shaping.base import PHASES, NoShaper, SeriesShaper
-from shaping.dta import DTAShaper
-from shaping.factory import (
+from crowdnav_pz.shaping.base import PHASES, NoShaper, SeriesShaper
+from crowdnav_pz.shaping.dta import DTAShaper
+from crowdnav_pz.shaping.factory import (
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     SHAPING_OPTIONS,
     make_shaper,
     resolve_options,
 )
-from shaping.nrs import NRSShaper
-from shaping.potential import shaping_term
-from shaping.series import MAX_ABSTRACT_STATES, SubgoalSeries, default_series
-from shaping.subgoals import (
+from crowdnav_pz.shaping.nrs import NRSShaper
+from crowdnav_pz.shaping.potential import shaping_term
+from crowdnav_pz.shaping.series import MAX_ABSTRACT_STATES, SubgoalSeries, default_series
+from crowdnav_pz.shaping.subgoals import (
     ANGLE_TOLERANCE_DEG,
     CONE_HIGH_DEG,
     CONE_LOW_DEG,

@@ -1,6 +1,7 @@
 """The episode bookkeeping shared by every shaper, and the ``none`` shaper.
 
-A shaper follows the learner's structural protocol (``agents.episodes.Shaper``, extended)::
+A shaper follows the learner's structural protocol (``crowdnav_pz.agents.episodes.Shaper``,
+extended)::
 
     reset(observation)                                   # first robot observation s_0
     step(observation, reward, next_observation, done, *, outcome=None) -> F
@@ -10,8 +11,8 @@ A shaper follows the learner's structural protocol (``agents.episodes.Shaper``, 
     potential(observation) -> float ; potential_batch(next_observations, terminal=None)
 
 Every shaper tracks the episode's progress through its subgoal series (abstract state ``z``,
-see :mod:`shaping.series`) so that ``summary()["subgoals"]`` means the same for all methods,
-the ``none`` baseline included.
+see :mod:`crowdnav_pz.shaping.series`) so that ``summary()["subgoals"]`` means the same for all
+methods, the ``none`` baseline included.
 
 Knowing whether the final ``s'`` is the goal. ``F`` never depends on it (only on ``done``);
 DTA's value update does. The shaper takes the outcome from the environment, never guesses it
@@ -30,8 +31,13 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from shaping.potential import check_finite, check_flag, check_outcome, check_unit_interval
-from shaping.series import SubgoalSeries
+from crowdnav_pz.shaping.potential import (
+    check_finite,
+    check_flag,
+    check_outcome,
+    check_unit_interval,
+)
+from crowdnav_pz.shaping.series import SubgoalSeries
 
 PHASES = ("idle", "running", "terminal")
 """``idle``: between episodes; ``running``: after ``reset``; ``terminal``: after the step with
@@ -50,7 +56,7 @@ class SeriesShaper:
     """
 
     method: ClassVar[str] = ""
-    """The method's name in :data:`shaping.factory.SHAPING_METHODS`."""
+    """The method's name in :data:`crowdnav_pz.shaping.factory.SHAPING_METHODS`."""
 
     def __init__(self, series: SubgoalSeries | None, *, gamma: float) -> None:
         if series is not None and not isinstance(series, SubgoalSeries):

@@ -1,8 +1,8 @@
 """DTA: SARSA-RS with subgoal-based dynamic trajectory aggregation (Algorithm 1 of the paper).
 
 The potential is a learned table over abstract states: ``Phi(s) = V(z(s))``, where ``z`` is
-the set of subgoals achieved so far this episode (:mod:`shaping.series`), so a chain of ``n``
-subgoals has ``n + 1`` values ``V(z_0) .. V(z_n)``, all 0 at the start of learning.
+the set of subgoals achieved so far this episode (:mod:`crowdnav_pz.shaping.series`), so a chain of
+``n`` subgoals has ``n + 1`` values ``V(z_0) .. V(z_n)``, all 0 at the start of learning.
 
 Per step ``s -> s'`` with env reward ``r`` (``z`` the abstract state of ``s``, ``z'`` that of
 ``s'``), in this order:
@@ -13,7 +13,7 @@ Per step ``s -> s'`` with env reward ``r`` (``z`` the abstract state of ``s``, `
 2. ``r_h += gamma_v^k r`` and then ``k += 1``.
 3. If ``s'`` achieves a subgoal (``z' != z``) and the episode goes on:
    ``V(z) += alpha_v (r_h + gamma_v^k V(z') - V(z))``; then ``r_h = 0``, ``k = 0``, ``z = z'``.
-4. On the final step (the update waits for the outcome, see :mod:`shaping.base`):
+4. On the final step (the update waits for the outcome, see :mod:`crowdnav_pz.shaping.base`):
 
    * success: ``V(z) += alpha_v (r_h - V(z))`` (the goal is terminal, its reward is in
      ``r_h``), whether or not ``s'`` also achieves a subgoal;
@@ -44,16 +44,16 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from shaping.base import SeriesShaper, _check_batch, _check_observation, _check_real
-from shaping.potential import check_flag, check_unit_interval
-from shaping.series import SubgoalSeries
+from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation, _check_real
+from crowdnav_pz.shaping.potential import check_flag, check_unit_interval
+from crowdnav_pz.shaping.series import SubgoalSeries
 
 
 class DTAShaper(SeriesShaper):
     """SARSA-RS with subgoal-based dynamic trajectory aggregation (see the module docstring).
 
     Args:
-        series: the subgoal series (e.g. :func:`shaping.series.default_series`).
+        series: the subgoal series (e.g. :func:`crowdnav_pz.shaping.series.default_series`).
         gamma: the learner's per-step discount in ``(0, 1]``, used in ``F``.
         alpha_v: learning rate of the abstract value table, in ``(0, 1]`` (paper: 0.001).
         gamma_v: per-step discount of the abstract SMDP, in ``(0, 1]`` (paper: 0.9).

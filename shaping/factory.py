@@ -9,11 +9,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
-from shaping.base import NoShaper, SeriesShaper
-from shaping.dta import DTAShaper
-from shaping.nrs import NRSShaper
-from shaping.potential import check_finite, check_flag, check_unit_interval
-from shaping.series import SubgoalSeries, default_series
+from crowdnav_pz.shaping.base import NoShaper, SeriesShaper
+from crowdnav_pz.shaping.dta import DTAShaper
+from crowdnav_pz.shaping.nrs import NRSShaper
+from crowdnav_pz.shaping.potential import check_finite, check_flag, check_unit_interval
+from crowdnav_pz.shaping.series import SubgoalSeries, default_series
 
 SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
 """The shaping methods: plain CADRL, SARSA-RS with DTA, naive reward shaping."""
@@ -115,7 +115,7 @@ def make_shaper(
         method: one of :data:`SHAPING_METHODS`.
         gamma: the learner's per-step discount, ``0.9 ** (dt v_pref)``, in ``(0, 1]``.
         num_humans: number of humans in the robot's observation, >= 1; fixes the default
-            series (:func:`shaping.series.default_series`).
+            series (:func:`crowdnav_pz.shaping.series.default_series`).
         series: a custom subgoal series instead of the default one.
         **options: the method's options (:data:`SHAPING_OPTIONS`); missing ones take the
             defaults.

@@ -17,9 +17,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from shaping.base import SeriesShaper, _check_batch, _check_observation
-from shaping.potential import check_finite, check_flag
-from shaping.series import SubgoalSeries
+from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation
+from crowdnav_pz.shaping.potential import check_finite, check_flag
+from crowdnav_pz.shaping.series import SubgoalSeries
 
 
 class NRSShaper(SeriesShaper):

@@ -1,6 +1,6 @@
 """Subgoal series ``(SG, <)``: totally ordered (a chain) or partially ordered (a DAG).
 
-A series is a set of :class:`~shaping.subgoals.Subgoal` with precedence edges ``(a, b)``
+A series is a set of :class:`~crowdnav_pz.shaping.subgoals.Subgoal` with precedence edges ``(a, b)``
 ("``a`` must be achieved before ``b``"). The abstract state ``z`` of an episode is the set of
 subgoals achieved so far, a down-set of the order (every achieved subgoal's predecessors are
 achieved). It starts empty each episode and only grows: an achieved subgoal is never lost.
@@ -27,7 +27,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from shaping.subgoals import Subgoal, behind_human_subgoal
+from crowdnav_pz.shaping.subgoals import Subgoal, behind_human_subgoal
 
 MAX_ABSTRACT_STATES = 4096
 """Largest number of abstract states (down-sets) a series may have (12 unordered subgoals)."""

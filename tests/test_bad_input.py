@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from crowdnav_pz import CrowdNavConfig, RewardConfig, parallel_env
-from crowdnav_pz_cli.main import main
+from crowdnav_pz.cli.main import main
 
 
 @pytest.mark.parametrize(
@@ -125,7 +125,7 @@ def test_cli_default_rollout_orca_human_avoids_the_straight_robot(capsys):
 
 def test_cli_rollout_prints_outcome_steps_and_separation():
     result = subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", "rollout", "--seed", "3"],
+        [sys.executable, "-m", "crowdnav_pz.cli.main", "rollout", "--seed", "3"],
         capture_output=True,
         text=True,
         check=True,

@@ -9,8 +9,8 @@ import json
 
 import pytest
 
-from benchmarks import bench_env, suite
-from benchmarks.suite import Figure
+from crowdnav_pz.benchmarks import bench_env, suite
+from crowdnav_pz.benchmarks.suite import Figure
 
 COLUMNS = ["figure", "ours", "anchor", "ratio", "unit"]
 

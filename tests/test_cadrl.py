@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from agents.cadrl import (
+from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz.agents.cadrl import (
     CADRLPolicy,
     ValueNetwork,
     action_speeds,
@@ -18,9 +19,8 @@ from agents.cadrl import (
     joint_states,
     rotate,
 )
-from agents.learner import ValueLearner
-from agents.orca import ORCAPolicy
-from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz.agents.learner import ValueLearner
+from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.observation import build_observations
 from crowdnav_pz.transition import step_outcome
 

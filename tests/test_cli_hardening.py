@@ -39,19 +39,19 @@ import torch
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-import agents.train
-import crowdnav_pz_cli.record
-import crowdnav_pz_cli.reproduce
-from agents.cadrl import ValueNetwork
-from agents.episodes import play_episode
-from agents.orca import ORCAPolicy
-from agents.runfiles import write_json, write_torch
-from agents.train import TrainConfig
+import crowdnav_pz.agents.train
+import crowdnav_pz.cli.record
+import crowdnav_pz.cli.reproduce
 from crowdnav_pz import __version__, parallel_env
-from crowdnav_pz_cli.main import build_parser, main
-from crowdnav_pz_cli.reproduce import ExperimentConfig, args_from_namespace, experiment_record
-from crowdnav_pz_cli.train import config_from_arguments
-from shaping import SHAPING_OPTIONS
+from crowdnav_pz.agents.cadrl import ValueNetwork
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.runfiles import write_json, write_torch
+from crowdnav_pz.agents.train import TrainConfig
+from crowdnav_pz.cli.main import build_parser, main
+from crowdnav_pz.cli.reproduce import ExperimentConfig, args_from_namespace, experiment_record
+from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.shaping import SHAPING_OPTIONS
 
 ARENA = "@ARENA@"
 """Placeholder in drawn argv for the example's directory (a fresh copy of the template)."""
@@ -175,11 +175,11 @@ def guards() -> Iterator[None]:
 
     with pytest.MonkeyPatch.context() as patch:
         for name in ("imitate", "reinforce", "test", "_restore"):
-            patch.setattr(agents.train.Trainer, name, refuse)
-        patch.setattr(agents.train.EpisodeCache, "play", refuse)
-        patch.setattr(agents.train, "play_episode", refuse)
-        patch.setattr(crowdnav_pz_cli.record, "play_episode", refuse)
-        patch.setattr(crowdnav_pz_cli.reproduce, "run_experiment", refuse)
+            patch.setattr(crowdnav_pz.agents.train.Trainer, name, refuse)
+        patch.setattr(crowdnav_pz.agents.train.EpisodeCache, "play", refuse)
+        patch.setattr(crowdnav_pz.agents.train, "play_episode", refuse)
+        patch.setattr(crowdnav_pz.cli.record, "play_episode", refuse)
+        patch.setattr(crowdnav_pz.cli.reproduce, "run_experiment", refuse)
         yield
 
 
@@ -263,7 +263,7 @@ def build_template(root: Path) -> Path:
     write_json(root / "exp_bad" / "experiment.json", {"experiment": {"learnings": 0}})
     write_json(root / "exp_no_record" / "experiment.json", {"format": 1})
     (root / "exp_dir" / "experiment.json").mkdir()
-    from viz.rrd import recorded_env
+    from crowdnav_pz.viz.rrd import recorded_env
 
     orca = ORCAPolicy()
     with recorded_env(parallel_env(), root / "real.rrd") as recording:
@@ -513,7 +513,7 @@ def _humans(scenarios: Sequence[str], low: int, high: int) -> PieceMaker:
 
 ROLLOUT_PIECES: dict[str, PieceMaker] = {
     "seed_text": _value("--seed", BAD_INT),
-    # FOUND (fixed): a negative --seed reached env.reset unchecked (crowdnav_pz_cli/rollout.py)
+    # FOUND (fixed): a negative --seed reached env.reset unchecked (cli/rollout.py)
     # and gymnasium.error.Error escaped main() with a traceback.
     "seed_negative": _value("--seed", below(0), "seed"),
     "humans_text": _value("--num-humans", BAD_INT),
@@ -667,10 +667,10 @@ TRAIN_DAMAGED_RUNS = (
     "run_cfg_dir",
     "run_cfg_no_train",
     # FOUND (fixed; with --resume): "episodes=-1 must be an integer >= 0" does not name the file;
-    # crowdnav_pz_cli/train.py:config_from_arguments (evaluate names it: load_run).
+    # cli/train.py:config_from_arguments (evaluate names it: load_run).
     "run_cfg_bad_value",
     # FOUND (fixed; with --resume): TypeError escapes TrainConfig.from_dict (dict(None)) through
-    # crowdnav_pz_cli/train.py:config_from_arguments
+    # cli/train.py:config_from_arguments
     "run_cfg_bad_world",
 )
 """Non-empty directories that are no run directory, or hold a damaged ``config.json``."""
@@ -741,7 +741,7 @@ TRAIN_SECTIONS = st.one_of(
 @settings(max_examples=60, deadline=None)
 @given(section=TRAIN_SECTIONS, command=st.sampled_from(["train", "evaluate", "record"]))
 # FOUND (fixed): TypeError escapes TrainConfig.from_dict (RewardConfig(**"paper"), dict(None)) on
-# `train --resume` via crowdnav_pz_cli/train.py:config_from_arguments (evaluate and record
+# `train --resume` via cli/train.py:config_from_arguments (evaluate and record
 # wrap it: agents/train.py:load_run); other bad sections give messages without the file
 # ("unknown training setting(s): x", "dictionary update sequence element #0 ...").
 @example(section={"world": {"reward": "paper"}}, command="train")
@@ -1109,7 +1109,7 @@ def test_no_or_unknown_command_is_a_usage_error(argv: list[str]) -> None:
 
 
 FOUND_BUGS = [
-    # crowdnav_pz_cli/rollout.py:main/run: gymnasium.error.Error escapes from env.reset
+    # cli/rollout.py:main/run: gymnasium.error.Error escapes from env.reset
     pytest.param(["rollout", "--seed", "-1"], ["seed"], id="rollout-negative-seed"),
     # crowdnav_pz/config.py:CrowdNavConfig had no upper bound on num_humans for the random
     # scenarios: the env allocated (n + 1)^2 float64 (74.5 GiB) and MemoryError escaped
@@ -1137,21 +1137,21 @@ FOUND_BUGS = [
     pytest.param(
         ["train", "--out", f"{ARENA}/afile/sub"], [f"{ARENA}/afile"], id="train-out-under-file"
     ),
-    # crowdnav_pz_cli/reproduce.py:args_from_namespace accepts it; run_experiment's mkdir
+    # cli/reproduce.py:args_from_namespace accepts it; run_experiment's mkdir
     # fails with NotADirectoryError: exit 1
     pytest.param(
         ["reproduce", "--out", f"{ARENA}/afile/sub"],
         [f"{ARENA}/afile"],
         id="reproduce-out-under-file",
     ),
-    # crowdnav_pz_cli/train.py:config_from_arguments: TrainConfig.from_dict's TypeError on a
+    # cli/train.py:config_from_arguments: TrainConfig.from_dict's TypeError on a
     # checksummed config.json with "train": {"world": null} escapes main()
     pytest.param(
         ["train", "--out", f"{ARENA}/run_cfg_bad_world", "--resume"],
         [f"{ARENA}/run_cfg_bad_world"],
         id="train-resume-malformed-stored-world",
     ),
-    # crowdnav_pz_cli/train.py:config_from_arguments: the stored config's error without the
+    # cli/train.py:config_from_arguments: the stored config's error without the
     # file ("episodes=-1 must be an integer >= 0")
     pytest.param(
         ["train", "--out", f"{ARENA}/run_cfg_bad_value", "--resume"],

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import crowdnav_pz
-from agents.orca import ORCAPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")

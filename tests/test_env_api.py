@@ -119,8 +119,8 @@ def test_spaces_are_cached_shared_and_contain_observations():
 def test_env_package_imports_none_of_the_heavy_or_higher_packages():
     code = (
         "import sys, crowdnav_pz, crowdnav_pz.transition; "
-        "print(' '.join(m for m in ('torch', 'rerun', 'agents', 'shaping', 'viz', "
-        "'crowdnav_pz_cli') if m in sys.modules))"
+        "print(' '.join(m for m in ('torch', 'rerun', 'crowdnav_pz.agents', "
+        "'crowdnav_pz.shaping', 'crowdnav_pz.viz', 'crowdnav_pz.cli') if m in sys.modules))"
     )
     result = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True

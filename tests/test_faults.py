@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from agents import runfiles
-from agents.runfiles import read_json, read_torch, write_json, write_torch
+from crowdnav_pz.agents import runfiles
+from crowdnav_pz.agents.runfiles import read_json, read_torch, write_json, write_torch
+from crowdnav_pz.cli.main import main
 from crowdnav_pz.faults import ENV_VAR, fault_point, parse_fault
-from crowdnav_pz_cli.main import main
-from viz.rrd import inspect_recording
+from crowdnav_pz.viz.rrd import inspect_recording
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -45,7 +45,7 @@ def _run(command: list[str], fault: str | None = None) -> subprocess.CompletedPr
     env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
     if fault is not None:
         env[ENV_VAR] = fault
-    argv = [sys.executable, "-m", "crowdnav_pz_cli.main", *command, "--no-progress"]
+    argv = [sys.executable, "-m", "crowdnav_pz.cli.main", *command, "--no-progress"]
     with subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         start_new_session=True,

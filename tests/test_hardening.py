@@ -24,11 +24,11 @@ import pytest
 from hypothesis import assume, example, given, note, settings
 from hypothesis import strategies as st
 
-from agents.orca import LP3_SPEED_TOLERANCE, RADIUS_MARGIN, ORCAPolicy, orca_velocities
 from crowdnav_pz import OUTCOMES, SCENARIOS, RewardConfig, parallel_env
+from crowdnav_pz.agents.orca import LP3_SPEED_TOLERANCE, RADIUS_MARGIN, ORCAPolicy, orca_velocities
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
 from crowdnav_pz.observation import build_observations
-from shaping import DTAShaper, NRSShaper, Subgoal, SubgoalSeries, make_shaper
+from crowdnav_pz.shaping import DTAShaper, NRSShaper, Subgoal, SubgoalSeries, make_shaper
 
 # --------------------------------------------------------------------------- helpers
 
@@ -497,7 +497,7 @@ def test_single_agent_views_refuse_bad_actions_and_stay_usable(
     """Property: the Gymnasium views (``RobotNavEnv``, ``HumanNavEnv``) refuse exactly the
     actions the parallel env refuses, with a ValueError naming the action, without moving the
     world; accepted actions give a finite observation in the space and a finite reward."""
-    from agents.views import HumanNavEnv, RobotNavEnv
+    from crowdnav_pz.agents.views import HumanNavEnv, RobotNavEnv
 
     cls = RobotNavEnv if view == "robot" else HumanNavEnv
     env = cls(scenario="circle_crossing", num_humans=2, robot_kinematics=kinematics)
@@ -1101,7 +1101,7 @@ shape by DTA, so only shapes are listed for it)."""
     steps=st.integers(0, 3),
 )
 # FOUND (fixed): reward=10**400 (a Python int too large for a float) made
-# shaping.potential.check_finite's math.isfinite raise OverflowError, not ValueError.
+# crowdnav_pz.shaping.potential.check_finite's math.isfinite raise OverflowError, not ValueError.
 @example(method="dta", argument="reward", choice=7, reward=0.0, steps=0)
 def test_shaper_step_refuses_bad_arguments_without_changing_its_state(
     method: str, argument: str, choice: int, reward: float, steps: int

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 import torch
 
-from agents.episodes import HUMAN_OUTCOMES, human_outcome, play_episode
-from agents.orca import ORCAPolicy
-from agents.train import (
+from crowdnav_pz import CrowdNavConfig, parallel_env
+from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, human_outcome, play_episode
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.train import (
     CSV_COLUMNS,
     HUMAN_SHAPING_METHODS,
     TrainConfig,
@@ -25,9 +26,8 @@ from agents.train import (
     load_human_policies,
     load_run,
 )
-from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz_cli.main import main
-from crowdnav_pz_cli.train import build_human_shapers, build_shaper, human_series
+from crowdnav_pz.cli.main import main
+from crowdnav_pz.cli.train import build_human_shapers, build_shaper, human_series
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -39,7 +39,7 @@ FILES = ("episodes.csv", "evaluation.json", "config.json", "model.pt", "model_hu
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", *args], capture_output=True, text=True
+        [sys.executable, "-m", "crowdnav_pz.cli.main", *args], capture_output=True, text=True
     )
 
 
@@ -113,7 +113,7 @@ def _wait_for_rows(out: Path, rows: int, process: subprocess.Popen, timeout: flo
 def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, rows):
     out = tmp_path / "killed"
     process = subprocess.Popen(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", "train", *TINY, *LEARNED,
+        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *LEARNED,
          "--out", str(out), "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -214,7 +214,7 @@ def test_evaluate_drives_learned_humans_greedily_and_reuse_is_exact(reference, c
 
 
 def test_record_marks_and_drives_the_learned_humans(reference, tmp_path):
-    from viz.rrd import column, inspect_recording, read_columns
+    from crowdnav_pz.viz.rrd import column, inspect_recording, read_columns
 
     path = tmp_path / "replay.rrd"
     assert main(["record", str(reference), "--episodes", "1", "--out", str(path)]) == 0
@@ -228,7 +228,7 @@ def test_record_marks_and_drives_the_learned_humans(reference, tmp_path):
 
 
 def test_human_subgoal_series_is_pass_behind_each_other_agent():
-    from shaping import SHAPING_METHODS, behind_human
+    from crowdnav_pz.shaping import SHAPING_METHODS, behind_human
 
     assert HUMAN_SHAPING_METHODS == SHAPING_METHODS
     config = TrainConfig(
@@ -280,8 +280,8 @@ def test_trainer_needs_the_humans_shapers(tmp_path):
 
 
 def test_training_recordings_mark_the_learned_humans(tmp_path):
-    from crowdnav_pz_cli.record import training_recorder
-    from viz.rrd import column, read_columns
+    from crowdnav_pz.cli.record import training_recorder
+    from crowdnav_pz.viz.rrd import column, read_columns
 
     config = _tiny_config(human="cadrl", episodes=2, test_episodes=1)
     out = tmp_path / "run"

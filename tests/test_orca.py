@@ -16,7 +16,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from agents.orca import (
+from crowdnav_pz.agents.orca import (
     LP3_SPEED_TOLERANCE,
     RADIUS_MARGIN,
     OrcaLines,

@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 import crowdnav_pz
-from agents.cadrl import CADRLPolicy
-from agents.linear import LinearPolicy
-from agents.orca import ORCAPolicy
-from agents.policies import (
+from crowdnav_pz import ROBOT, CrowdNavConfig
+from crowdnav_pz.agents.cadrl import CADRLPolicy
+from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies import (
     POLICY_NAMES,
     Policy,
     PolicyDriver,
@@ -19,13 +20,12 @@ from agents.policies import (
     load_policy,
     make_policy,
 )
-from crowdnav_pz import ROBOT, CrowdNavConfig
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny trained run in the paper's world (about 2 s)."""
-    from crowdnav_pz_cli.main import main
+    from crowdnav_pz.cli.main import main
 
     out = tmp_path_factory.mktemp("policies") / "run"
     argv = ["train", "--il-episodes", "3", "--il-epochs", "1", "--episodes", "2"]

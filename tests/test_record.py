@@ -10,15 +10,21 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from agents.episodes import play_episode
-from agents.orca import ORCAPolicy
 from crowdnav_pz import parallel_env
-from crowdnav_pz_cli.main import main
-from shaping import make_shaper
-from shaping.subgoals import behind_human
-from viz.recorder import RecordingWrapper, agent_path
-from viz.rrd import column, inspect_recording, read_columns, recorded_env, recording_file
-from viz.scene import cone_polygons, robot_observations
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.cli.main import main
+from crowdnav_pz.shaping import make_shaper
+from crowdnav_pz.shaping.subgoals import behind_human
+from crowdnav_pz.viz.recorder import RecordingWrapper, agent_path
+from crowdnav_pz.viz.rrd import (
+    column,
+    inspect_recording,
+    read_columns,
+    recorded_env,
+    recording_file,
+)
+from crowdnav_pz.viz.scene import cone_polygons, robot_observations
 
 ORCA = ORCAPolicy()
 
@@ -368,15 +374,15 @@ def test_default_blueprint_is_stored(two_episodes: dict) -> None:
 
 
 def test_cli_viewer_choices_are_the_recorders() -> None:
-    from crowdnav_pz_cli import record
-    from viz import rrd
+    from crowdnav_pz.cli import record
+    from crowdnav_pz.viz import rrd
 
     assert record.VIEWERS == rrd.VIEWERS
 
 
 def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
-    from agents.train import TrainConfig, Trainer, TrainingInterrupted
-    from crowdnav_pz_cli.record import training_recorder
+    from crowdnav_pz.agents.train import TrainConfig, Trainer, TrainingInterrupted
+    from crowdnav_pz.cli.record import training_recorder
 
     config = TrainConfig(seed=4, il_episodes=3, il_epochs=1, episodes=8, test_episodes=1,
                          train_batches=2, checkpoint_every=4)  # fmt: skip
@@ -426,7 +432,7 @@ def test_evaluate_and_record_replay_a_shaped_lookahead_run(
 def test_training_recorder_reuses_one_stream(tmp_path: Path) -> None:
     import threading
 
-    from crowdnav_pz_cli.record import training_recorder
+    from crowdnav_pz.cli.record import training_recorder
 
     env = parallel_env()
     recorder = training_recorder(tmp_path / "run", 1, segment=1)

@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from agents.runfiles import write_json, write_torch
-from agents.train import TrainConfig, Trainer, csv_columns, csv_text
-from crowdnav_pz_cli.main import build_parser, main
-from crowdnav_pz_cli.reproduce import (
+from crowdnav_pz.agents.runfiles import write_json, write_torch
+from crowdnav_pz.agents.train import TrainConfig, Trainer, csv_columns, csv_text
+from crowdnav_pz.cli.main import build_parser, main
+from crowdnav_pz.cli.reproduce import (
     ABLATION_METHODS,
     CURVE_COLUMNS,
     OUTPUT_FILES,
@@ -41,8 +41,8 @@ from crowdnav_pz_cli.reproduce import (
     table_markdown,
     write_outputs,
 )
-from crowdnav_pz_cli.train import build_shaper, config_from_arguments
-from viz.plots import PNG_SIGNATURE
+from crowdnav_pz.cli.train import build_shaper, config_from_arguments
+from crowdnav_pz.viz.plots import PNG_SIGNATURE
 
 BUDGET = {"il_episodes": 5, "episodes": 6, "test_episodes": 2}
 TINY = ["--il-episodes", "5", "--episodes", "6", "--test-episodes", "2"]
@@ -350,7 +350,7 @@ def test_ray_backend_is_byte_identical_to_local(experiment, tmp_path):
 def test_ctrl_c_stops_at_a_checkpoint_exit_130_and_says_resume(tmp_path):
     out = tmp_path / "exp"
     command = [
-        sys.executable, "-m", "crowdnav_pz_cli.main", "reproduce", "--out", str(out),
+        sys.executable, "-m", "crowdnav_pz.cli.main", "reproduce", "--out", str(out),
         "--methods", "none", "--learnings", "1", "--il-episodes", "5", "--episodes", "2000",
         "--test-episodes", "2", "--workers", "1", "--no-progress",
     ]  # fmt: skip

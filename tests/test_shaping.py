@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crowdnav_pz import OUTCOMES, parallel_env
-from shaping import (
+from crowdnav_pz.shaping import (
     ANGLE_TOLERANCE_DEG,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
@@ -563,8 +563,10 @@ def test_none_shaper_is_zero_but_counts_subgoals():
 
 
 def test_shapers_on_real_env_episodes_through_the_learners_protocol():
-    from agents.episodes import play_episode  # the learner's loop (positional done, no outcome)
-    from agents.linear import LinearPolicy
+    from crowdnav_pz.agents.episodes import (
+        play_episode,  # the learner's loop (positional done, no outcome)
+    )
+    from crowdnav_pz.agents.linear import LinearPolicy
 
     env = parallel_env()
     walker = LinearPolicy()

@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from agents.cadrl import ValueNetwork
-from agents.train import TrainConfig, Trainer, evaluate_policy, make_policy
 from crowdnav_pz import CrowdNavConfig
-from crowdnav_pz_cli.main import main
-from crowdnav_pz_cli.train import build_shaper
+from crowdnav_pz.agents.cadrl import ValueNetwork
+from crowdnav_pz.agents.train import TrainConfig, Trainer, evaluate_policy, make_policy
+from crowdnav_pz.cli.main import main
+from crowdnav_pz.cli.train import build_shaper
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -27,7 +27,7 @@ FILES = ("episodes.csv", "evaluation.json", "config.json")
 
 def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", *args],
+        [sys.executable, "-m", "crowdnav_pz.cli.main", *args],
         capture_output=True,
         text=True,
         **kwargs,
@@ -98,7 +98,7 @@ def test_other_seed_other_learning(reference, tmp_path):
 
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", "train", *TINY, "--seed", "3",
+        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, "--seed", "3",
          "--out", str(out), "--no-progress", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -232,7 +232,7 @@ def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
     assert config["shaping_options"]["update_on_failure"] is False  # every option recorded
     killed = tmp_path / "killed"
     process = subprocess.Popen(
-        [sys.executable, "-m", "crowdnav_pz_cli.main", "train", *TINY, *shaped,
+        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *shaped,
          "--out", str(killed), "--no-progress"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -245,11 +245,11 @@ def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
 
 
 def test_shaping_never_changes_the_reported_reward():
-    from agents.episodes import play_episode
-    from agents.linear import LinearPolicy
-    from agents.orca import ORCAPolicy
     from crowdnav_pz import parallel_env
-    from shaping import make_shaper
+    from crowdnav_pz.agents.episodes import play_episode
+    from crowdnav_pz.agents.linear import LinearPolicy
+    from crowdnav_pz.agents.orca import ORCAPolicy
+    from crowdnav_pz.shaping import make_shaper
 
     env = parallel_env()
     robot = LinearPolicy()
@@ -293,7 +293,7 @@ def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
 def test_run_files_get_normal_permissions(tmp_path):
     import os
 
-    from agents.runfiles import write_json
+    from crowdnav_pz.agents.runfiles import write_json
 
     mask = os.umask(0o022)
     try:

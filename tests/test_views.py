@@ -1,4 +1,4 @@
-"""The Gymnasium single-agent views RobotNav and HumanNav (``agents.views``)."""
+"""The Gymnasium single-agent views RobotNav and HumanNav (``crowdnav_pz.agents.views``)."""
 
 from __future__ import annotations
 
@@ -15,11 +15,11 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import crowdnav_pz
-from agents.linear import LinearPolicy
-from agents.orca import ORCAPolicy
-from agents.policies import load_policy
-from agents.views import HUMAN_NAV_ID, ROBOT_NAV_ID, HumanNavEnv, RobotNavEnv
 from crowdnav_pz import ROBOT
+from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies import load_policy
+from crowdnav_pz.agents.views import HUMAN_NAV_ID, ROBOT_NAV_ID, HumanNavEnv, RobotNavEnv
 
 WORLDS: list[dict[str, Any]] = [
     {},
@@ -32,7 +32,7 @@ WORLDS: list[dict[str, Any]] = [
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny trained run in the paper's world (about 2 s)."""
-    from crowdnav_pz_cli.main import main
+    from crowdnav_pz.cli.main import main
 
     out = tmp_path_factory.mktemp("views") / "run"
     argv = ["train", "--il-episodes", "3", "--il-epochs", "1", "--episodes", "2"]
@@ -70,11 +70,11 @@ def test_import_registers_the_views_without_importing_agents_or_torch() -> None:
         "import sys, gymnasium, crowdnav_pz; "
         f"assert {ROBOT_NAV_ID!r} in gymnasium.registry; "
         f"assert {HUMAN_NAV_ID!r} in gymnasium.registry; "
-        "assert 'agents' not in sys.modules and 'torch' not in sys.modules, sorted(sys.modules)"
+        "assert 'crowdnav_pz.agents' not in sys.modules and 'torch' not in sys.modules, sorted(sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-    assert gymnasium.spec(ROBOT_NAV_ID).entry_point == "agents.views:RobotNavEnv"
-    assert gymnasium.spec(HUMAN_NAV_ID).entry_point == "agents.views:HumanNavEnv"
+    assert gymnasium.spec(ROBOT_NAV_ID).entry_point == "crowdnav_pz.agents.views:RobotNavEnv"
+    assert gymnasium.spec(HUMAN_NAV_ID).entry_point == "crowdnav_pz.agents.views:HumanNavEnv"
 
 
 # ---------------------------------------------------------------------------- Gymnasium's checker

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.orca import ORCAPolicy
 from crowdnav_pz import OUTCOMES, parallel_env
+from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.wrappers import BlackDeath, NumericInfos, outcome_code
 
 

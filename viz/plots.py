@@ -5,7 +5,7 @@ learnings), as the paper's learning-curve figures. The figure is built with matp
 object API on an explicit Agg canvas, so nothing here touches pyplot's global state or needs a
 display, and the PNG is written atomically (a temporary sibling file, then ``os.replace``)::
 
-    from viz.plots import CurveBand, plot_curves
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves
     band = CurveBand("CADRL+DTA", episodes, mean, standard_error)
     plot_curves("curves_total_reward.png", [band], ylabel="total reward")
 """

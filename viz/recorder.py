@@ -52,9 +52,9 @@ import rerun as rr
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from crowdnav_pz import ROBOT
-from shaping.subgoals import behind_human
-from viz.blueprint import DESCRIPTION, EPISODES, EVENTS, METRICS, WORLD
-from viz.scene import (
+from crowdnav_pz.shaping.subgoals import behind_human
+from crowdnav_pz.viz.blueprint import DESCRIPTION, EPISODES, EVENTS, METRICS, WORLD
+from crowdnav_pz.viz.scene import (
     ARENA_COLOR,
     CONE_ACHIEVED_COLOR,
     CONE_IDLE_COLOR,
@@ -86,7 +86,7 @@ class RecordingWrapper(BaseParallelWrapper):
     Args:
         env: a :class:`crowdnav_pz.CrowdNavEnv` (or a parallel wrapper of one).
         stream: the explicit rerun stream to log to (the caller opens and closes it, e.g.
-            with :func:`viz.rrd.recording_file`).
+            with :func:`crowdnav_pz.viz.rrd.recording_file`).
         episode: number of the first recorded episode (the ``episode`` timeline); each
             ``reset`` after the first counts on.
         static_goals: log goals once as static (True) or at each episode's start (False);

@@ -23,7 +23,7 @@ from typing import Any
 import rerun as rr
 
 from crowdnav_pz.faults import fault_point
-from viz.blueprint import EPISODES, METRICS, default_blueprint
+from crowdnav_pz.viz.blueprint import EPISODES, METRICS, default_blueprint
 
 APPLICATION_ID = "crowdnav-pz"
 """The rerun application id of every crowdnav-pz recording."""
@@ -259,15 +259,16 @@ def recorded_env(
     recording_id: str | None = None,
     learned: tuple[str, ...] = (),
 ) -> Iterator[Any]:
-    """``env`` wrapped in a :class:`viz.recorder.RecordingWrapper` writing to ``path``.
+    """``env`` wrapped in a :class:`crowdnav_pz.viz.recorder.RecordingWrapper` writing to ``path``.
 
     On exit the buffered episode is sent (see ``RecordingWrapper.finish``) and the file is
     renamed into place; ``env`` itself stays open (the caller owns it).
 
     Raises:
-        ValueError: as :func:`recording_file` and :class:`~viz.recorder.RecordingWrapper`.
+        ValueError: as :func:`recording_file` and
+        :class:`~crowdnav_pz.viz.recorder.RecordingWrapper`.
     """
-    from viz.recorder import RecordingWrapper
+    from crowdnav_pz.viz.recorder import RecordingWrapper
 
     with recording_file(path, recording_id=recording_id, viewer=viewer) as stream:
         wrapper = RecordingWrapper(env, stream, episode=episode, learned=learned)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_pz.observation import observation_index
-from shaping.subgoals import CONE_HIGH_DEG, CONE_LOW_DEG
+from crowdnav_pz.shaping.subgoals import CONE_HIGH_DEG, CONE_LOW_DEG
 
 CONE_LENGTH = 2.0
 """Drawn length of the subgoal cone's sides (m); the subgoal's cone itself is unbounded."""
@@ -39,7 +39,7 @@ def cone_polygons(
 
     The cone holds the directions whose angle from the human's velocity is in
     ``[CONE_LOW_DEG, CONE_HIGH_DEG]`` (135..225 degrees), the same definition as
-    :func:`shaping.subgoals.behind_human`; it is drawn as the apex, an arc of radius
+    :func:`crowdnav_pz.shaping.subgoals.behind_human`; it is drawn as the apex, an arc of radius
     ``length`` and the apex again.
 
     Args:

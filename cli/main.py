@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from crowdnav_pz_cli import record, reproduce, rollout, train
+from crowdnav_pz.cli import record, reproduce, rollout, train
 
 
 def build_parser() -> argparse.ArgumentParser:

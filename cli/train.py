@@ -8,9 +8,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from agents.episodes import Shaper
-from agents.runfiles import check_output_directory, read_json
-from agents.train import (
+from crowdnav_pz import REWARD_PRESETS, ROBOT, SCENARIOS, CrowdNavConfig, human_name
+from crowdnav_pz.agents.episodes import Shaper
+from crowdnav_pz.agents.runfiles import check_output_directory, read_json
+from crowdnav_pz.agents.train import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
     HUMAN_SHAPING_METHODS,
@@ -21,8 +22,7 @@ from agents.train import (
     load_human_policies,
     load_run,
 )
-from crowdnav_pz import REWARD_PRESETS, ROBOT, SCENARIOS, CrowdNavConfig, human_name
-from shaping import (
+from crowdnav_pz.shaping import (
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     Subgoal,
@@ -211,8 +211,8 @@ def human_series(config: TrainConfig, index: int) -> SubgoalSeries:
 
     The others in a human's observation are the robot first, then the other humans in index
     order; subgoal ``k`` (named ``behind robot_0``, ``behind human_<j>``) is the robot's cone
-    test (:func:`shaping.behind_human`) on the ``k``-th of them: a chain for one other agent,
-    unordered (a DAG without edges) for several, as the robot's default series.
+    test (:func:`crowdnav_pz.shaping.behind_human`) on the ``k``-th of them: a chain for one other
+    agent, unordered (a DAG without edges) for several, as the robot's default series.
     """
     count = config.world.num_humans  # the others of a human: the robot and num_humans - 1
     names = [ROBOT, *(human_name(j) for j in range(count) if j != index)]
@@ -244,7 +244,7 @@ def train_main(namespace: argparse.Namespace) -> int:
     check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
     record = None
     if namespace.record_every is not None:
-        from crowdnav_pz_cli.record import training_recorder
+        from crowdnav_pz.cli.record import training_recorder
 
         record = training_recorder(
             namespace.out,
@@ -272,7 +272,7 @@ def train_main(namespace: argparse.Namespace) -> int:
 
 def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
-    from crowdnav_pz_cli.record import attach_lookahead, trained_shaper
+    from crowdnav_pz.cli.record import attach_lookahead, trained_shaper
 
     config, policy = load_run(namespace.run)
     if config.shaping_options.get("shape_lookahead"):  # tested with its shaped lookahead

@@ -63,7 +63,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from agents.runfiles import (
+from crowdnav_pz import __version__
+from crowdnav_pz.agents.runfiles import (
     atomic_open,
     check_output_directory,
     holds_files,
@@ -71,11 +72,10 @@ from agents.runfiles import (
     remove_stale_temporaries,
     write_json,
 )
-from agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
-from crowdnav_pz import __version__
+from crowdnav_pz.agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
+from crowdnav_pz.cli.train import build_shaper
 from crowdnav_pz.faults import fault_point
-from crowdnav_pz_cli.train import build_shaper
-from shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
+from crowdnav_pz.shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
 
 PAPER_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
 """The paper's three methods: CADRL, CADRL+DTA, CADRL+NRS."""
@@ -1146,7 +1146,7 @@ def results_record(result: Aggregate, base: Path | None = None) -> dict[str, Any
 
 def write_outputs(result: Aggregate, out: Path) -> list[Path]:
     """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
-    from viz.plots import CurveBand, plot_curves
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves
 
     out = Path(out)
     written = []

@@ -21,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from agents.episodes import play_episode
-from agents.runfiles import read_torch
-from agents.train import (
+from crowdnav_pz import parallel_env
+from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.runfiles import read_torch
+from crowdnav_pz.agents.train import (
     _PHASE_TEST,
     _check_checkpoint,
     episode_seed,
@@ -33,12 +34,12 @@ from agents.train import (
     load_run,
     shaped_lookahead,
 )
-from crowdnav_pz import parallel_env
 
 RECORDINGS = "recordings"
 """Subdirectory of a run directory that ``train --record-every`` writes to."""
 VIEWERS = ("none", "spawn", "serve")
-"""``viz.rrd.VIEWERS``, repeated so that building the parser does not import rerun (tested)."""
+"""``crowdnav_pz.viz.rrd.VIEWERS``, repeated so that building the parser does not import rerun
+(tested)."""
 
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> None:
@@ -63,7 +64,7 @@ def record_main(namespace: argparse.Namespace) -> int:
     episodes = namespace.episodes
     if isinstance(episodes, bool) or episodes < 1:
         raise ValueError(f"--episodes {episodes} must be >= 1")
-    from viz.rrd import recorded_env
+    from crowdnav_pz.viz.rrd import recorded_env
 
     config, policy = load_run(namespace.run)
     learned = greedy_actors(load_human_policies(namespace.run, config))
@@ -102,7 +103,7 @@ def record_main(namespace: argparse.Namespace) -> int:
 
 def inspect_main(namespace: argparse.Namespace) -> int:
     """Run ``inspect``: one line per recorded episode."""
-    from viz.rrd import format_summaries, inspect_recording
+    from crowdnav_pz.viz.rrd import format_summaries, inspect_recording
 
     print(format_summaries(inspect_recording(namespace.recording)))
     return 0
@@ -181,8 +182,8 @@ class TrainingRecorder:
             self.close()
 
     def _open(self, env: Any, episode: int) -> None:
-        from viz.recorder import RecordingWrapper
-        from viz.rrd import new_stream, recording_file
+        from crowdnav_pz.viz.recorder import RecordingWrapper
+        from crowdnav_pz.viz.rrd import new_stream, recording_file
 
         self.close()
         self.folder.mkdir(exist_ok=True)
@@ -200,7 +201,7 @@ class TrainingRecorder:
         """Send the buffered episode and write the open segment's file (no-op without one).
 
         With ``error`` (closing because of it), the file is kept only if it holds an episode,
-        as :func:`viz.rrd.recording_file` does.
+        as :func:`crowdnav_pz.viz.rrd.recording_file` does.
         """
         stack, wrapper = self._stack, self._wrapper
         self._stack = self._wrapper = None
@@ -218,7 +219,7 @@ class TrainingRecorder:
 def trained_shaper(run_dir: Path, config: Any) -> tuple[Any, dict[str, Any] | None]:
     """The run's shaper with its learned state (DTA's V) when the checkpoint holds one, and
     that state (to restore before each replayed episode: replaying must not learn)."""
-    from crowdnav_pz_cli.train import build_shaper
+    from crowdnav_pz.cli.train import build_shaper
 
     shaper = build_shaper(config)
     path = Path(run_dir) / "checkpoint.pt"
@@ -237,6 +238,6 @@ def trained_shaper(run_dir: Path, config: Any) -> tuple[Any, dict[str, Any] | No
 
 def attach_lookahead(policy: Any, shaper: Any, config: Any) -> None:
     """Give ``policy`` the shaped lookahead its run trained and was tested with
-    (``shape_lookahead``), from ``shaper`` (:func:`agents.train.shaped_lookahead`)."""
+    (``shape_lookahead``), from ``shaper`` (:func:`crowdnav_pz.agents.train.shaped_lookahead`)."""
     if config.shaping_options.get("shape_lookahead"):
         policy.lookahead_shaping = shaped_lookahead(shaper, config.step_discount)

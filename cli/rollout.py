@@ -7,9 +7,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.linear import LinearPolicy
-from agents.orca import ORCAPolicy
 from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
+from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
 """Policies ``--human`` accepts."""
