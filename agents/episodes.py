@@ -46,8 +46,9 @@ class Shaper(Protocol):
     transition ``s -> s'`` with the env's reward ``r`` (``outcome`` is the robot's outcome on
     the final step, else None); ``end_episode`` closes it. ``summary`` reports the episode
     (``{"subgoals": int, "values": list}``), ``state_dict``/``load_state_dict`` carry its state
-    across a checkpoint, and ``potential``/``potential_batch`` give ``Phi`` of the current and
-    of hypothetical next states (for shaping the lookahead). It never touches the environment.
+    across a checkpoint, ``potential``/``potential_batch`` give ``Phi`` of the current and of
+    hypothetical next states, and ``lookahead_shaping`` their ``F`` (for shaping the lookahead,
+    ``shape_lookahead``). It never touches the environment.
     """
 
     def reset(self, observation: np.ndarray) -> None: ...
@@ -74,6 +75,10 @@ class Shaper(Protocol):
 
     def potential_batch(
         self, next_observations: np.ndarray, terminal: np.ndarray | None = None
+    ) -> np.ndarray: ...
+
+    def lookahead_shaping(
+        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
     ) -> np.ndarray: ...
 
 
@@ -117,6 +122,12 @@ class NoShaping:
         self, next_observations: np.ndarray, terminal: np.ndarray | None = None
     ) -> np.ndarray:
         """``Phi = 0`` for every state."""
+        return np.zeros(len(next_observations))
+
+    def lookahead_shaping(
+        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
+    ) -> np.ndarray:
+        """``F = 0`` for every candidate."""
         return np.zeros(len(next_observations))
 
 

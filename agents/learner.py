@@ -1,188 +1,275 @@
-"""A fused SGD-with-momentum trainer for the value network: forward, backward and update by hand.
+"""One CADRL learner: the value network and everything that trains it.
 
-The network is small (13-150-100-100-1) and a learning takes ~10^5 steps of batch 100, so the
-per-call overhead of autograd and ``torch.optim`` dominates the arithmetic. This learner does
-exactly what ``MSELoss`` + ``loss.backward()`` + ``torch.optim.SGD(momentum=0.9)`` do
-(dampening 0, no Nesterov, no weight decay: ``buf = m buf + g; p -= lr buf``), with the
-gradients written out, no autograd graph and in-place updates of the network's own
-parameters. ``tests/test_cadrl.py`` checks it against autograd + ``torch.optim.SGD``.
+The robot and every learned human each own one :class:`Learner` (built by
+:meth:`Learner.robot` and :meth:`Learner.human`): a value network and its target network, the
+fused SGD optimiser, a replay memory of (rotated joint state, value target) pairs, a
+``numpy.random.Generator`` for exploration and replay sampling, and a shaper. The training
+procedure that drives them is :class:`crowdnav_pz.agents.train.Trainer`.
 
-Speed (one core, batch 100): every intermediate lives in a workspace preallocated per batch
-shape and every kernel writes into it (``out=``), the gradients of all parameters are views
-of one flat vector and so are the momentum buffers, so the momentum update is two flat
-element-wise kernels and the parameter update one ``_foreach`` kernel. Each kernel is the one
-autograd calls (``addmm`` forward, ``mm`` backward, ``threshold_backward`` for ReLU), so the
-results are the same bits as before these buffers were introduced; the only substitution is
-the last layer's input gradient, an outer product ``(B, 1) x (1, 100)`` computed as a
-broadcast product (one rounding per element either way, hence identical).
-
-With several humans the value of a joint state is the minimum over the pairwise values
-(CADRL's rule); the gradient then flows through the minimising pair only, as autograd's.
+Which episodes are stored: those the agent ends in ``success`` or ``collision``; with
+``store_timeouts`` also ``timeout`` and ``truncated`` (the robot's episode ended while the
+human walked), whose last TD target is bootstrapped at the cut.
 """
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import ROTATED_SIZE, ValueNetwork
+from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
+from crowdnav_pz.agents.config import (
+    TrainConfig,
+    make_human_policy,
+    make_policy,
+    seed_of,
+)
+from crowdnav_pz.agents.episodes import NoShaping, Shaper, returns_to_go
+from crowdnav_pz.agents.progress import progress_bar
+from crowdnav_pz.agents.replay import ReplayMemory
+from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.config import ROBOT, human_name
 
-_ALIGN = 16
-"""Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""
+STORED_OUTCOMES: tuple[str, ...] = ("success", "collision")
+"""An agent's outcomes whose episodes are always stored (the others only with
+``store_timeouts``)."""
+CUT_OUTCOMES: tuple[str, ...] = ("timeout", "truncated")
+"""Outcomes of an episode cut before the agent's end: its last target is bootstrapped."""
 
-_threshold_backward_out = torch.ops.aten.threshold_backward.grad_input
-"""``threshold_backward(grad, activation, 0, grad_input=out)``: ReLU's backward, into ``out``."""
 
+class Learner:
+    """The CADRL learner of one agent (see the module docstring).
 
-class _Workspace:
-    """Preallocated intermediates of one SGD step for batches of ``batch`` states of ``humans``.
-
-    Shapes: ``rows = batch * humans`` pairwise states; ``hidden[k]`` the activations entering
-    layer ``k`` (``hidden[0]`` is filled by the caller's states), ``(rows, width_k)``;
-    ``grads[k]`` the loss gradient with respect to the output of layer ``k``.
+    Args:
+        config: the run's settings (rates, momentum, capacity, batches, target period).
+        name: the agent (``robot_0`` or ``human_<i>``).
+        agent_index: its row in ``env.world_state`` (the robot is 0, human ``i`` is ``1 + i``).
+        network_seed: seed of the ``torch.Generator`` that initialises its network.
+        rng: its generator for exploration and replay sampling.
+        make: the policy on a network (:func:`~crowdnav_pz.agents.config.make_policy` or
+            :func:`~crowdnav_pz.agents.config.make_human_policy`).
+        discount: its discount per step, ``gamma^(dt v_pref)``.
+        unicycle: whether its rotated states carry a unicycle heading.
+        shaper: its shaping plug-in (``NoShaping`` when None).
     """
 
-    def __init__(self, widths: tuple[int, ...], batch: int, humans: int) -> None:
-        rows = batch * humans
-        self.scale = 2.0 / batch
-        """``d mean((v - t)^2) / d v = (2 / B) (v - t)``."""
-        self.hidden = [torch.empty(rows, width) for width in widths]
-        """Layer inputs ``(rows, widths[k])`` (index 0 unused: the states are a view)."""
-        self.grads = [torch.empty(rows, width) for width in widths[1:]]
-        """Gradient at each layer's output ``(rows, widths[k + 1])``."""
-        self.error = torch.empty(batch)
-        """``prediction - target`` ``(batch,)``."""
-        self.square = torch.empty(batch)
-        """``error^2`` ``(batch,)``."""
-        self.index = torch.empty(batch, 1, dtype=torch.int64)
-        """The minimising human of each state ``(batch, 1)`` (several humans only)."""
-        self.minimum = torch.empty(batch)
-        """The minimum pairwise value ``(batch,)`` (several humans only)."""
+    def __init__(
+        self,
+        config: TrainConfig,
+        *,
+        name: str,
+        agent_index: int,
+        network_seed: int,
+        rng: np.random.Generator,
+        make: Callable[[TrainConfig, ValueNetwork], CADRLPolicy],
+        discount: float,
+        unicycle: bool,
+        shaper: Shaper | None = None,
+    ) -> None:
+        self.config = config
+        self.name = name
+        self.agent_index = agent_index
+        self.network = ValueNetwork(torch.Generator().manual_seed(network_seed))
+        self.target = copy.deepcopy(self.network)
+        self.policy = make(config, self.network)
+        self.sgd = ValueLearner(self.network, config.il_learning_rate, config.momentum)
+        self.memory = ReplayMemory(config.capacity, config.world.num_humans)
+        self.rng = rng
+        self.shaper: Shaper = shaper if shaper is not None else NoShaping()
+        self.discount = discount
+        """``gamma^(dt v_pref)``, per step."""
+        self.unicycle = unicycle
 
+    @classmethod
+    def robot(cls, config: TrainConfig, shaper: Shaper | None = None) -> Learner:
+        """The robot's learner: network seed ``SeedSequence([seed, 0])``, generator
+        ``default_rng(seed)``, the run's kinematics and action set."""
+        return cls(
+            config,
+            name=ROBOT,
+            agent_index=0,
+            network_seed=seed_of(config.seed, 0),
+            rng=np.random.default_rng(config.seed),
+            make=make_policy,
+            discount=config.step_discount,
+            unicycle=config.world.robot_kinematics == "unicycle",
+            shaper=shaper,
+        )
 
-class ValueLearner:
-    """Mean-squared-error regression of ``min_h V(pair_h)`` onto targets, SGD with momentum."""
+    @classmethod
+    def human(cls, config: TrainConfig, index: int, shaper: Shaper | None = None) -> Learner:
+        """Learned human ``index``'s learner: network seed ``SeedSequence([seed, 0, 1 + i])``,
+        generator ``SeedSequence([seed, 1 + i])``, holonomic, the full circle of headings."""
+        agent_index = 1 + index
+        return cls(
+            config,
+            name=human_name(index),
+            agent_index=agent_index,
+            network_seed=seed_of(config.seed, 0, agent_index),
+            rng=np.random.default_rng(np.random.SeedSequence([config.seed, agent_index])),
+            make=make_human_policy,
+            discount=config.human_step_discount,
+            unicycle=False,
+            shaper=shaper,
+        )
 
-    def __init__(self, network: ValueNetwork, learning_rate: float, momentum: float = 0.9) -> None:
-        if not (0.0 < learning_rate < np.inf):
-            raise ValueError(f"learning_rate={learning_rate!r} must be a finite number > 0")
-        if not (0.0 <= momentum < 1.0):
-            raise ValueError(f"momentum={momentum!r} must be in [0, 1)")
-        self.network = network
-        self.learning_rate = float(learning_rate)
-        self.momentum = float(momentum)
-        linears = network.linears
-        self._weights = [layer.weight.detach() for layer in linears]  # (out, in), shared storage
-        self._biases = [layer.bias.detach() for layer in linears]
-        self._weights_t = [w.t() for w in self._weights]  # (in, out) views, as autograd's addmm
-        self._widths = (linears[0].in_features, *(layer.out_features for layer in linears))
-        shapes = [w.shape for w in self._weights] + [b.shape for b in self._biases]
-        sizes = [int(np.prod(shape)) for shape in shapes]
-        # Each piece starts on a 64-byte boundary, as a fresh tensor does: MKL's result for a
-        # product written into ``out=`` depends on the output's alignment on some CPUs (AVX2
-        # kernels), and aligned pieces give autograd's bits there too. The padding stays zero.
-        padded = [-(-size // _ALIGN) * _ALIGN for size in sizes]
-        starts = np.concatenate(([0], np.cumsum(padded)[:-1])).tolist()
-        # momentum buffers and gradients: one flat vector each, cut into per-parameter views
-        self._flat_buffer = torch.zeros(sum(padded))
-        self._flat_grad = torch.zeros(sum(padded))
-        buffer_views, grad_views = [], []
-        for flat, views in ((self._flat_buffer, buffer_views), (self._flat_grad, grad_views)):
-            for start, size, shape in zip(starts, sizes, shapes, strict=True):
-                views.append(flat[start : start + size].view(shape))
-        count = len(self._weights)
-        self._weight_buffers = buffer_views[:count]
-        self._bias_buffers = buffer_views[count:]
-        self._buffer_views = buffer_views
-        self._weight_grads = grad_views[:count]
-        self._bias_grads = grad_views[count:]
-        self._parameters = self._weights + self._biases
-        self._workspaces: dict[tuple[int, int], _Workspace] = {}
+    # ------------------------------------------------------------------ acting
+    def actor(self, epsilon: float = 0.0) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+        """A learned human's actor for ``play_episode(learned=...)``: epsilon-greedy with its
+        own generator (greedy, drawing nothing, at ``epsilon == 0``)."""
+        policy, rng, agent_index = self.policy, self.rng, self.agent_index
 
-    def _workspace(self, batch: int, humans: int) -> _Workspace:
-        key = (batch, humans)
-        workspace = self._workspaces.get(key)
-        if workspace is None:
-            workspace = self._workspaces[key] = _Workspace(self._widths, batch, humans)
-        return workspace
+        def act(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
+            return policy.act(
+                observation,
+                epsilon=epsilon,
+                rng=rng if epsilon > 0.0 else None,
+                world_state=world_state,
+                agent_index=agent_index,
+            )
 
-    def train_batch(self, states: np.ndarray, targets: np.ndarray) -> float:
-        """One SGD step on a batch; returns the batch's mean squared error before the step.
+        return act
+
+    # ------------------------------------------------------------------ learning
+    def rotated(self, observations: np.ndarray) -> np.ndarray:
+        """Its observations ``(T, D)`` as rotated joint states ``(T, H, 13)``."""
+        return rotate(joint_states(observations), unicycle=self.unicycle)
+
+    def stores(self, outcome: str) -> bool:
+        """Whether an episode it ends with ``outcome`` goes to its memory."""
+        return outcome in STORED_OUTCOMES or self.config.store_timeouts
+
+    def push_returns(self, observations: np.ndarray, rewards: np.ndarray) -> None:
+        """Imitation: its states ``(T, D)`` with their discounted returns as targets."""
+        values = returns_to_go(rewards, self.discount)
+        self.memory.push(self.rotated(observations), values.astype(np.float32))
+
+    def imitate(self, before_epoch: Callable[[], None], progress: bool, description: str) -> None:
+        """``il_epochs`` epochs of SGD over its imitation memory at ``il_learning_rate``
+        (nothing when the memory is empty); ``before_epoch`` runs first in each (it may
+        raise to stop)."""
+        config = self.config
+        self.sgd.learning_rate = config.il_learning_rate
+        if len(self.memory) == 0:
+            return
+        for _ in progress_bar(range(config.il_epochs), progress, description):
+            before_epoch()
+            for states, values in self.memory.epoch(self.rng, config.batch_size):
+                self.sgd.train_batch(states, values)
+
+    def copy_to_target(self) -> None:
+        """The target network becomes a copy of the network."""
+        self.target.load_state_dict(self.network.state_dict())
+
+    def start_reinforcement(self) -> None:
+        """At the first RL episode: a fresh optimiser at the RL learning rate."""
+        self.sgd = ValueLearner(self.network, self.config.rl_learning_rate, self.config.momentum)
+
+    def learn(
+        self,
+        episode: int,
+        outcome: str,
+        observations: np.ndarray,
+        rewards: np.ndarray,
+        final_observation: np.ndarray | None = None,
+    ) -> list[float]:
+        """After RL episode ``episode``: store it (if it does), train ``train_batches``
+        batches, copy the target every ``target_update`` episodes.
 
         Args:
-            states: rotated joint states, float32 ``(B, H, 13)`` (``H`` humans per state).
-            targets: value targets, ``(B,)``.
-        """
-        batch, humans = states.shape[0], states.shape[1]
-        work = self._workspace(batch, humans)
-        hidden, grads = work.hidden, work.grads
-        weights, weights_t, biases = self._weights, self._weights_t, self._biases
-        x = torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32)).view(-1, ROTATED_SIZE)
-        target = torch.from_numpy(np.ascontiguousarray(targets, dtype=np.float32))
-        # forward: addmm(b, x, W^T) per layer, ReLU in place between layers
-        h1, h2, h3, out = hidden[1], hidden[2], hidden[3], grads[3]
-        torch.addmm(biases[0], x, weights_t[0], out=h1).relu_()
-        torch.addmm(biases[1], h1, weights_t[1], out=h2).relu_()
-        torch.addmm(biases[2], h2, weights_t[2], out=h3).relu_()
-        torch.addmm(biases[3], h3, weights_t[3], out=out)  # (rows, 1) values, then d loss / d v
-        error = work.error
-        if humans == 1:
-            torch.sub(out.view(batch), target, out=error)
-            loss = float(torch.square(error, out=work.square).mean())
-            torch.mul(error, work.scale, out=out.view(batch))
-        else:
-            values = out.view(batch, humans)
-            torch.min(values, 1, keepdim=True, out=(work.minimum.view(batch, 1), work.index))
-            torch.sub(work.minimum, target, out=error)
-            loss = float(torch.square(error, out=work.square).mean())
-            values.zero_()
-            values.scatter_(1, work.index, torch.mul(error, work.scale).view(batch, 1))
-        # backward: dW = g^T h, db = sum g, dh = (g W) where the activation > 0
-        weight_grads, bias_grads = self._weight_grads, self._bias_grads
-        grad = out
-        torch.mm(grad.t(), h3, out=weight_grads[3])
-        torch.sum(grad, 0, out=bias_grads[3])
-        grad = grads[2]
-        torch.mul(out, weights[3], out=grad)  # (rows, 1) x (1, 100): exactly mm's outer product
-        _threshold_backward_out(grad, h3, 0, grad_input=grad)
-        torch.mm(grad.t(), h2, out=weight_grads[2])
-        torch.sum(grad, 0, out=bias_grads[2])
-        below = grads[1]
-        torch.mm(grad, weights[2], out=below)
-        _threshold_backward_out(below, h2, 0, grad_input=below)
-        torch.mm(below.t(), h1, out=weight_grads[1])
-        torch.sum(below, 0, out=bias_grads[1])
-        grad = grads[0]
-        torch.mm(below, weights[1], out=grad)
-        _threshold_backward_out(grad, h1, 0, grad_input=grad)
-        torch.mm(grad.t(), x, out=weight_grads[0])
-        torch.sum(grad, 0, out=bias_grads[0])
-        # SGD with momentum for all parameters at once: buf = m buf + g; p -= lr buf
-        self._flat_buffer.mul_(self.momentum).add_(self._flat_grad)
-        torch._foreach_add_(self._parameters, self._buffer_views, alpha=-self.learning_rate)
-        return loss
+            episode: the RL episode (0-based).
+            outcome: how the agent's episode ended.
+            observations: its observations ``(T, D)`` before each of its steps.
+            rewards: its learning rewards ``(T,)`` (env reward plus shaping ``F``).
+            final_observation: its observation ``(D,)`` after the last step (used to bootstrap
+                a cut episode).
 
-    def state_dict(self) -> dict[str, object]:
-        """Momentum buffers and hyper-parameters (the network's own state is saved apart)."""
+        Returns:
+            the batches' losses (empty while the memory is empty).
+        """
+        if self.stores(outcome):
+            states = self.rotated(observations)
+            cut = outcome in CUT_OUTCOMES
+            final = self.rotated(final_observation[None]) if cut else None
+            self.memory.push(states, td_targets(self.target, states, rewards, self.discount, final))
+        losses = sgd_batches(self.sgd, self.memory, self.rng, self.config)
+        if (episode + 1) % self.config.target_update == 0:
+            self.copy_to_target()
+        return losses
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        """Everything to continue exactly: networks, optimiser, memory, generator, shaper."""
         return {
-            "learning_rate": self.learning_rate,
-            "momentum": self.momentum,
-            "weight_buffers": [b.clone() for b in self._weight_buffers],
-            "bias_buffers": [b.clone() for b in self._bias_buffers],
+            "name": self.name,
+            "network": self.network.state_dict(),
+            "target": self.target.state_dict(),
+            "learner": self.sgd.state_dict(),
+            "memory": memory_tensors(self.memory.state_dict()),
+            "rng": self.rng.bit_generator.state,
+            "shaper": self.shaper.state_dict(),
         }
 
-    def load_state_dict(self, state: dict[str, object]) -> None:
-        """Restore what :meth:`state_dict` returned."""
-        self.learning_rate = float(state["learning_rate"])  # type: ignore[arg-type]
-        self.momentum = float(state["momentum"])  # type: ignore[arg-type]
-        for buffers, saved in (
-            (self._weight_buffers, state["weight_buffers"]),
-            (self._bias_buffers, state["bias_buffers"]),
-        ):
-            for buffer, value in zip(buffers, saved, strict=True):  # type: ignore[call-overload]
-                if buffer.shape != value.shape:
-                    raise ValueError(
-                        f"optimiser state has a buffer of shape {tuple(value.shape)}; "
-                        f"the network needs {tuple(buffer.shape)}"
-                    )
-                buffer.copy_(value)
+    def load_training_state(self, state: dict[str, Any]) -> None:
+        """Restore the networks, optimiser and memory of :meth:`state_dict` (``RuntimeError``,
+        ``ValueError`` or ``KeyError`` when they do not fit)."""
+        self.network.load_state_dict(state["network"])
+        self.target.load_state_dict(state["target"])
+        self.sgd.load_state_dict(state["learner"])
+        self.memory.load_state_dict(memory_arrays(state["memory"]))
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`; ``ValueError``/``KeyError`` on a mismatch."""
+        if state["name"] != self.name:
+            raise ValueError(f"learner state of {state['name']!r} given to {self.name!r}")
+        self.load_training_state(state)
+        self.rng.bit_generator.state = state["rng"]
+        self.shaper.load_state_dict(state["shaper"])
+
+
+def memory_tensors(state: dict[str, Any]) -> dict[str, Any]:
+    """A replay memory's state with its arrays as tensors (as a checkpoint stores them)."""
+    return {k: torch.from_numpy(v) if isinstance(v, np.ndarray) else v for k, v in state.items()}
+
+
+def memory_arrays(state: dict[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`memory_tensors`."""
+    return {k: v.numpy() if isinstance(v, torch.Tensor) else v for k, v in state.items()}
+
+
+def sgd_batches(
+    learner: ValueLearner, memory: ReplayMemory, rng: np.random.Generator, config: TrainConfig
+) -> list[float]:
+    """``config.train_batches`` SGD steps on batches sampled from ``memory``; their losses
+    (none while the memory is empty)."""
+    if not len(memory):
+        return []
+    return [
+        learner.train_batch(*memory.sample(rng, config.batch_size))
+        for _ in range(config.train_batches)
+    ]
+
+
+def td_targets(
+    target: ValueNetwork,
+    states: np.ndarray,
+    rewards: np.ndarray,
+    discount: float,
+    final_state: np.ndarray | None = None,
+) -> np.ndarray:
+    """CrowdNav's push-time TD targets of one stored episode, float32 ``(T,)``.
+
+    ``r_t + discount V_target(s_{t+1})`` for every step but the last, whose target is ``r_T``
+    alone, or ``r_T + discount V_target(final_state)`` when the episode was cut (a stored
+    timeout). ``states`` are the rotated states ``(T, H, 13)``, ``rewards`` the learner's
+    rewards (env reward plus shaping) ``(T,)``; ``V`` is the minimum over the humans.
+    """
+    targets = np.array(rewards, dtype=np.float64)
+    if len(states) > 1:
+        targets[:-1] += discount * evaluate(target, states[1:]).min(axis=-1)
+    if final_state is not None:
+        targets[-1] += discount * float(evaluate(target, final_state).min())
+    return targets.astype(np.float32)

@@ -140,7 +140,7 @@ def load_policy(
             both values. Other differences (speeds, radii, rewards) are accepted: the policy
             then scores with the run's own settings.
     """
-    from crowdnav_pz.agents.train import load_run  # torch: only when a run is loaded
+    from crowdnav_pz.agents.rundir import load_run  # torch: only when a run is loaded
 
     config, policy = load_run(Path(run_dir))
     if world is None:

@@ -23,10 +23,11 @@ import torch
 
 from crowdnav_pz import parallel_env
 from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.learner import ValueLearner
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import TrainConfig, Trainer
+from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.agents.train import Trainer
 
 
 def best_us(function, number: int, repeat: int) -> float:
@@ -87,7 +88,7 @@ def bench_full(seed: int) -> dict[str, float]:
         trainer.imitate()
         times["imitation (300 episodes, 50 epochs)"] = time.perf_counter() - start
         trainer.phase = 1
-        trainer.target.load_state_dict(trainer.network.state_dict())
+        trainer.robot.copy_to_target()
         start = time.perf_counter()
         trainer.reinforce()
         times["RL (1001 episodes x 100 batches)"] = time.perf_counter() - start

@@ -17,15 +17,11 @@ import torch
 
 from crowdnav_pz import parallel_env
 from crowdnav_pz.agents.cadrl import ValueNetwork
+from crowdnav_pz.agents.config import TrainConfig, make_human_policy, make_policy
 from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.evaluation import greedy_actors
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import (
-    TrainConfig,
-    Trainer,
-    greedy_actors,
-    make_human_policy,
-    make_policy,
-)
+from crowdnav_pz.agents.train import Trainer
 
 
 def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]:
@@ -38,9 +34,9 @@ def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]
             trainer = Trainer(config, Path(folder) / "run", progress=False)
             trainer._prepare_directory(False)
             trainer.imitate()
-            trainer.target.load_state_dict(trainer.network.state_dict())
+            trainer.robot.copy_to_target()
             for learner in trainer.human_learners:
-                learner.target.load_state_dict(learner.network.state_dict())
+                learner.copy_to_target()
             start = time.perf_counter()
             trainer.reinforce()
             elapsed = (time.perf_counter() - start) / episodes

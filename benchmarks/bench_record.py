@@ -20,11 +20,12 @@ from pathlib import Path
 import torch
 
 from crowdnav_pz import parallel_env
+from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import TrainConfig, Trainer
-from crowdnav_pz.cli.record import training_recorder
-from crowdnav_pz.cli.train import build_shaper
+from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.experiment.recording import training_recorder
+from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.viz.rrd import recorded_env
 
 
@@ -67,7 +68,7 @@ def bench_training(repeat: int, episodes: int) -> tuple[float, float]:
                 trainer._prepare_directory(resume=False)
                 trainer.imitate()
                 trainer.phase = 1
-                trainer.target.load_state_dict(trainer.network.state_dict())
+                trainer.robot.copy_to_target()
                 start = time.perf_counter()
                 trainer.reinforce()
                 results[record].append((time.perf_counter() - start) / episodes)

@@ -30,9 +30,11 @@ import numpy as np
 import torch
 
 from crowdnav_pz import parallel_env
+from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import TrainConfig, Trainer
-from crowdnav_pz.cli.train import build_shaper
+from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.files.atomic import atomic_open
 
 WORLDS = (
     {},
@@ -135,9 +137,8 @@ def main() -> None:
     }
     result["peak_rss_mb"] = max(result["env"]["rss_peak_mb"], result["training"]["rss_after_mb"])
     print(json.dumps(result, indent=2))
-    temporary = options.out.with_name(options.out.name + ".tmp")
-    temporary.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
-    os.replace(temporary, options.out)
+    with atomic_open(options.out) as handle:
+        handle.write(json.dumps(result, indent=2, sort_keys=True) + "\n")
 
 
 if __name__ == "__main__":

@@ -21,11 +21,12 @@ import os
 import platform
 import re
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+
+from crowdnav_pz.files.atomic import atomic_open
 
 MODULES = {
     "env": "crowdnav_pz.benchmarks.bench_env",
@@ -155,18 +156,12 @@ def table(rows: Sequence[tuple[str, Figure]]) -> str:
 
 
 def write_json(path: Path, payload: dict) -> None:
-    """Write ``payload`` to ``path`` atomically (a temp file in the same folder, then replace)."""
+    """Write ``payload`` to ``path`` atomically (:func:`~crowdnav_pz.files.atomic.atomic_open`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(handle, "w") as file:
-            json.dump(payload, file, indent=2, allow_nan=False)
-            file.write("\n")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    with atomic_open(path) as file:
+        json.dump(payload, file, indent=2, allow_nan=False)
+        file.write("\n")
 
 
 def _json_number(value: float | None) -> float | None:

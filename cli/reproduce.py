@@ -64,17 +64,18 @@ from typing import Any, Protocol
 import numpy as np
 
 from crowdnav_pz import __version__
-from crowdnav_pz.agents.runfiles import (
+from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.rundir import read_episodes
+from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.files.atomic import (
     atomic_open,
     check_output_directory,
     holds_files,
-    read_json,
     remove_stale_temporaries,
-    write_json,
 )
-from crowdnav_pz.agents.train import TrainConfig, Trainer, TrainingInterrupted, read_episodes
-from crowdnav_pz.cli.train import build_shaper
-from crowdnav_pz.faults import fault_point
+from crowdnav_pz.files.checked_json import read_json, write_json
+from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
 
 PAPER_METHODS: tuple[str, ...] = ("none", "dta", "nrs")

@@ -8,110 +8,92 @@ import json
 from pathlib import Path
 from typing import Any
 
-from crowdnav_pz import REWARD_PRESETS, ROBOT, SCENARIOS, CrowdNavConfig, human_name
-from crowdnav_pz.agents.episodes import Shaper
-from crowdnav_pz.agents.runfiles import check_output_directory, read_json
-from crowdnav_pz.agents.train import (
+from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
+from crowdnav_pz.agents.cadrl import HUMAN_MODELS
+from crowdnav_pz.agents.config import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
     HUMAN_SHAPING_METHODS,
     TrainConfig,
-    Trainer,
-    TrainingInterrupted,
-    evaluate_policy,
-    load_human_policies,
-    load_run,
 )
+from crowdnav_pz.agents.evaluation import evaluate_policy
+from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.cli.options import add_field_option, field_help
+from crowdnav_pz.experiment.recording import training_recorder
+from crowdnav_pz.experiment.runs import load_trained_run
+from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper
+from crowdnav_pz.files.atomic import check_output_directory
+from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.shaping import (
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
-    Subgoal,
-    SubgoalSeries,
-    behind_human,
-    make_shaper,
     resolve_options,
 )
 
-# option name -> (TrainConfig field, type, help); defaults come from TrainConfig
-_SETTINGS: dict[str, tuple[str, type, str]] = {
-    "--seed": ("seed", int, "seed of every generator (default 0)"),
-    "--episodes": ("episodes", int, "RL episodes (default 1001)"),
-    "--il-episodes": ("il_episodes", int, "imitation episodes (default 300)"),
-    "--test-episodes": ("test_episodes", int, "greedy test episodes (default 500)"),
-    "--il-epochs": ("il_epochs", int, "imitation epochs (default 50)"),
-    "--train-batches": ("train_batches", int, "SGD batches per RL episode (default 100)"),
-    "--target-update": ("target_update", int, "episodes between target copies (default 50)"),
-    "--checkpoint-every": ("checkpoint_every", int, "episodes between checkpoints (default 20)"),
-    "--capacity": ("capacity", int, "replay memory capacity (default 100000)"),
+TRAIN_COUNTS: tuple[str, ...] = (
+    "seed",
+    "episodes",
+    "il_episodes",
+    "test_episodes",
+    "il_epochs",
+    "train_batches",
+    "target_update",
+    "checkpoint_every",
+    "capacity",
+)
+"""The integer settings of :class:`TrainConfig` offered as ``--<field>``."""
+TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
+    "shaping": SHAPING_METHODS,
+    "human": HUMAN_POLICIES,
+    "human_shaping": HUMAN_SHAPING_METHODS,
+    "human_model": HUMAN_MODELS,
+    "epsilon_schedule": EPSILON_SCHEDULES,
 }
-# shaping option flags -> (option name, type, methods that take it)
-_SHAPING_FLAGS: dict[str, tuple[str, type, str]] = {
-    "--dta-alpha-v": ("alpha_v", float, "dta"),
-    "--dta-gamma-v": ("gamma_v", float, "dta"),
-    "--dta-update-on-failure": ("update_on_failure", bool, "dta"),
-    "--nrs-eta": ("eta", float, "nrs"),
-    "--zero-terminal-potential": ("zero_terminal_potential", bool, "dta, nrs"),
-    "--shape-lookahead": ("shape_lookahead", bool, "dta, nrs"),
+"""The named settings of :class:`TrainConfig` and their choices."""
+TRAIN_FLAGS: tuple[str, ...] = ("constrained_actions", "store_timeouts")
+"""The switches of :class:`TrainConfig` (given: True)."""
+WORLD_CHOICES: dict[str, tuple[str, ...]] = {"scenario": SCENARIOS, "reward": REWARD_PRESETS}
+"""The named settings of the world (:class:`CrowdNavConfig`); ``--num-humans`` besides."""
+SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "--dta-alpha-v": ("alpha_v", ("dta",)),
+    "--dta-gamma-v": ("gamma_v", ("dta",)),
+    "--dta-update-on-failure": ("update_on_failure", ("dta",)),
+    "--nrs-eta": ("eta", ("nrs",)),
+    "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs")),
+    "--shape-lookahead": ("shape_lookahead", ("dta", "nrs")),
 }
-_WORLD: dict[str, tuple[str, type, str]] = {
-    "--num-humans": ("num_humans", int, "number of humans (default 1)"),
-}
+"""Shaping option flags -> (option name, the methods that take it)."""
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register ``train``'s options (defaults None: unset options keep stored settings)."""
+    """Register ``train``'s options, made from :class:`TrainConfig`'s fields (defaults None:
+    options not given keep the stored settings on ``--resume``, else the defaults)."""
     parser.add_argument("--out", type=Path, required=True, help="run directory")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
-    for option, (_, kind, text) in {**_SETTINGS, **_WORLD}.items():
-        parser.add_argument(option, type=kind, default=None, help=text)
-    parser.add_argument(
-        "--shaping", choices=SHAPING_METHODS, default=None, help="reward shaping (default none)"
+    for name in TRAIN_COUNTS:
+        add_field_option(parser, TrainConfig, name)
+    add_field_option(parser, CrowdNavConfig, "num_humans")
+    for name, choices in TRAIN_CHOICES.items():
+        add_field_option(parser, TrainConfig, name, choices=choices)
+    for flag, (name, methods) in SHAPING_FLAGS.items():
+        default = resolve_options(methods[0])[name]
+        kind = type(default)
+        extra: dict[str, Any] = (
+            {"action": "store_const", "const": True}
+            if kind is bool
+            else {"type": kind, "help": f"{SHAPING_OPTION_HELP[name]} (default {default})"}
+        )
+        parser.add_argument(flag, default=None, **{"help": SHAPING_OPTION_HELP[name], **extra})
+    for name in TRAIN_FLAGS:
+        add_field_option(parser, TrainConfig, name)
+    add_field_option(parser, CrowdNavConfig, "scenario", choices=SCENARIOS)
+    add_field_option(
+        parser,
+        CrowdNavConfig,
+        "reward",
+        choices=REWARD_PRESETS,
+        help=field_help(CrowdNavConfig, "reward", default=REWARD_PRESETS[0]),
     )
-    for option, (name, kind, _) in _SHAPING_FLAGS.items():
-        text = SHAPING_OPTION_HELP[name]
-        if kind is bool:
-            parser.add_argument(option, action="store_const", const=True, default=None, help=text)
-        else:
-            parser.add_argument(option, type=kind, default=None, help=text)
-    parser.add_argument(
-        "--human",
-        choices=HUMAN_POLICIES,
-        default=None,
-        help="the humans' policy: orca (default), linear, or cadrl (one learner per human, "
-        "trained alongside the robot)",
-    )
-    parser.add_argument(
-        "--human-shaping",
-        choices=HUMAN_SHAPING_METHODS,
-        default=None,
-        help="reward shaping of learned humans (needs --human cadrl; default none): subgoals "
-        "'pass behind each other agent', the method's default options",
-    )
-    parser.add_argument(
-        "--human-model",
-        choices=("constant_velocity", "orca"),
-        default=None,
-        help="the robot's lookahead model of the humans (default constant_velocity)",
-    )
-    parser.add_argument(
-        "--epsilon-schedule", choices=EPSILON_SCHEDULES, default=None, help="default paper"
-    )
-    parser.add_argument(
-        "--constrained-actions",
-        action="store_const",
-        const=True,
-        default=None,
-        help="headings within +-pi/6 of the current one",
-    )
-    parser.add_argument(
-        "--store-timeouts",
-        action="store_const",
-        const=True,
-        default=None,
-        help="also learn from timeout episodes (CrowdNav drops them)",
-    )
-    parser.add_argument("--scenario", choices=SCENARIOS, default=None, help="default paper")
-    parser.add_argument("--reward", choices=REWARD_PRESETS, default=None, help="default paper")
     parser.add_argument(
         "--record-every",
         type=int,
@@ -143,32 +125,26 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         except ValueError as error:
             raise ValueError(f"{stored_path}: {error}") from None
     given: dict[str, Any] = {}
-    for option, (name, _, _) in _SETTINGS.items():
-        value = getattr(namespace, option[2:].replace("-", "_"))
-        if value is not None:
-            given[name] = value
-    for name in ("shaping", "human", "human_shaping", "human_model", "epsilon_schedule"):
+    for name in (*TRAIN_COUNTS, *TRAIN_CHOICES):
         if getattr(namespace, name) is not None:
             given[name] = getattr(namespace, name)
-    for name in ("constrained_actions", "store_timeouts"):
+    for name in TRAIN_FLAGS:
         if getattr(namespace, name) is not None:
             given[name] = True
     options = {
         name: getattr(namespace, flag[2:].replace("-", "_"))
-        for flag, (name, _, _) in _SHAPING_FLAGS.items()
+        for flag, (name, _) in SHAPING_FLAGS.items()
         if getattr(namespace, flag[2:].replace("-", "_")) is not None
     }
     method = given.get("shaping", base.shaping)
     if options or "shaping" in given:
         stored = base.shaping_options if method == base.shaping else {}
         given["shaping_options"] = resolve_options(method, {**stored, **options})
-    world: dict[str, Any] = {}
-    if namespace.num_humans is not None:
-        world["num_humans"] = namespace.num_humans
-    if namespace.scenario is not None:
-        world["scenario"] = namespace.scenario
-    if namespace.reward is not None:
-        world["reward"] = namespace.reward
+    world = {
+        name: getattr(namespace, name)
+        for name in ("num_humans", *WORLD_CHOICES)
+        if getattr(namespace, name) is not None
+    }
     if world:
         fields = {f.name: getattr(base.world, f.name) for f in dataclasses.fields(CrowdNavConfig)}
         given["world"] = CrowdNavConfig(**{**fields, **world})
@@ -196,56 +172,12 @@ def _headline(metrics: dict[str, Any]) -> str:
     )
 
 
-def build_shaper(config: TrainConfig) -> Shaper:
-    """The shaper a run's settings name (``none`` gives the no-op shaper)."""
-    return make_shaper(
-        config.shaping,
-        gamma=config.step_discount,
-        num_humans=config.world.num_humans,
-        **config.shaping_options,
-    )
-
-
-def human_series(config: TrainConfig, index: int) -> SubgoalSeries:
-    """Human ``index``'s subgoal series: "pass behind" each other agent it observes.
-
-    The others in a human's observation are the robot first, then the other humans in index
-    order; subgoal ``k`` (named ``behind robot_0``, ``behind human_<j>``) is the robot's cone
-    test (:func:`crowdnav_pz.shaping.behind_human`) on the ``k``-th of them: a chain for one other
-    agent, unordered (a DAG without edges) for several, as the robot's default series.
-    """
-    count = config.world.num_humans  # the others of a human: the robot and num_humans - 1
-    names = [ROBOT, *(human_name(j) for j in range(count) if j != index)]
-
-    def subgoal(k: int) -> Subgoal:
-        return Subgoal(f"behind {names[k]}", lambda observations: behind_human(observations, k))
-
-    subgoals = [subgoal(k) for k in range(count)]
-    return SubgoalSeries.chain(subgoals) if count == 1 else SubgoalSeries(subgoals)
-
-
-def build_human_shapers(config: TrainConfig) -> list[Shaper]:
-    """One shaper per learned human (``config.human_shaping``, the method's default options,
-    :func:`human_series`); empty without learned humans."""
-    return [
-        make_shaper(
-            config.human_shaping,
-            gamma=config.human_step_discount,
-            num_humans=config.world.num_humans,
-            series=human_series(config, index),
-        )
-        for index in range(len(config.learned_humans))
-    ]
-
-
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
     check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
     record = None
     if namespace.record_every is not None:
-        from crowdnav_pz.cli.record import training_recorder
-
         record = training_recorder(
             namespace.out,
             namespace.record_every,
@@ -272,18 +204,11 @@ def train_main(namespace: argparse.Namespace) -> int:
 
 def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
-    from crowdnav_pz.cli.record import attach_lookahead, trained_shaper
-
-    config, policy = load_run(namespace.run)
-    if config.shaping_options.get("shape_lookahead"):  # tested with its shaped lookahead
-        attach_lookahead(policy, trained_shaper(namespace.run, config)[0], config)
+    run = load_trained_run(namespace.run)  # with its shaped lookahead when it trained with one
+    config = run.config
     episodes = config.test_episodes if namespace.episodes is None else namespace.episodes
     metrics = evaluate_policy(
-        policy,
-        config,
-        episodes,
-        progress=not namespace.no_progress,
-        learned=load_human_policies(namespace.run, config),
+        run.policy, config, episodes, progress=not namespace.no_progress, learned=run.learned
     )
     print(json.dumps(metrics, indent=2, sort_keys=True))
     print(format_evaluation(metrics))

@@ -32,9 +32,13 @@ from crowdnav_pz.scenarios import SCENARIOS
 
 ENV_ID = "crowdnav/CrowdNav-v0"
 """The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``)."""
+ROBOT_NAV_ID = "crowdnav_pz/RobotNav-v0"
+"""Gymnasium id of ``crowdnav_pz.agents.views.RobotNavEnv`` (the robot acts)."""
+HUMAN_NAV_ID = "crowdnav_pz/HumanNav-v0"
+"""Gymnasium id of ``crowdnav_pz.agents.views.HumanNavEnv`` (one human acts)."""
 GYMNASIUM_IDS: dict[str, str] = {
-    "crowdnav_pz/RobotNav-v0": "crowdnav_pz.agents.views:RobotNavEnv",
-    "crowdnav_pz/HumanNav-v0": "crowdnav_pz.agents.views:HumanNavEnv",
+    ROBOT_NAV_ID: "crowdnav_pz.agents.views:RobotNavEnv",
+    HUMAN_NAV_ID: "crowdnav_pz.agents.views:HumanNavEnv",
 }
 """Gymnasium ids of the single-agent views and their entry points (strings: registering them
 imports nothing from ``agents``)."""
@@ -55,9 +59,11 @@ for _gym_id, _entry_point in GYMNASIUM_IDS.items():
 __all__ = [
     "ENV_ID",
     "GYMNASIUM_IDS",
+    "HUMAN_NAV_ID",
     "OUTCOMES",
     "REWARD_PRESETS",
     "ROBOT",
+    "ROBOT_NAV_ID",
     "SCENARIOS",
     "CrowdNavConfig",
     "CrowdNavEnv",

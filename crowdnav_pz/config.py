@@ -7,11 +7,13 @@ Defaults are the paper's experiment (see ``SPEC.md``, "The world"). Every bad va
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from functools import cached_property
+from typing import Any
 
 from crowdnav_pz.dynamics import KINEMATICS
-from crowdnav_pz.numbers import finite_float
+from crowdnav_pz.numbers import check_int, finite_float
 from crowdnav_pz.rewards import RewardConfig
-from crowdnav_pz.scenarios import SCENARIOS, scenario_extent
+from crowdnav_pz.scenarios import SCENARIO_BUILDERS, SCENARIO_SETTINGS, SCENARIOS, Scenario
 
 ROBOT = "robot_0"
 """Name of the robot agent."""
@@ -100,10 +102,7 @@ class CrowdNavConfig:
                 f"time_limit={self.time_limit!r} must be a positive multiple of "
                 f"time_step={self.time_step!r} (s)"
             )
-        if isinstance(self.num_humans, bool) or not isinstance(self.num_humans, int):
-            raise ValueError(f"num_humans={self.num_humans!r} must be an integer >= 1")
-        if not 1 <= self.num_humans <= MAX_HUMANS:
-            raise ValueError(f"num_humans={self.num_humans!r} must be >= 1 and <= {MAX_HUMANS}")
+        check_int("num_humans", self.num_humans, 1, MAX_HUMANS)
         if self.scenario not in SCENARIOS:
             raise ValueError(
                 f"scenario {self.scenario!r} is unknown; accepted: {', '.join(SCENARIOS)}"
@@ -127,6 +126,19 @@ class CrowdNavConfig:
             raise ValueError(
                 f"start_noise={self.start_noise!r} must be >= 0 and <= {MAX_LENGTH:g} (m)"
             )
+
+    @cached_property
+    def layout(self) -> Scenario:
+        """The scenario object of ``scenario``, built from ``circle_radius``, ``start_noise``
+        and ``square_width`` (computed once; not a field, so not in ``fields()`` or ``asdict``)."""
+        settings = {name: getattr(self, name) for name in SCENARIO_SETTINGS}
+        return SCENARIO_BUILDERS[self.scenario](settings)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The fields only: a pickle (or copy) holds no cached :attr:`layout`."""
+        state = dict(self.__dict__)
+        state.pop("layout", None)
+        return state
 
     @property
     def max_steps(self) -> int:
@@ -154,7 +166,7 @@ class CrowdNavConfig:
 
         Scenario extent plus the farthest an agent can travel in ``time_limit``, plus 1 m.
         """
-        return scenario_extent(self) + self.max_v_pref * self.time_limit + 1.0
+        return self.layout.extent() + self.max_v_pref * self.time_limit + 1.0
 
     @classmethod
     def field_names(cls) -> tuple[str, ...]:

@@ -128,9 +128,9 @@ from crowdnav_pz import render as rendering
 from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
 from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
+from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, build_observations
 from crowdnav_pz.rewards import reward_terms
-from crowdnav_pz.scenarios import sample_scenario, scenario_extent
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 """The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
@@ -247,7 +247,14 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         """
         if seed is not None:
             self.np_random, self._np_random_seed = seeding.np_random(seed)
-        starts, goals = sample_scenario(self.config, self.np_random)
+        config = self.config
+        starts, goals = config.layout.sample(
+            self.np_random,
+            config.num_humans,
+            config.robot_radius,
+            config.human_radius,
+            config.reward.discomfort_dist,
+        )
         if options:
             starts, goals = self._custom_layout(options, starts, goals)
         state = self._state
@@ -600,14 +607,7 @@ def _build_config(
             f"{', '.join(CrowdNavConfig.field_names())}, max_cycles, render_mode"
         )
     if max_cycles is not None:
-        if (
-            isinstance(max_cycles, bool)
-            or not isinstance(max_cycles, int)
-            or not 1 <= max_cycles <= MAX_STEPS
-        ):
-            raise ValueError(
-                f"max_cycles={max_cycles!r} must be an integer >= 1 and <= {MAX_STEPS} (steps)"
-            )
+        check_int("max_cycles", max_cycles, 1, MAX_STEPS, unit="steps")
         step = overrides.get("time_step", base.time_step)
         if isinstance(step, int | float) and not isinstance(step, bool):  # else refused below
             overrides = {**overrides, "time_limit": max_cycles * step}
@@ -620,7 +620,7 @@ def _render_bounds(config: CrowdNavConfig) -> tuple[float, float, float, float]:
     Half-width: the scenario extent + 1 m (the reach of custom layouts) + the largest radius,
     rounded up to a whole metre so that the frame's edges fall on grid lines.
     """
-    reach = scenario_extent(config) + 1.0 + max(config.robot_radius, config.human_radius)
+    reach = config.layout.extent() + 1.0 + max(config.robot_radius, config.human_radius)
     half = float(np.ceil(reach))
     return (-half, half, -half, half)
 

@@ -34,6 +34,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from crowdnav_pz.numbers import INTEGERS, check_int
+
 Bounds = tuple[float, float, float, float]
 """``(x_min, x_max, y_min, y_max)`` of the world shown (m)."""
 
@@ -257,8 +259,10 @@ def render_frame(
 def _check_frame(bounds: Sequence[float], size: Sequence[int]) -> None:
     if len(bounds) != 4 or not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
         raise ValueError(f"bounds={bounds!r} must be (x_min, x_max, y_min, y_max) with min < max")
-    if len(size) != 2 or not all(isinstance(n, int | np.integer) and n > 0 for n in size):
+    if len(size) != 2:
         raise ValueError(f"size={size!r} must be (height, width), positive integers (pixels)")
+    for index, pixels in enumerate(size):
+        check_int(f"size[{index}]", pixels, 1, unit="pixels", types=INTEGERS)
 
 
 @lru_cache(maxsize=8)

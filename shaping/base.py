@@ -36,6 +36,7 @@ from crowdnav_pz.shaping.potential import (
     check_flag,
     check_outcome,
     check_unit_interval,
+    shaping_term,
 )
 from crowdnav_pz.shaping.series import SubgoalSeries
 
@@ -226,6 +227,23 @@ class SeriesShaper:
             float64 ``(B,)``.
         """
         raise NotImplementedError
+
+    def lookahead_shaping(
+        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
+    ) -> np.ndarray:
+        """``F = gamma Phi(s') - Phi(s)`` of candidate next states, from the current internal
+        state (CADRL's ``lookahead_shaping`` hook, for ``shape_lookahead``).
+
+        Args:
+            observation: the current state ``s``, ``(D,)``.
+            next_observations: candidate next states ``s'``, ``(B, D)``.
+            terminal: bool ``(B,)``: which candidates end the episode.
+
+        Returns:
+            float64 ``(B,)``.
+        """
+        next_potential = self.potential_batch(next_observations, terminal=terminal)
+        return shaping_term(self._gamma, self.potential(observation), next_potential)
 
     # ------------------------------------------------------------------ persistence
     def state_dict(self) -> dict[str, Any]:

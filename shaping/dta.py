@@ -45,7 +45,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation, _check_real
-from crowdnav_pz.shaping.potential import check_flag, check_unit_interval
+from crowdnav_pz.shaping.potential import check_flag, check_unit_interval, shaping_term
 from crowdnav_pz.shaping.series import SubgoalSeries
 
 
@@ -165,7 +165,7 @@ class DTAShaper(SeriesShaper):
     ) -> float:
         values, z = self._values, self._z
         next_potential = 0.0 if done and self._zero_terminal else float(values[z_next])
-        shaping = self._gamma * next_potential - float(values[z])
+        shaping = float(shaping_term(self._gamma, float(values[z]), next_potential))
         self._r_h = float(self._r_h + self._gamma_v**self._k * reward)
         self._k += 1
         if z_next != z and not done:

@@ -18,7 +18,7 @@ from typing import ClassVar
 import numpy as np
 
 from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation
-from crowdnav_pz.shaping.potential import check_finite, check_flag
+from crowdnav_pz.shaping.potential import check_finite, check_flag, shaping_term
 from crowdnav_pz.shaping.series import SubgoalSeries
 
 
@@ -100,4 +100,4 @@ class NRSShaper(SeriesShaper):
         z_next: int,
     ) -> float:
         next_potential = 0.0 if done and self._zero_terminal else self.potential(next_observation)
-        return self._gamma * next_potential - self.potential(observation)
+        return float(shaping_term(self._gamma, self.potential(observation), next_potential))

@@ -11,6 +11,7 @@ import pytest
 
 from crowdnav_pz import CrowdNavConfig, RewardConfig, parallel_env
 from crowdnav_pz.cli.main import main
+from crowdnav_pz.numbers import INTEGERS, check_int
 
 
 @pytest.mark.parametrize(
@@ -38,6 +39,32 @@ def test_bad_config_values_are_rejected_with_field_and_range(kwargs, message):
         parallel_env(**kwargs)
 
 
+@pytest.mark.parametrize(
+    ("value", "low", "high", "message"),
+    [
+        (0, 1, 5, "n=0 must be >= 1 and <= 5 (steps)"),
+        (6, 1, 5, "n=6 must be >= 1 and <= 5 (steps)"),
+        (-1, 0, None, "n=-1 must be >= 0 (steps)"),
+        (True, 0, None, "n=True must be an integer >= 0 (steps)"),
+        (2.0, 1, 5, "n=2.0 must be an integer >= 1 and <= 5 (steps)"),
+        ("3", 1, 5, "n='3' must be an integer >= 1 and <= 5 (steps)"),
+        (np.int64(3), 1, 5, "n=np.int64(3) must be an integer >= 1 and <= 5 (steps)"),
+    ],
+)
+def test_check_int_names_the_value_and_the_accepted_range(value, low, high, message):
+    with pytest.raises(ValueError) as error:
+        check_int("n", value, low, high, unit="steps")
+    assert str(error.value) == message
+
+
+def test_check_int_returns_a_python_int():
+    assert check_int("n", 10**30, 1) == 10**30
+    number = check_int("n", np.int64(3), 1, 5, types=INTEGERS)
+    assert number == 3 and type(number) is int
+    with pytest.raises(ValueError, match=r"^n=np\.False_ must be an integer >= 0$"):
+        check_int("n", np.False_, 0, types=INTEGERS)
+
+
 def test_bad_reward_values_and_unknown_env_arguments():
     with pytest.raises(ValueError, match=r"collision_penalty=0\.5 must be <= 0"):
         RewardConfig(collision_penalty=0.5)
@@ -45,8 +72,10 @@ def test_bad_reward_values_and_unknown_env_arguments():
         RewardConfig(discomfort_dist=-1)
     with pytest.raises(ValueError, match="unknown argument\\(s\\) num_robots"):
         parallel_env(num_robots=2)
-    with pytest.raises(ValueError, match="max_cycles=0 must be an integer >= 1"):
+    with pytest.raises(ValueError, match=r"max_cycles=0 must be >= 1 and <= 10000000 \(steps\)"):
         parallel_env(max_cycles=0)
+    with pytest.raises(ValueError, match=r"max_cycles=2\.0 must be an integer >= 1 and <= 1000"):
+        parallel_env(max_cycles=2.0)
     with pytest.raises(ValueError, match="render_mode='human' is not supported"):
         parallel_env(render_mode="human")
 

@@ -19,8 +19,8 @@ from crowdnav_pz.agents.cadrl import (
     joint_states,
     rotate,
 )
-from crowdnav_pz.agents.learner import ValueLearner
 from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.sgd import ValueLearner
 from crowdnav_pz.observation import build_observations
 from crowdnav_pz.transition import step_outcome
 

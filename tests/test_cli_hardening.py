@@ -44,13 +44,14 @@ import crowdnav_pz.cli.record
 import crowdnav_pz.cli.reproduce
 from crowdnav_pz import __version__, parallel_env
 from crowdnav_pz.agents.cadrl import ValueNetwork
+from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.runfiles import write_json, write_torch
-from crowdnav_pz.agents.train import TrainConfig
+from crowdnav_pz.agents.rundir import write_torch
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import ExperimentConfig, args_from_namespace, experiment_record
 from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.shaping import SHAPING_OPTIONS
 
 ARENA = "@ARENA@"

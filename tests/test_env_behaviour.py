@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import pickle
 
 import numpy as np
 import pytest
+from gymnasium.utils import seeding
 
-from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz.scenarios import PAPER_HUMAN_START
+from crowdnav_pz import REWARD_PRESETS, CrowdNavConfig, parallel_env
+from crowdnav_pz.scenarios import (
+    PAPER_HUMAN_START,
+    SCENARIO_BUILDERS,
+    SCENARIOS,
+    CircleCrossing,
+    PaperScenario,
+    SquareCrossing,
+)
 
 STILL = {"robot_0": (0.0, 0.0), "human_0": (0.0, 0.0)}
 
@@ -59,7 +69,7 @@ def test_scr_scales_crowdnav_discomfort_by_the_unused_speed():
     assert rewards["human_0"] == pytest.approx(0.0, abs=1e-12)  # at full speed
 
 
-@pytest.mark.parametrize("preset", ["paper", "crowdnav", "scr"])
+@pytest.mark.parametrize("preset", REWARD_PRESETS)
 def test_collision_ends_the_episode_for_everyone(preset):
     env = parallel_env(reward=preset)
     env.reset(options={"starts": [(0, -0.4), (0, 0.4)], "goals": [(0, 4), (0, -4)]})
@@ -167,3 +177,58 @@ def test_config_defaults_are_the_papers_world():
     assert (config.robot_radius, config.robot_v_pref, config.num_humans) == (0.3, 1.0, 1)
     assert config.reward.preset == "paper"
     assert (config.reward.success_reward, config.reward.collision_penalty) == (1.0, -0.25)
+
+
+def test_config_builds_the_scenario_object_from_its_flat_fields():
+    assert CrowdNavConfig().layout == PaperScenario()
+    circle = CrowdNavConfig(scenario="circle_crossing", circle_radius=5.0, start_noise=0.0)
+    assert circle.layout == CircleCrossing(radius=5.0, start_noise=0.0)
+    square = CrowdNavConfig(scenario="square_crossing", square_width=12.0)
+    assert square.layout == SquareCrossing(width=12.0)
+    assert SCENARIOS == tuple(SCENARIO_BUILDERS) == ("paper", "circle_crossing", "square_crossing")
+    for layout in (PaperScenario(), circle.layout, square.layout):
+        assert pickle.loads(pickle.dumps(layout)) == layout
+        assert hash(layout) == hash(type(layout)(**vars(layout)))
+    # the cached object is not part of the config's fields, pickle or equality
+    assert pickle.dumps(circle) == pickle.dumps(dataclasses.replace(circle))
+    assert pickle.loads(pickle.dumps(circle)) == circle
+
+
+def test_scenario_extents_are_the_largest_start_or_goal_coordinate():
+    assert PaperScenario().extent() == 4.0  # the robot's start and goal
+    assert CircleCrossing(5.0, 0.5).extent() == 5.5
+    assert CircleCrossing(2.0, 0.5).extent() == 4.0
+    assert SquareCrossing(12.0).extent() == 6.0
+    assert SquareCrossing(6.0).extent() == 4.0
+
+
+def test_circle_crossing_samples_humans_on_the_circle_apart_from_each_other():
+    layout = CircleCrossing(radius=5.0, start_noise=0.0)
+    rng, _ = seeding.np_random(3)
+    starts, goals = layout.sample(rng, 4, 0.3, 0.3, 0.2)
+    assert starts.shape == goals.shape == (5, 2) and starts.dtype == np.float64
+    np.testing.assert_array_equal(starts[0], [0.0, -4.0])
+    np.testing.assert_array_equal(goals[0], [0.0, 4.0])
+    np.testing.assert_allclose(np.hypot(*starts[1:].T), 5.0)
+    np.testing.assert_array_equal(goals[1:], -starts[1:])
+    gaps = np.hypot(*(starts[:, None] - starts[None]).T)[~np.eye(5, dtype=bool)]
+    assert gaps.min() >= 0.3 + 0.3 + 0.2
+    env = parallel_env(scenario="circle_crossing", num_humans=4, circle_radius=5.0, start_noise=0.0)
+    env.reset(seed=3)  # the env draws the same starts from the same seed
+    np.testing.assert_array_equal(env.world_state[:, 0:2], starts)
+
+
+def test_square_crossing_humans_cross_from_one_half_to_the_other():
+    rng, _ = seeding.np_random(0)
+    starts, goals = SquareCrossing(width=10.0).sample(rng, 6, 0.3, 0.3, 0.2)
+    assert starts.shape == goals.shape == (7, 2)
+    assert (np.abs(starts[1:]) <= 5.0).all() and (np.abs(goals[1:]) <= 5.0).all()
+    assert (np.sign(starts[1:, 0]) != np.sign(goals[1:, 0])).all()
+
+
+def test_paper_scenario_has_exactly_one_human():
+    starts, goals = PaperScenario().sample(np.random.default_rng(0), 1, 0.3, 0.3, 0.2)
+    np.testing.assert_array_equal(starts, [[0.0, -4.0], PAPER_HUMAN_START])
+    np.testing.assert_array_equal(goals, -starts)
+    with pytest.raises(ValueError, match="paper scenario has exactly 1 human"):
+        PaperScenario().sample(np.random.default_rng(0), 2, 0.3, 0.3, 0.2)

@@ -23,9 +23,10 @@ from pathlib import Path
 import pytest
 
 from crowdnav_pz.agents import runfiles
-from crowdnav_pz.agents.runfiles import read_json, read_torch, write_json, write_torch
+from crowdnav_pz.agents.rundir import read_torch, write_torch
 from crowdnav_pz.cli.main import main
-from crowdnav_pz.faults import ENV_VAR, fault_point, parse_fault
+from crowdnav_pz.files.checked_json import read_json, write_json
+from crowdnav_pz.files.faults import ENV_VAR, fault_point, parse_fault
 from crowdnav_pz.viz.rrd import inspect_recording
 
 TINY = [

@@ -14,20 +14,14 @@ import pytest
 import torch
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
+from crowdnav_pz.agents.config import HUMAN_SHAPING_METHODS, TrainConfig
 from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, human_outcome, play_episode
+from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import (
-    CSV_COLUMNS,
-    HUMAN_SHAPING_METHODS,
-    TrainConfig,
-    Trainer,
-    csv_columns,
-    evaluate_policy,
-    load_human_policies,
-    load_run,
-)
+from crowdnav_pz.agents.rundir import CSV_COLUMNS, csv_columns, load_human_policies, load_run
+from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
-from crowdnav_pz.cli.train import build_human_shapers, build_shaper, human_series
+from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper, human_series
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -149,12 +143,12 @@ def test_learned_humans_leave_the_robots_imitation_and_generator_alone(tmp_path)
     learned = Trainer(_tiny_config(human="cadrl"), tmp_path / "b", progress=False)
     plain.imitate()
     learned.imitate()
-    for key, tensor in plain.network.state_dict().items():
-        assert torch.equal(tensor, learned.network.state_dict()[key]), key
-    assert plain.rng.bit_generator.state == learned.rng.bit_generator.state
+    for key, tensor in plain.robot.network.state_dict().items():
+        assert torch.equal(tensor, learned.robot.network.state_dict()[key]), key
+    assert plain.robot.rng.bit_generator.state == learned.robot.rng.bit_generator.state
     (human,) = learned.human_learners
     assert len(human.memory) > 0  # its own ORCA trajectory was its demonstration
-    assert human.rng.bit_generator.state != learned.rng.bit_generator.state
+    assert human.rng.bit_generator.state != learned.robot.rng.bit_generator.state
 
 
 def test_each_human_has_its_own_seeded_learner():
@@ -280,7 +274,7 @@ def test_trainer_needs_the_humans_shapers(tmp_path):
 
 
 def test_training_recordings_mark_the_learned_humans(tmp_path):
-    from crowdnav_pz.cli.record import training_recorder
+    from crowdnav_pz.experiment.recording import training_recorder
     from crowdnav_pz.viz.rrd import column, read_columns
 
     config = _tiny_config(human="cadrl", episodes=2, test_episodes=1)

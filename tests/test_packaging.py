@@ -12,15 +12,17 @@ import os
 import shutil
 import subprocess
 import sys
+import tomllib
 import zipfile
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = {"crowdnav_pz": "crowdnav_pz", "agents": "agents", "shaping": "shaping", "viz": "viz",
-           "cli": "cli", "benchmarks": "benchmarks"}  # fmt: skip
-"""Import package (below ``crowdnav_pz``) -> the repository folder it is installed from."""
+SETUPTOOLS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+FOLDERS: dict[str, str] = SETUPTOOLS["package-dir"]
+"""Import package -> the repository folder it is installed from."""
+PACKAGES: list[str] = SETUPTOOLS["packages"]
 GENERIC = ("agents", "shaping", "viz", "cli", "benchmarks", "crowdnav_pz_cli")
 """Top-level names this distribution must not install."""
 
@@ -66,6 +68,16 @@ def test_editable_install_exposes_only_crowdnav_pz(tmp_path: Path) -> None:
     assert probe["view"] == "crowdnav_pz.agents.views"
 
 
+def test_every_package_folder_is_listed_for_the_wheel() -> None:
+    # setuptools installs only the listed packages: a subpackage left out would be missing
+    found = set()
+    for package, folder in FOLDERS.items():
+        for init in (ROOT / folder).rglob("__init__.py"):
+            parts = init.parent.relative_to(ROOT / folder).parts
+            found.add(".".join((package, *parts)))
+    assert found == set(PACKAGES)
+
+
 @pytest.mark.slow
 def test_wheel_installs_one_top_level_import(tmp_path: Path) -> None:
     source = tmp_path / "source"
@@ -88,9 +100,7 @@ def test_wheel_installs_one_top_level_import(tmp_path: Path) -> None:
     tops = {name.split("/", 1)[0] for name in names}
     assert tops == {"crowdnav_pz", wheel.name.split("-py3")[0] + ".dist-info"}
     packages = {str(Path(name).parent) for name in names if name.endswith("/__init__.py")}
-    assert packages == {"crowdnav_pz"} | {
-        f"crowdnav_pz/{name}" for name in FOLDERS if name != "crowdnav_pz"
-    }
+    assert packages == {name.replace(".", "/") for name in PACKAGES}
     assert "crowdnav-pz = crowdnav_pz.cli.main:main" in scripts
 
     site = tmp_path / "site"

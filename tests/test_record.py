@@ -373,16 +373,10 @@ def test_default_blueprint_is_stored(two_episodes: dict) -> None:
     assert recording.application_id == "crowdnav-pz"
 
 
-def test_cli_viewer_choices_are_the_recorders() -> None:
-    from crowdnav_pz.cli import record
-    from crowdnav_pz.viz import rrd
-
-    assert record.VIEWERS == rrd.VIEWERS
-
-
 def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
-    from crowdnav_pz.agents.train import TrainConfig, Trainer, TrainingInterrupted
-    from crowdnav_pz.cli.record import training_recorder
+    from crowdnav_pz.agents.config import TrainConfig
+    from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+    from crowdnav_pz.experiment.recording import training_recorder
 
     config = TrainConfig(seed=4, il_episodes=3, il_epochs=1, episodes=8, test_episodes=1,
                          train_batches=2, checkpoint_every=4)  # fmt: skip
@@ -432,7 +426,7 @@ def test_evaluate_and_record_replay_a_shaped_lookahead_run(
 def test_training_recorder_reuses_one_stream(tmp_path: Path) -> None:
     import threading
 
-    from crowdnav_pz.cli.record import training_recorder
+    from crowdnav_pz.experiment.recording import training_recorder
 
     env = parallel_env()
     recorder = training_recorder(tmp_path / "run", 1, segment=1)

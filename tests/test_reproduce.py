@@ -19,8 +19,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from crowdnav_pz.agents.runfiles import write_json, write_torch
-from crowdnav_pz.agents.train import TrainConfig, Trainer, csv_columns, csv_text
+from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.rundir import csv_columns, csv_text, write_torch
+from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import (
     ABLATION_METHODS,
@@ -41,7 +42,9 @@ from crowdnav_pz.cli.reproduce import (
     table_markdown,
     write_outputs,
 )
-from crowdnav_pz.cli.train import build_shaper, config_from_arguments
+from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.viz.plots import PNG_SIGNATURE
 
 BUDGET = {"il_episodes": 5, "episodes": 6, "test_episodes": 2}

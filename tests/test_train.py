@@ -14,9 +14,11 @@ import torch
 
 from crowdnav_pz import CrowdNavConfig
 from crowdnav_pz.agents.cadrl import ValueNetwork
-from crowdnav_pz.agents.train import TrainConfig, Trainer, evaluate_policy, make_policy
+from crowdnav_pz.agents.config import TrainConfig, make_policy
+from crowdnav_pz.agents.evaluation import evaluate_policy
+from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
-from crowdnav_pz.cli.train import build_shaper
+from crowdnav_pz.experiment.shapers import build_shaper
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -293,7 +295,7 @@ def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
 def test_run_files_get_normal_permissions(tmp_path):
     import os
 
-    from crowdnav_pz.agents.runfiles import write_json
+    from crowdnav_pz.files.checked_json import write_json
 
     mask = os.umask(0o022)
     try:

@@ -70,7 +70,8 @@ def test_import_registers_the_views_without_importing_agents_or_torch() -> None:
         "import sys, gymnasium, crowdnav_pz; "
         f"assert {ROBOT_NAV_ID!r} in gymnasium.registry; "
         f"assert {HUMAN_NAV_ID!r} in gymnasium.registry; "
-        "assert 'crowdnav_pz.agents' not in sys.modules and 'torch' not in sys.modules, sorted(sys.modules)"
+        "assert 'crowdnav_pz.agents' not in sys.modules, sorted(sys.modules); "
+        "assert 'torch' not in sys.modules, sorted(sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
     assert gymnasium.spec(ROBOT_NAV_ID).entry_point == "crowdnav_pz.agents.views:RobotNavEnv"

@@ -3,7 +3,7 @@
 One figure per quantity, one line per method with a shaded band (mean +- standard error over
 learnings), as the paper's learning-curve figures. The figure is built with matplotlib's
 object API on an explicit Agg canvas, so nothing here touches pyplot's global state or needs a
-display, and the PNG is written atomically (a temporary sibling file, then ``os.replace``)::
+display, and the PNG is written atomically (:mod:`crowdnav_pz.files.atomic`)::
 
     from crowdnav_pz.viz.plots import CurveBand, plot_curves
     band = CurveBand("CADRL+DTA", episodes, mean, standard_error)
@@ -12,9 +12,7 @@ display, and the PNG is written atomically (a temporary sibling file, then ``os.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from crowdnav_pz.faults import fault_point
+from crowdnav_pz.files.atomic import atomic_open
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -123,22 +121,7 @@ def plot_curves(
 
 
 def _save_atomically(figure: Figure, path: Path) -> Path:
-    """``figure`` as PNG at ``path``: a temporary sibling, fsync, then ``os.replace``."""
-    descriptor, temporary = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-    )
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            figure.savefig(handle, format="png", metadata={"Software": None})
-            handle.flush()
-            os.fsync(handle.fileno())
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(temporary, 0o666 & ~mask)  # mkstemp makes 0600; give the usual permissions
-        fault_point(f"write:{path.name}")
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
+    """``figure`` as PNG at ``path``, written atomically (temporary sibling, fsync, rename)."""
+    with atomic_open(path, "wb") as handle:
+        figure.savefig(handle, format="png", metadata={"Software": None})
     return path

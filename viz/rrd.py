@@ -22,14 +22,12 @@ from typing import Any
 
 import rerun as rr
 
-from crowdnav_pz.faults import fault_point
+from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.viz.blueprint import EPISODES, METRICS, default_blueprint
+from crowdnav_pz.viz.viewers import VIEWERS
 
 APPLICATION_ID = "crowdnav-pz"
 """The rerun application id of every crowdnav-pz recording."""
-VIEWERS = ("none", "spawn", "serve")
-"""Live viewers besides the file: ``spawn`` starts a local viewer and streams to it,
-``serve`` runs a gRPC server in this process that viewers connect to."""
 
 
 def _check_output(path: Path) -> None:

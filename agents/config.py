@@ -1,0 +1,256 @@
+"""The settings of a learning (:class:`TrainConfig`) and what is derived from them alone.
+
+The episode seeds (:func:`episode_seed`, one per phase and episode), the generators' seeds
+(:func:`seed_of`) and the policies a run's settings name (:func:`make_policy` for the robot,
+:func:`make_human_policy` for a learned human, :func:`human_policy` for fixed humans).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from crowdnav_pz import CrowdNavConfig, RewardConfig
+from crowdnav_pz.agents.cadrl import ROTATED_SIZE, CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.config import human_name
+
+HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
+"""Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
+alongside the robot, one learner per human; ORCA during imitation)."""
+HUMAN_SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
+"""Shaping of learned humans (``shaping.SHAPING_METHODS``, repeated: agents does not import
+shaping; ``tests/test_learned_humans.py`` checks they agree)."""
+_DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
+"""Settings added after the first release: left out of :meth:`TrainConfig.to_dict` at their
+default, so a run without them keeps the bytes (and the resumability) it always had."""
+EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
+"""``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
+
+MAX_REPLAY_BYTES = 16 * 2**30
+"""Largest replay memory of a run, all learners together (bytes): it bounds ``capacity``."""
+PHASE_IL = 1
+PHASE_RL = 2
+PHASE_TEST = 3
+"""The phases of a learning, as they enter :func:`episode_seed` (and a checkpoint's ``phase``)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a learning; the defaults are the paper's (SPEC, "CADRL")."""
+
+    seed: int = 0
+    """Seed of every generator of the run."""
+    episodes: int = 1001
+    """RL episodes (>= 0)."""
+    il_episodes: int = 300
+    """Imitation episodes with an ORCA-driven robot (>= 0)."""
+    test_episodes: int = 500
+    """Greedy evaluation episodes after learning (>= 1)."""
+    il_epochs: int = 50
+    """Epochs of SGD over the imitation memory (>= 0)."""
+    il_learning_rate: float = 0.01
+    """SGD learning rate of imitation (> 0)."""
+    il_safety_space: float = 0.15
+    """Safety space of the demonstrating ORCA robot (m, >= 0)."""
+    rl_learning_rate: float = 0.001
+    """SGD learning rate of RL (> 0)."""
+    momentum: float = 0.9
+    """SGD momentum (in [0, 1))."""
+    batch_size: int = 100
+    """Batch size of both phases (>= 1)."""
+    train_batches: int = 100
+    """SGD batches after each RL episode (>= 0)."""
+    capacity: int = 100_000
+    """Replay memory capacity (>= 1)."""
+    target_update: int = 50
+    """RL episodes between copies of the network into the target network (>= 1)."""
+    gamma: float = 0.9
+    """Discount per second at v_pref; per step ``gamma^(dt v_pref)`` (in (0, 1])."""
+    epsilon_schedule: str = "paper"
+    """Exploration schedule: ``paper`` (0.5 -> 0.4 over all) or ``authors`` (0.5 -> 0.1 / 500)."""
+    human: str = "orca"
+    """Policy of the humans: ``orca``, ``linear`` or ``cadrl`` (learned, one learner each)."""
+    human_shaping: str = "none"
+    """Reward shaping of learned humans (``none``, ``dta``, ``nrs``); needs ``human="cadrl"``."""
+    human_model: str = "constant_velocity"
+    """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
+    constrained_actions: bool = False
+    """Headings within +-pi/6 of the current one instead of the full circle."""
+    store_timeouts: bool = False
+    """Also store timeout episodes (bootstrapped at the truncation); CrowdNav drops them."""
+    shaping: str = "none"
+    """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
+    shaping_options: dict[str, Any] = field(default_factory=dict)
+    """Options of the shaping method, every one recorded (the shaper is built from them)."""
+    checkpoint_every: int = 20
+    """RL episodes between checkpoints (>= 1)."""
+    world: CrowdNavConfig = field(default_factory=CrowdNavConfig)
+    """The environment."""
+
+    def __post_init__(self) -> None:
+        for name, low in (
+            ("episodes", 0),
+            ("il_episodes", 0),
+            ("test_episodes", 1),
+            ("il_epochs", 0),
+            ("batch_size", 1),
+            ("train_batches", 0),
+            ("capacity", 1),
+            ("target_update", 1),
+            ("checkpoint_every", 1),
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
+        if isinstance(self.world, CrowdNavConfig):
+            learners = 1 + (self.world.num_humans if self.human == "cadrl" else 0)
+            item_bytes = (self.world.num_humans * ROTATED_SIZE + 1) * 4 * learners  # float32
+            if self.capacity * item_bytes > MAX_REPLAY_BYTES:
+                raise ValueError(
+                    f"capacity={self.capacity!r} with {self.world.num_humans} human(s) and "
+                    f"{learners} learner(s) needs {self.capacity * item_bytes / 2**30:.3g} GiB "
+                    f"of replay memory; at most {MAX_REPLAY_BYTES / 2**30:g} GiB (capacity <= "
+                    f"{MAX_REPLAY_BYTES // item_bytes})"
+                )
+        for name in ("il_learning_rate", "rl_learning_rate"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and 0 < value < np.inf):
+                raise ValueError(f"{name}={value!r} must be a finite number > 0")
+        if not (0.0 <= self.momentum < 1.0):
+            raise ValueError(f"momentum={self.momentum!r} must be in [0, 1)")
+        if not (0.0 < self.gamma <= 1.0):
+            raise ValueError(f"gamma={self.gamma!r} must be in (0, 1]")
+        if not (0.0 <= self.il_safety_space < np.inf):
+            raise ValueError(f"il_safety_space={self.il_safety_space!r} must be >= 0 (m)")
+        choices = (
+            ("epsilon_schedule", EPSILON_SCHEDULES),
+            ("human", HUMAN_POLICIES),
+            ("human_shaping", HUMAN_SHAPING_METHODS),
+            ("human_model", ("constant_velocity", "orca")),
+        )
+        for name, accepted in choices:
+            if getattr(self, name) not in accepted:
+                raise ValueError(
+                    f"{name} {getattr(self, name)!r} is unknown; accepted: {', '.join(accepted)}"
+                )
+        if not isinstance(self.shaping, str) or not isinstance(self.shaping_options, dict):
+            raise ValueError("shaping must be a method name and shaping_options a dict")
+        if not isinstance(self.world, CrowdNavConfig):
+            raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
+        if self.human_shaping != "none" and self.human != "cadrl":
+            raise ValueError(
+                f"human_shaping {self.human_shaping!r} shapes learned humans: it needs "
+                f"human='cadrl' (got human={self.human!r})"
+            )
+        if self.human == "cadrl" and self.world.num_humans < 1:  # the world refuses it today
+            raise ValueError("human='cadrl' needs at least one human (num_humans >= 1)")
+
+    def epsilon(self, episode: int) -> float:
+        """Exploration rate of RL episode ``episode`` (0-based), CrowdNav's linear decay."""
+        if self.epsilon_schedule == "paper":
+            start, end, decay = 0.5, 0.4, max(self.episodes, 1)
+        else:
+            start, end, decay = 0.5, 0.1, 500
+        if episode >= decay:
+            return end
+        return start + (end - start) / decay * episode
+
+    @property
+    def step_discount(self) -> float:
+        """``gamma^(dt v_pref)``: the robot's discount per step."""
+        return self.gamma ** (self.world.time_step * self.world.robot_v_pref)
+
+    @property
+    def human_step_discount(self) -> float:
+        """``gamma^(dt v_pref_human)``: a learned human's discount per step."""
+        return self.gamma ** (self.world.time_step * self.world.human_v_pref)
+
+    @property
+    def learned_humans(self) -> tuple[str, ...]:
+        """Names of the learned humans (all of them with ``cadrl``, else none)."""
+        if self.human != "cadrl":
+            return ()
+        return tuple(human_name(i) for i in range(self.world.num_humans))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
+        later (``human_shaping``) are left out at their default (see ``_DEFAULT_OMITTED``)."""
+        data = dataclasses.asdict(self)
+        for name, default in _DEFAULT_OMITTED.items():
+            if data[name] == default:
+                del data[name]
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        """The inverse of :meth:`to_dict`; a ``ValueError`` on unknown or bad fields."""
+        if not isinstance(data, dict):
+            raise ValueError(f"training settings must be a JSON object, got {data!r}")
+        data = dict(data)
+        world = data.pop("world", {})
+        if not isinstance(world, dict):
+            raise ValueError(f"world must be a JSON object of world settings, got {world!r}")
+        world = dict(world)
+        reward = world.pop("reward", {})
+        if not isinstance(reward, dict):
+            raise ValueError(f"world.reward must be a JSON object, got {reward!r}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown training setting(s): {', '.join(unknown)}")
+        try:
+            return cls(**data, world=CrowdNavConfig(**world, reward=RewardConfig(**reward)))
+        except TypeError as error:
+            raise ValueError(f"bad settings: {error}") from None
+
+
+def episode_seed(seed: int, phase: int, episode: int) -> int:
+    """The env seed of one episode, derived from the run's seed; independent of history."""
+    return int(np.random.SeedSequence([seed, phase, episode]).generate_state(1)[0])
+
+
+def seed_of(*entropy: int) -> int:
+    """A generator seed (uint32) from integers, through ``numpy.random.SeedSequence``."""
+    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+
+
+def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
+    """The fixed policy of the humans (for ``cadrl``: ORCA, what they imitate)."""
+    if config.human in ("orca", "cadrl"):
+        return ORCAPolicy(time_step=config.world.time_step)
+    return LinearPolicy(time_step=config.world.time_step)
+
+
+def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+    """The CADRL policy of a run, on ``network``."""
+    world = config.world
+    return CADRLPolicy(
+        network=network,
+        time_step=world.time_step,
+        gamma=config.gamma,
+        reward=world.reward,
+        kinematics=world.robot_kinematics,
+        constrained=config.constrained_actions,
+        human_model=config.human_model,
+    )
+
+
+def make_human_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+    """The CADRL policy of a learned human on ``network`` (holonomic, full circle)."""
+    world = config.world
+    return CADRLPolicy(
+        network=network,
+        time_step=world.time_step,
+        gamma=config.gamma,
+        reward=world.reward,
+        kinematics="holonomic",
+        constrained=False,
+        human_model=config.human_model,
+    )
