@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from crowdnav_pz.agents import runfiles
+from crowdnav_pz.agents import rundir
 from crowdnav_pz.agents.rundir import read_torch, write_torch
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.files.checked_json import read_json, write_json
@@ -427,7 +427,7 @@ def test_a_write_that_fails_half_way_keeps_the_old_file(tmp_path, monkeypatch):
         handle.write(b"PK\x03\x04 half a checkpoint")
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(runfiles.torch, "save", save_half_then_fail)
+    monkeypatch.setattr(rundir.torch, "save", save_half_then_fail)
     with pytest.raises(OSError, match=r"could not write .*checkpoint\.pt") as raised:
         write_torch(path, {"episode": 2})
     assert raised.value.errno == errno.ENOSPC
