@@ -26,8 +26,8 @@ HUMAN_SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
 """Shaping of learned humans (``shaping.SHAPING_METHODS``, repeated: agents does not import
 shaping; ``tests/test_learned_humans.py`` checks they agree)."""
 _DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
-"""Settings added after the first release: left out of :meth:`TrainConfig.to_dict` at their
-default, so a run without them keeps the bytes (and the resumability) it always had."""
+"""Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
+a run that does not use them hold exactly the core settings."""
 EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
 """``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
 
@@ -41,7 +41,7 @@ PHASE_TEST = 3
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Every setting of a learning; the defaults are the paper's (SPEC, "CADRL")."""
+    """Every setting of a learning; the defaults are the paper's CADRL protocol."""
 
     seed: int = 0
     """Seed of every generator of the run."""

@@ -417,7 +417,7 @@ def returns_to_go(values: np.ndarray, discount: float) -> np.ndarray:
 def summarise(
     episodes: list[Episode], discount: float, time_step: float, discomfort_dist: float
 ) -> dict[str, float | int | None]:
-    """The evaluation metrics of a list of episodes (SPEC's definitions).
+    """The evaluation metrics of a list of episodes (the paper's definitions, below).
 
     ``navigation_time`` is the mean episode length in seconds over all episodes (a timeout
     counts the full time limit, as the paper); ``navigation_time_success`` the mean over

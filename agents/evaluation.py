@@ -1,4 +1,5 @@
-"""Greedy evaluation of a trained policy and the metrics of its episodes (SPEC, "Evaluation")."""
+"""Greedy evaluation of a trained policy and the metrics of its episodes (the paper's, as
+:func:`~crowdnav_pz.agents.episodes.summarise` defines them)."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ def evaluate_policy(
     reuse: bool = True,
     learned: dict[str, CADRLPolicy] | None = None,
 ) -> dict[str, Any]:
-    """``episodes`` greedy test episodes of ``policy`` in ``config.world``; SPEC's metrics.
+    """``episodes`` greedy test episodes of ``policy`` in ``config.world``; the paper's metrics.
 
     ``learned`` holds the learned humans' policies by name (they act greedily); then the
     metrics get ``humans``: per human its outcome rates and total reward (its discounted

@@ -1,6 +1,6 @@
 """Training CADRL: imitation learning, then RL, then evaluation, in a resumable run directory.
 
-CrowdNav's procedure as the paper ran it (SPEC, "CADRL"):
+CrowdNav's procedure as the paper ran it:
 
 1. **Imitation**: ``il_episodes`` episodes with the robot driven by ORCA (safety space
    0.15 m); every robot state of a success or collision episode goes to the replay memory with
@@ -460,7 +460,7 @@ class Trainer:
             return play_episode(env, robot, self.humans, seed, self.shaper, annotate, **extra)
 
     def test(self, episodes: int | None = None) -> dict[str, Any]:
-        """Greedy evaluation episodes, no learning; SPEC's metrics (and the humans')."""
+        """Greedy evaluation episodes, no learning; the paper's metrics (and the humans')."""
         config = self.config
         count = config.test_episodes if episodes is None else episodes
         return evaluate_policy(

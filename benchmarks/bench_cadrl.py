@@ -4,8 +4,8 @@ Run ``python -m crowdnav_pz.benchmarks.bench_cadrl`` (add ``--full`` for a whole
 IL 300 + RL 1001 + 500 tests, about a minute or two). Single-threaded torch, as training runs. Each
 micro figure is the best of several timed loops.
 
-Targets (issue 4): a decision <= 100 us; a full learning < 60 s on one core. The authors'
-CrowdNav-based code, timed on this kind of machine (SPEC): 26.7 ms per decision, about 1 s per
+Targets: a decision <= 100 us; a full learning < 60 s on one core. The authors'
+CrowdNav-based code, timed on this kind of machine: 26.7 ms per decision, about 1 s per
 early RL episode, 35-40 minutes per learning.
 """
 

@@ -3,7 +3,7 @@
 Run ``python -m crowdnav_pz.benchmarks.bench_env``. Each figure is the best of several repeats of a
 timed loop (the least disturbed by other work on the machine), in microseconds per call.
 
-Targets (issue 2): <= 30 us per parallel step with 2 agents; <= 30 us for the 81-action
+Targets: <= 30 us per parallel step with 2 agents; <= 30 us for the 81-action
 batched evaluation (transition + reward) against one human.
 """
 

@@ -2,11 +2,10 @@
 
 Each ``crowdnav_pz.benchmarks.bench_*`` module exposes ``figures(quick=True) -> list[Figure]``; this
 module runs the selected ones, prints one markdown table (figure, ours, anchor, ratio, unit) and
-writes the figures with the machine they ran on to a JSON file (atomically: temp file +
-``os.replace``).
+writes the figures with the machine they ran on to a JSON file (atomically).
 
 The anchor of a figure is the reference it is read against: RVO2 (pyrvo) timed in the same run
-for the ORCA figures, otherwise the target of the issue / SPEC when there is one. The ratio is
+for the ORCA figures, otherwise the project's target when there is one. The ratio is
 ours / anchor (for a target, the share of the budget used).
 """
 
@@ -47,7 +46,7 @@ class Figure:
     unit: str
     anchor: float | None = None  # a reference measured in the same run (e.g. pyrvo)
     anchor_name: str = ""
-    target: str = ""  # the issue's / SPEC's target, e.g. "<= 30"
+    target: str = ""  # the project's target, e.g. "<= 30"
 
     @property
     def target_value(self) -> float | None:

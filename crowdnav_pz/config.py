@@ -1,6 +1,6 @@
 """The world's configuration: one frozen dataclass, validated at construction.
 
-Defaults are the paper's experiment (see ``SPEC.md``, "The world"). Every bad value raises a
+Defaults are the paper's experiment. Every bad value raises a
 ``ValueError`` that names the field, the value and the accepted range.
 """
 

@@ -24,7 +24,7 @@ Per step ``s -> s'`` with env reward ``r`` (``z`` the abstract state of ``s``, `
 
    then ``r_h = 0``, ``k = 0``, ``z = z'``.
 
-The ``r_h`` / ``k`` convention (SPEC's SMDP reading). ``r_h = sum_{i=0}^{k-1} gamma_v^i r_i``
+The ``r_h`` / ``k`` convention (the SMDP reading). ``r_h = sum_{i=0}^{k-1} gamma_v^i r_i``
 over the ``k`` steps since entering ``z``, *including* the step that leaves ``z``; ``k`` is
 the number of those steps, so the target ``r_h + gamma_v^k V(z')`` is the paper's SMDP value
 ``sum_{i<k} gamma^i r_{t+1+i} + gamma^k V(z')``. Read literally, Algorithm 1's pseudo-code
@@ -32,7 +32,7 @@ orders things differently: it increments ``t`` before testing the subgoal, reset
 ``r_h, t = 0`` inside the test and only then adds ``gamma^t r``, so the reward of the step that
 achieves a subgoal is credited to the *next* abstract state's ``r_h`` (with exponent 0), every
 other reward gets exponents starting at 1, and the goal target ``r_h + gamma_v^t r`` uses yet
-another exponent. We follow the SMDP definition the paper states in its text, as SPEC fixes.
+another exponent. We follow the SMDP definition the paper states in its text.
 
 ``gamma_v`` (0.9 per step, the paper's) is the discount of the abstract SMDP, distinct from
 the learner's ``gamma = 0.9 ** (dt v_pref)`` used in ``F``.

@@ -1,7 +1,8 @@
 """Building a shaper by method name, and the table of every method's options and defaults.
 
-The defaults are the paper's choices (SPEC "Shaping"); a CLI exposes :data:`SHAPING_OPTIONS`
-and a run's config records :func:`resolve_options`' result.
+The defaults are the paper's choices (the points the paper leaves open are options, off by
+default); a CLI exposes :data:`SHAPING_OPTIONS` and a run's config records
+:func:`resolve_options`' result.
 """
 
 from __future__ import annotations

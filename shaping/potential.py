@@ -2,7 +2,7 @@
 
 Ng, Harada and Russell (1999): adding ``F(s, s') = gamma Phi(s') - Phi(s)`` to every reward
 leaves the optimal policies of an episodic MDP unchanged provided the potential of every
-terminal (absorbing) state is 0; SPEC "Shaping" applies ``F`` to the learner's value targets,
+terminal (absorbing) state is 0. ``F`` is added to the learner's value targets,
 never to the reported return.
 """
 

@@ -5,7 +5,7 @@ state ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` followed by ``[px, py, vx, 
 every other agent. In the robot's observation the others are the humans in index order
 (``human_0`` first), so human ``i``'s block starts at index ``9 + 5 i``.
 
-The paper's subgoal (its Fig. 2b, SPEC "Shaping"): the angle from the human's velocity vector
+The paper's subgoal (its Fig. 2b): the angle from the human's velocity vector
 to the vector from the human to the robot, in degrees in ``[0, 360)``, lies in ``[135, 225]``
 (inclusive): the robot is in a 90-degree cone behind the human.
 

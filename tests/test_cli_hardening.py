@@ -42,6 +42,7 @@ from hypothesis import strategies as st
 import crowdnav_pz.agents.train
 import crowdnav_pz.cli.record
 import crowdnav_pz.cli.reproduce
+import crowdnav_pz.experiment.recording
 from crowdnav_pz import __version__, parallel_env
 from crowdnav_pz.agents.cadrl import ValueNetwork
 from crowdnav_pz.agents.config import TrainConfig
@@ -179,7 +180,7 @@ def guards() -> Iterator[None]:
             patch.setattr(crowdnav_pz.agents.train.Trainer, name, refuse)
         patch.setattr(crowdnav_pz.agents.train.EpisodeCache, "play", refuse)
         patch.setattr(crowdnav_pz.agents.train, "play_episode", refuse)
-        patch.setattr(crowdnav_pz.cli.record, "play_episode", refuse)
+        patch.setattr(crowdnav_pz.experiment.recording, "play_episode", refuse)
         patch.setattr(crowdnav_pz.cli.reproduce, "run_experiment", refuse)
         yield
 

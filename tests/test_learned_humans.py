@@ -4,9 +4,10 @@ record, the humans' own episodes, and bad input (tiny budgets)."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from crowdnav_pz.agents.rundir import CSV_COLUMNS, csv_columns, load_human_polic
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper, human_series
+from crowdnav_pz.files.faults import ENV_VAR
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -93,27 +95,16 @@ def test_same_seed_same_bytes(reference, tmp_path):
     assert _bytes(again) == _bytes(reference)
 
 
-def _wait_for_rows(out: Path, rows: int, process: subprocess.Popen, timeout: float = 60) -> None:
-    deadline = time.monotonic() + timeout
-    csv = out / "episodes.csv"
-    while time.monotonic() < deadline and process.poll() is None:
-        if csv.exists() and len(csv.read_text().splitlines()) > rows:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"the run did not reach {rows} episodes (exit {process.poll()})")
-
-
-@pytest.mark.parametrize("rows", [6, 13])
-def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, rows):
+@pytest.mark.parametrize("episode", [7, 14])
+def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, episode):
     out = tmp_path / "killed"
-    process = subprocess.Popen(
+    killed = subprocess.run(
         [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *LEARNED,
          "--out", str(out), "--no-progress"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, ENV_VAR: f"rl.episode@{episode}:kill"},  # at an exact RL episode
+        capture_output=True, text=True, timeout=300,
     )  # fmt: skip
-    _wait_for_rows(out, rows, process)
-    process.kill()
-    process.wait()
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
     assert not (out / "evaluation.json").exists()
     result = _cli("train", "--out", str(out), "--resume", "--no-progress")  # stored settings
     assert result.returncode == 0, result.stderr
@@ -121,8 +112,7 @@ def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, ro
 
 
 def test_orca_runs_keep_their_files(tmp_path):
-    """``--human orca`` writes no new setting, column, model or checkpoint field (the bytes of
-    such runs were also compared with a run made before learned humans existed)."""
+    """``--human orca`` writes no learned-human setting, column, model or checkpoint field."""
     out = tmp_path / "orca"
     config = _tiny_config(episodes=2, test_episodes=1)
     Trainer(config, out, progress=False).run()

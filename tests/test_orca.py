@@ -417,7 +417,7 @@ def test_obstacle_lines_stay_hard_in_lp3() -> None:
 
 
 def observations_of(position, velocity, goal, radius, v_pref) -> np.ndarray:
-    """SPEC-layout float32 observations of n agents: own full state, then the others in order."""
+    """Float32 observations of n agents in the env's layout: own full state, then the others."""
     count = len(position)
     heading = np.arctan2(velocity[:, 1], velocity[:, 0])
     rows = []

@@ -1,12 +1,15 @@
-"""Training runs: determinism, kill-and-resume, SIGINT, bad input, evaluation (tiny budgets)."""
+"""Training runs: determinism, resume, bad input, evaluation (tiny budgets).
+
+Kills and Ctrl-C at exact points, then ``--resume``: ``tests/test_faults.py``.
+"""
 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -19,6 +22,7 @@ from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.files.faults import ENV_VAR
 
 TINY = [
     "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
@@ -98,59 +102,6 @@ def test_other_seed_other_learning(reference, tmp_path):
     assert (other / "episodes.csv").read_bytes() != (reference / "episodes.csv").read_bytes()
 
 
-def _start(out: Path, *extra: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, "--seed", "3",
-         "--out", str(out), "--no-progress", *extra],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-
-
-def _wait_for_rows(out: Path, rows: int, process: subprocess.Popen, timeout: float = 60) -> None:
-    deadline = time.monotonic() + timeout
-    csv = out / "episodes.csv"
-    while time.monotonic() < deadline and process.poll() is None:
-        if csv.exists() and len(csv.read_text().splitlines()) > rows:
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"the run did not reach {rows} episodes (exit {process.poll()})")
-
-
-@pytest.mark.parametrize("rows", [0, 6, 13])
-def test_sigkill_then_resume_gives_the_same_bytes(reference, tmp_path, rows):
-    out = tmp_path / "killed"
-    process = _start(out)
-    if rows == 0:  # during imitation: no RL row yet
-        deadline = time.monotonic() + 60
-        while not (out / "config.json").exists() and time.monotonic() < deadline:
-            time.sleep(0.005)
-        time.sleep(0.3)
-    else:
-        _wait_for_rows(out, rows, process)
-    process.kill()
-    process.wait()
-    assert not (out / "evaluation.json").exists()
-    result = _cli("train", *TINY, "--seed", "3", "--out", str(out), "--resume", "--no-progress")
-    assert result.returncode == 0, result.stderr
-    _same_run(reference, out)
-
-
-def test_sigint_stops_cleanly_with_a_checkpoint_and_resumes(reference, tmp_path):
-    out = tmp_path / "interrupted"
-    process = _start(out)
-    _wait_for_rows(out, 5, process)
-    process.send_signal(signal.SIGINT)
-    stdout, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
-    assert "--resume" in stdout and "Traceback" not in stderr
-    assert (out / "checkpoint.pt").exists()
-    result = _cli(
-        "train", "--out", str(out), "--resume", "--no-progress"
-    )  # settings from config.json
-    assert result.returncode == 0, result.stderr
-    _same_run(reference, out)
-
-
 def test_resume_of_a_finished_run_prints_its_evaluation_and_changes_nothing(reference):
     before = _bytes(reference)
     assert main(["train", "--out", str(reference), "--resume", "--no-progress"]) == 0
@@ -185,12 +136,20 @@ def test_bad_counts_exit_2_with_a_message_and_write_nothing(tmp_path, capsys, ar
     assert not out.exists()
 
 
+def _killed_at(out: Path, episode: int, *extra: str) -> None:
+    """A ``train`` run SIGKILLed at RL episode ``episode`` (an exact fault point)."""
+    killed = subprocess.run(
+        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *extra,
+         "--out", str(out), "--no-progress"],
+        env={**os.environ, ENV_VAR: f"rl.episode@{episode}:kill"},
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+
+
 def test_damaged_checkpoint_is_named_and_not_overwritten(tmp_path, capsys):
     out = tmp_path / "damaged"
-    process = _start(out)
-    _wait_for_rows(out, 6, process)
-    process.kill()
-    process.wait()
+    _killed_at(out, 7, "--seed", "3")
     checkpoint = out / "checkpoint.pt"
     checkpoint.write_bytes(checkpoint.read_bytes()[:1000])  # truncated
     damaged = checkpoint.read_bytes()
@@ -233,14 +192,7 @@ def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
     assert config["shaping"] == "dta" and config["shaping_options"]["alpha_v"] == 0.5
     assert config["shaping_options"]["update_on_failure"] is False  # every option recorded
     killed = tmp_path / "killed"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *shaped,
-         "--out", str(killed), "--no-progress"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    _wait_for_rows(killed, 7, process)
-    process.kill()
-    process.wait()
+    _killed_at(killed, 8, *shaped)
     result = _cli("train", "--out", str(killed), "--resume", "--no-progress")
     assert result.returncode == 0, result.stderr
     _same_run(whole, killed)

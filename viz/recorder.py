@@ -8,7 +8,7 @@ learner knows and the env does not (the shaping term ``F``, the potential, the a
 ``z``, the value of the chosen action) is attached to the step just taken with
 :meth:`RecordingWrapper.annotate`.
 
-Entity paths (SPEC, STYLE "rerun"):
+Entity paths (mirroring the scene, as rerun's robotics examples):
 
 ==============================  ============================================================
 ``world/arena``                 the square the observations can reach (static)

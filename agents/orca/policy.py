@@ -76,7 +76,7 @@ class _PolicySetup(NamedTuple):
 
 @dataclass(frozen=True)
 class ORCAPolicy:
-    """CrowdNav's ORCA policy for one agent (or many), reading SPEC observations.
+    """CrowdNav's ORCA policy for one agent (or many), reading the env's observations.
 
     Construct with no arguments for CrowdNav's parameters. :meth:`act` maps one observation
     ``[px, py, vx, vy, r, gx, gy, v_pref, theta] + [px, py, vx, vy, r] * k`` (float32; m,
@@ -146,7 +146,7 @@ class ORCAPolicy:
         """Velocity for one agent.
 
         Args:
-            observation: (9 + 5k,) the agent's observation in the SPEC layout.
+            observation: (9 + 5k,) the agent's observation in the env's layout.
 
         Returns:
             (2,) float32 velocity ``(vx, vy)``, m/s, of speed at most ``v_pref``.
@@ -167,7 +167,7 @@ class ORCAPolicy:
         """Velocities for ``B`` observations at once (agents or hypothetical states).
 
         Args:
-            observations: (B, 9 + 5k) observations in the SPEC layout, all with the same k.
+            observations: (B, 9 + 5k) observations in the env's layout, all with the same k.
 
         Returns:
             (B, 2) float32 velocities, m/s, of speed at most ``v_pref`` (up to rounding).
@@ -195,7 +195,7 @@ class ORCAPolicy:
         which decisions needed ``linearProgram3`` (the crowd was too dense for ``lp2``).
 
         Args:
-            observations: (B, 9 + 5k) observations in the SPEC layout, all with the same k.
+            observations: (B, 9 + 5k) observations in the env's layout, all with the same k.
 
         Returns:
             :class:`OrcaSolution` with float32 (B, 2) velocities in m/s.
