@@ -24,7 +24,7 @@ HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 alongside the robot, one learner per human; ORCA during imitation)."""
 HUMAN_SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
 """Shaping of learned humans (``shaping.SHAPING_METHODS``, repeated: agents does not import
-shaping; ``tests/test_learned_humans.py`` checks they agree)."""
+shaping; ``tests/agents/test_learned_humans.py`` checks they agree)."""
 _DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
 """Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
 a run that does not use them hold exactly the core settings."""

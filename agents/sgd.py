@@ -5,7 +5,7 @@ per-call overhead of autograd and ``torch.optim`` dominates the arithmetic. This
 exactly what ``MSELoss`` + ``loss.backward()`` + ``torch.optim.SGD(momentum=0.9)`` do
 (dampening 0, no Nesterov, no weight decay: ``buf = m buf + g; p -= lr buf``), with the
 gradients written out, no autograd graph and in-place updates of the network's own
-parameters. ``tests/test_cadrl.py`` checks it against autograd + ``torch.optim.SGD``.
+parameters. ``tests/agents/test_cadrl.py`` checks it against autograd + ``torch.optim.SGD``.
 
 Speed (one core, batch 100): every intermediate lives in a workspace preallocated per batch
 shape and every kernel writes into it (``out=``), the gradients of all parameters are views

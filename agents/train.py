@@ -22,6 +22,10 @@ hands each learner its own part of them. The files it writes, and the checks mad
 are read back, are :mod:`crowdnav_pz.agents.rundir`'s; a run killed at any moment and resumed
 ends with the same bytes as an uninterrupted one.
 
+Torch's thread count is the caller's: the command line and the experiment runner train
+single-threaded (``torch.set_num_threads(1)``), so that parallel learnings do not fight for
+cores and a run's bytes do not depend on the machine's core count.
+
 Randomness: the robot's ``numpy.random.Generator`` (exploration and replay sampling) and
 ``torch.Generator`` (network initialisation) both come from ``seed``; each episode's env seed is
 derived from ``(seed, phase, episode)`` (:func:`~crowdnav_pz.agents.config.episode_seed`).
@@ -84,7 +88,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from crowdnav_pz import __version__, parallel_env
 from crowdnav_pz.agents.config import (
@@ -149,7 +152,7 @@ class Trainer:
     ``shaper`` is the plug-in that adds ``F`` to the learner's targets; without one,
     :class:`~crowdnav_pz.agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the
     CSV's ``subgoals`` column is 0). The CLI passes
-    ``crowdnav_pz.shaping.make_shaper(config.shaping, ...)``, whose ``none`` method also counts the
+    :func:`crowdnav_pz.experiment.shapers.build_shaper`'s, whose ``none`` method also counts the
     subgoals that plain CADRL happens to achieve. ``human_shapers`` (one per human, with
     ``human="cadrl"``) are the learned humans' plug-ins; ``NoShaping`` for each when None (required
     for ``human_shaping != "none"``).
@@ -162,7 +165,6 @@ class Trainer:
         *,
         shaper: Shaper | None = None,
         progress: bool = True,
-        threads: int | None = 1,
         record: Callable[[Any, int], AbstractContextManager[Any] | None] | None = None,
         human_shapers: Sequence[Shaper] | None = None,
     ) -> None:
@@ -172,14 +174,14 @@ class Trainer:
         if shaper is None and config.shaping != "none":
             raise ValueError(
                 f"shaping {config.shaping!r} needs its shaper (build it with "
-                "crowdnav_pz.shaping.make_shaper from the config's shaping and shaping_options)"
+                "crowdnav_pz.experiment.shapers.build_shaper from the config)"
             )
         self.shaper: Shaper = shaper if shaper is not None else NoShaping()
         learned = config.learned_humans
         if human_shapers is None and config.human_shaping != "none":
             raise ValueError(
                 f"human_shaping {config.human_shaping!r} needs the humans' shapers (build them "
-                "with crowdnav_pz.cli.train.build_human_shapers)"
+                "with crowdnav_pz.experiment.shapers.build_human_shapers)"
             )
         if human_shapers is not None and len(human_shapers) != len(learned):
             raise ValueError(
@@ -192,8 +194,6 @@ class Trainer:
         """One learner per learned human (empty unless ``human="cadrl"``)."""
         self.csv_columns = csv_columns(config)
         self.progress = progress
-        if threads is not None:
-            torch.set_num_threads(threads)
         world = config.world
         self.env = parallel_env(world)
         self.humans = human_policy(config)

@@ -16,7 +16,7 @@ from typing import Any
 
 @functools.cache
 def field_docs(cls: type) -> dict[str, str]:
-    """The docstring written under each field of dataclass ``cls``, on one line, as plain text."""
+    """The docstring written under each field of dataclass ``cls``, on one line (markup kept)."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     (definition,) = [node for node in tree.body if isinstance(node, ast.ClassDef)]
     docs: dict[str, str] = {}
@@ -29,8 +29,7 @@ def field_docs(cls: type) -> dict[str, str]:
             and isinstance(following.value, ast.Constant)
             and isinstance(following.value.value, str)
         ):
-            text = " ".join(following.value.value.split()).replace("``", "")
-            docs[statement.target.id] = text
+            docs[statement.target.id] = " ".join(following.value.value.split())
     return docs
 
 
@@ -45,7 +44,7 @@ def field_default(cls: type, name: str) -> Any:
 def field_help(cls: type, name: str, default: Any = None) -> str:
     """``--help`` text of field ``name``: its docstring and its default (``default`` overrides
     the shown value, e.g. a preset's name for a nested settings object)."""
-    doc = field_docs(cls)[name].rstrip(".")
+    doc = field_docs(cls)[name].replace("``", "").rstrip(".").replace("%", "%%")
     shown = field_default(cls, name) if default is None else default
     if isinstance(shown, bool):
         return doc

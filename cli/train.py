@@ -8,6 +8,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
 from crowdnav_pz.agents.cadrl import HUMAN_MODELS
 from crowdnav_pz.agents.config import (
@@ -176,6 +178,7 @@ def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
     check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
+    torch.set_num_threads(1)  # a learning is single-threaded, as each of the runner's
     record = None
     if namespace.record_every is not None:
         record = training_recorder(

@@ -22,7 +22,7 @@ main process, once a second while learnings run), and ``write:<file name>`` (the
 written and synced to a temporary sibling, not yet renamed over the file), e.g.
 ``write:checkpoint.pt`` or ``write:rl_episodes_0.rrd``.
 
-The tests in ``tests/test_faults.py`` use it to show that every kill leaves a run that
+The tests in ``tests/files/test_faults.py`` use it to show that every kill leaves a run that
 ``--resume`` finishes with the same bytes as an uninterrupted run.
 """
 

@@ -1,6 +1,6 @@
 """Training runs: determinism, resume, bad input, evaluation (tiny budgets).
 
-Kills and Ctrl-C at exact points, then ``--resume``: ``tests/test_faults.py``.
+Kills and Ctrl-C at exact points, then ``--resume``: ``tests/files/test_faults.py``.
 """
 
 from __future__ import annotations
@@ -175,9 +175,15 @@ def test_evaluate_bad_directories(tmp_path, capsys):
     assert "not a readable JSON file" in capsys.readouterr().err
 
 
-def test_training_uses_one_thread_by_default(tmp_path):
-    Trainer(_tiny_config(0), tmp_path / "unused", progress=False)
-    assert torch.get_num_threads() == 1
+def test_the_train_command_trains_single_threaded(tmp_path):
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        out = tmp_path / "run"
+        assert main(["train", *TINY, "--seed", "3", "--out", str(out), "--no-progress"]) == 0
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)
 
 
 def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):

@@ -116,7 +116,7 @@ def test_fault_specs_parse_and_bad_ones_are_refused():
 
 def test_an_armed_point_fires_on_its_nth_arrival_only(monkeypatch):
     monkeypatch.setenv(ENV_VAR, "test.point@3:enospc")
-    monkeypatch.setattr("crowdnav_pz.faults._hits", {})
+    monkeypatch.setattr("crowdnav_pz.files.faults._hits", {})
     fault_point("other.point")
     fault_point("test.point")
     fault_point("test.point")

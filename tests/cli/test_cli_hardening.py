@@ -50,8 +50,9 @@ from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.rundir import write_torch
 from crowdnav_pz.cli.main import build_parser, main
-from crowdnav_pz.cli.reproduce import ExperimentConfig, args_from_namespace, experiment_record
+from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.experiment.plan import ExperimentConfig, experiment_record
 from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.shaping import SHAPING_OPTIONS
 

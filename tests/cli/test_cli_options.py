@@ -31,7 +31,8 @@ def test_every_setting_has_a_one_line_doc() -> None:
         docs = field_docs(cls)
         for field in dataclasses.fields(cls):
             assert docs.get(field.name), f"{cls.__name__}.{field.name} has no docstring"
-            assert "\n" not in docs[field.name] and "``" not in docs[field.name]
+            assert "\n" not in docs[field.name]
+            assert "``" not in field_help(cls, field.name)
 
 
 def test_train_options_carry_the_fields_docs_and_defaults() -> None:

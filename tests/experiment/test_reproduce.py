@@ -23,27 +23,26 @@ from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.rundir import csv_columns, csv_text, write_torch
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
-from crowdnav_pz.cli.reproduce import (
-    ABLATION_METHODS,
+from crowdnav_pz.cli.reproduce import args_from_namespace
+from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS
+from crowdnav_pz.experiment.plan import QUICK, ExperimentConfig, ReproduceArgs
+from crowdnav_pz.experiment.reports import (
     CURVE_COLUMNS,
     OUTPUT_FILES,
-    PAPER_METHODS,
-    QUICK,
-    ExperimentConfig,
-    ReproduceArgs,
-    aggregate,
-    args_from_namespace,
-    first_reach,
-    mean_and_standard_error,
     results_record,
-    run_experiment,
-    running_mean,
     table_csv,
     table_markdown,
     write_outputs,
 )
-from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.experiment.runner import run_experiment
 from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.experiment.statistics import (
+    aggregate,
+    first_reach,
+    mean_and_standard_error,
+    running_mean,
+)
 from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.viz.plots import PNG_SIGNATURE
 

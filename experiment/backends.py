@@ -1,0 +1,393 @@
+"""Running the learnings of an experiment: on a local process pool or on Ray, with Ctrl-C.
+
+Every learning (:class:`Learning`: a method, its :class:`~crowdnav_pz.agents.config.TrainConfig`
+and its run directory) is an independent process: with :class:`LocalBackend` a worker of a
+spawn-context process pool (``workers`` processes, by default the cores this process may use,
+:func:`default_workers`), with :class:`RayBackend` a Ray task with ``num_cpus=1``. Both call the
+same :func:`run_learning` (torch single-threaded in each worker, then
+``Trainer.run(resume=True)``), so results are byte-identical. A finished learning is one with
+``evaluation.json``; it is never retrained.
+
+:func:`execute` runs the pending learnings, at most ``backend.slots`` at once, with a progress
+bar on stderr, and reports what each did (:class:`ExecutionReport`). Ctrl-C asks every running
+learning to stop at its next episode boundary with a checkpoint, then raises
+:class:`ExperimentInterrupted`; a resume runs only what is missing. On the Ray backend Ctrl-C
+cancels the tasks; each keeps its last periodic checkpoint (at most ``checkpoint_every``
+episodes old).
+
+A local worker dies with the process that started the pool: one whose parent is gone kills
+itself within 0.5 s, so a ``kill -9`` of the runner cannot leave a learning writing while a
+resume starts it again.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from concurrent import futures
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import torch
+
+from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.experiment.plan import RAY_HINT, ReproduceArgs, run_name
+from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.files.faults import fault_point
+
+
+# ---------------------------------------------------------------------- one learning
+@dataclass(frozen=True)
+class Learning:
+    """One learning to run: its settings and its run directory (picklable, for any backend)."""
+
+    method: str
+    """Method name."""
+    config: TrainConfig
+    """Every setting of the learning (its seed included)."""
+    run_dir: Path
+    """The run directory (absolute, so that a worker in another folder finds it)."""
+
+    @property
+    def name(self) -> str:
+        """The run directory's name."""
+        return run_name(self.method, self.config.seed)
+
+    @property
+    def finished(self) -> bool:
+        """Whether the learning has its ``evaluation.json`` (then it is never retrained)."""
+        return (self.run_dir / "evaluation.json").exists()
+
+
+@dataclass(frozen=True)
+class LearningResult:
+    """What a learning reports back."""
+
+    name: str
+    """The run directory's name."""
+    status: str
+    """``finished``, ``interrupted`` (stopped at a checkpoint) or ``not_started`` (Ctrl-C)."""
+    message: str = ""
+    """Where it stopped, for ``interrupted``."""
+    evaluation: dict[str, Any] | None = None
+    """The evaluation metrics, for ``finished``."""
+
+
+def learnings(args: ReproduceArgs) -> list[Learning]:
+    """Every learning of the experiment, seed by seed (so early results cover every method)."""
+    runs = args.runs_dir.resolve()
+    experiment = args.experiment
+    return [
+        Learning(method, experiment.train_config(method, seed), runs / run_name(method, seed))
+        for seed in range(experiment.learnings)
+        for method in experiment.methods
+    ]
+
+
+def default_workers() -> int:
+    """The number of cores this process may run on (``sched_getaffinity``, else cpu_count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+_WORKER_STOP: Any = None  # a worker process's stop event (set by _init_worker), else None
+
+
+def run_learning(learning: Learning) -> LearningResult:
+    """Train (or resume) one learning in its run directory: the same on every backend.
+
+    Meant to run in a worker process (a pool worker or a Ray task), whose torch it sets to one
+    thread; then ``Trainer(config, run_dir).run(resume=True)``: a new directory starts, a
+    half-finished one continues from its checkpoint, a finished one is only read.
+    """
+    if _WORKER_STOP is not None and _WORKER_STOP.is_set():
+        return LearningResult(learning.name, "not_started")
+    torch.set_num_threads(1)  # one learning per core: each worker single-threaded
+    config = learning.config
+    trainer = Trainer(config, learning.run_dir, shaper=build_shaper(config), progress=False)
+    try:
+        evaluation = trainer.run(resume=True)
+    except TrainingInterrupted as stop:
+        return LearningResult(learning.name, "interrupted", str(stop))
+    return LearningResult(learning.name, "finished", evaluation=evaluation)
+
+
+def _init_worker(stop: Any, runner: int) -> None:
+    """Pool worker set-up: ignore SIGINT when idle; turn the stop event into SIGINTs; die with
+    the runner (a worker whose parent process is gone kills itself within 0.5 s, so that a
+    ``kill -9`` of the runner cannot leave a learning writing while ``--resume`` starts it again).
+
+    The Trainer installs its own SIGINT handler while it runs (a stop at the next episode
+    boundary with a checkpoint); a watcher thread sends this process SIGINT every 0.2 s once
+    ``stop`` is set, so every learning that is running, or about to start its Trainer, stops.
+    """
+    global _WORKER_STOP
+    _WORKER_STOP = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def watch() -> None:
+        stop.wait()
+        while True:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)
+
+    def watch_parent() -> None:  # a killed runner must not leave learnings running on
+        while os.getppid() == runner:
+            time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)  # as if killed with it: checkpoints are atomic
+
+    threading.Thread(target=watch, name="crowdnav-pz-stop", daemon=True).start()
+    threading.Thread(target=watch_parent, name="crowdnav-pz-parent", daemon=True).start()
+
+
+# ---------------------------------------------------------------------- backends
+class Backend(Protocol):
+    """Runs learnings somewhere and reports them back."""
+
+    slots: int
+    """Learnings at once."""
+
+    def submit(self, learning: Learning) -> Any:
+        """Start one learning; return its handle."""
+
+    def wait(self, handles: list[Any], timeout: float) -> list[Any]:
+        """The handles of ``handles`` that are done (waiting at most ``timeout`` s)."""
+
+    def result(self, handle: Any) -> LearningResult:
+        """The result of a done handle (raises the learning's error)."""
+
+    def interrupt(self, handles: list[Any]) -> None:
+        """Ask every running learning to stop at a checkpoint, and cancel the rest."""
+
+    def terminate(self) -> None:
+        """Stop every learning now (a second Ctrl-C)."""
+
+    def close(self) -> None:
+        """Release the workers."""
+
+
+class LocalBackend:
+    """A spawn-context process pool of ``slots`` workers (one single-threaded torch each)."""
+
+    def __init__(self, slots: int) -> None:
+        context = multiprocessing.get_context("spawn")
+        self.slots = slots
+        self._stop = context.Event()
+        self._pool = futures.ProcessPoolExecutor(
+            max_workers=slots,
+            mp_context=context,
+            initializer=_init_worker,
+            initargs=(self._stop, os.getpid()),
+        )
+
+    def submit(self, learning: Learning) -> futures.Future[LearningResult]:
+        """Queue ``learning`` on the pool.
+
+        The first submit spawns the workers; SIGINT is ignored meanwhile, so that the workers
+        start with it ignored and a Ctrl-C during their start-up cannot kill them half-way.
+        """
+        try:
+            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the main thread: leave signals alone
+            return self._pool.submit(run_learning, learning)
+        try:
+            return self._pool.submit(run_learning, learning)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+    def wait(self, handles: list[Any], timeout: float) -> list[Any]:
+        """Done futures."""
+        done, _ = futures.wait(handles, timeout=timeout, return_when=futures.FIRST_COMPLETED)
+        return list(done)
+
+    def result(self, handle: Any) -> LearningResult:
+        """The future's result."""
+        return handle.result()
+
+    def interrupt(self, handles: list[Any]) -> None:
+        """Set the stop event (the workers' watchers signal their Trainers)."""
+        self._stop.set()
+        for handle in handles:
+            handle.cancel()
+
+    def terminate(self) -> None:
+        """Kill this pool's worker processes (checkpoints are atomic, so they stay usable);
+        other child processes of the caller are left alone."""
+        workers = getattr(self._pool, "_processes", None) or {}
+        for process in list(workers.values()):
+            process.terminate()
+
+    def close(self) -> None:
+        """Shut the pool down, waiting for its workers."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayBackend:
+    """Ray tasks (``num_cpus=1`` each) on a local instance or a cluster at ``address``.
+
+    The run directories are written by the tasks: on a multi-node cluster ``--out`` must be
+    on a file system every node sees, and every node needs this package installed.
+    """
+
+    def __init__(self, address: str | None, workers: int | None) -> None:
+        try:
+            import ray
+        except ImportError:
+            raise ValueError(RAY_HINT) from None
+        self._ray = ray
+        self._owned = not ray.is_initialized()
+        if self._owned:
+            if address is None:
+                ray.init(num_cpus=workers, include_dashboard=False)
+            else:
+                ray.init(address=address)
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.slots = workers if workers is not None else max(1, cpus)
+        self._task = ray.remote(num_cpus=1, max_retries=0)(run_learning)
+
+    def submit(self, learning: Learning) -> Any:
+        """Start a Ray task."""
+        return self._task.remote(learning)
+
+    def wait(self, handles: list[Any], timeout: float) -> list[Any]:
+        """Done object refs."""
+        done, _ = self._ray.wait(handles, num_returns=1, timeout=timeout)
+        return list(done)
+
+    def result(self, handle: Any) -> LearningResult:
+        """``ray.get`` of the ref, the learning's own error unwrapped."""
+        try:
+            return self._ray.get(handle)
+        except self._ray.exceptions.TaskCancelledError:
+            raise futures.CancelledError from None
+        except self._ray.exceptions.RayTaskError as error:
+            cause = getattr(error, "cause", None)
+            raise (cause if isinstance(cause, Exception) else error) from None
+
+    def interrupt(self, handles: list[Any]) -> None:
+        """``ray.cancel`` (no force): Ray interrupts the task; what survives is the learning's
+        last checkpoint (at most ``checkpoint_every`` episodes old, written atomically), from
+        which ``--resume`` continues. Such a learning is reported as not finished."""
+        for handle in handles:
+            with contextlib.suppress(Exception):
+                self._ray.cancel(handle, force=False)
+
+    def terminate(self) -> None:
+        """Shut Ray down if this process started it."""
+        self.close()
+
+    def close(self) -> None:
+        """``ray.shutdown()`` when this backend started the instance."""
+        if self._owned and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def make_backend(args: ReproduceArgs, pending: int) -> Backend:
+    """The backend ``args`` names, sized for ``pending`` learnings."""
+    if args.backend == "ray":
+        return RayBackend(args.ray_address, args.workers)
+    return LocalBackend(max(1, min(pending, args.workers or default_workers())))
+
+
+# ---------------------------------------------------------------------- execution
+class ExperimentInterrupted(Exception):  # noqa: N818 - it is a stop, not an error
+    """Raised after Ctrl-C, once the running learnings have stopped at their checkpoints."""
+
+
+@dataclass
+class ExecutionReport:
+    """What a round of learnings did."""
+
+    finished: list[str] = field(default_factory=list)
+    """Run names that finished now."""
+    interrupted: list[str] = field(default_factory=list)
+    """Run names stopped at a checkpoint (Ctrl-C)."""
+    not_started: list[str] = field(default_factory=list)
+    """Run names not started (or cancelled) because of Ctrl-C."""
+    failed: list[tuple[str, str]] = field(default_factory=list)
+    """Run names whose learning raised, with the error."""
+
+
+def execute(
+    pending: Sequence[Learning],
+    backend: Backend,
+    *,
+    progress: bool = True,
+    total: int | None = None,
+) -> ExecutionReport:
+    """Run ``pending`` on ``backend``, at most ``backend.slots`` at once.
+
+    Raises:
+        ExperimentInterrupted: after Ctrl-C (the report is its argument); a second Ctrl-C
+            while waiting for the learnings to stop terminates them.
+    """
+    from tqdm import tqdm
+
+    total = len(pending) if total is None else total
+    queue = deque(pending)
+    running: dict[Any, Learning] = {}
+    report = ExecutionReport()
+    bar = tqdm(
+        total=total,
+        initial=total - len(pending),
+        desc="learnings",
+        unit="learning",
+        file=sys.stderr,
+        dynamic_ncols=True,
+        disable=not progress,
+    )
+    try:
+        try:
+            while queue or running:
+                while queue and len(running) < backend.slots:
+                    learning = queue.popleft()
+                    running[backend.submit(learning)] = learning
+                bar.set_postfix_str(f"running={len(running)} left={len(queue)}")
+                fault_point("experiment.wait")
+                for handle in backend.wait(list(running), timeout=1.0):
+                    _collect(backend, handle, running.pop(handle), report)
+                    bar.set_postfix_str(f"running={len(running)} left={len(queue)}", refresh=False)
+                    bar.update(1)
+        except KeyboardInterrupt:
+            bar.set_postfix_str("stopping at checkpoints (Ctrl-C again to kill)")
+            report.not_started.extend(learning.name for learning in queue)
+            _stop_running(backend, running, report)
+            raise ExperimentInterrupted(report) from None
+    finally:
+        bar.close()
+    return report
+
+
+def _collect(backend: Backend, handle: Any, learning: Learning, report: ExecutionReport) -> None:
+    try:
+        result = backend.result(handle)
+    except futures.CancelledError:
+        report.not_started.append(learning.name)
+    except Exception as error:  # any learning's failure is reported, the others go on
+        report.failed.append((learning.name, f"{type(error).__name__}: {error}"))
+    else:
+        lists = {"finished": report.finished, "interrupted": report.interrupted}
+        lists.get(result.status, report.not_started).append(learning.name)
+
+
+def _stop_running(backend: Backend, running: dict[Any, Learning], report: ExecutionReport) -> None:
+    try:
+        backend.interrupt(list(running))
+        while running:
+            for handle in backend.wait(list(running), timeout=0.5):
+                _collect(backend, handle, running.pop(handle), report)
+    except KeyboardInterrupt:
+        backend.terminate()
+        report.interrupted.extend(learning.name for learning in running.values())
+        running.clear()

@@ -1,0 +1,266 @@
+"""Reports of an experiment: the results table, the learning curves, as files.
+
+:func:`write_outputs` writes :data:`OUTPUT_FILES` into the experiment directory, each
+atomically (:mod:`crowdnav_pz.files.atomic`), from an
+:class:`~crowdnav_pz.experiment.statistics.Aggregate`:
+
+* ``table.md``: one row per method: learnings, then success rate, navigation time (s),
+  collision rate and total reward as ``mean ± standard error`` over learnings (``n/a`` for one
+  learning), each next to the paper's number, and the first training episode at which the
+  running mean of total reward reaches the threshold ("reached in k/n: mean ± se"); then notes;
+* ``table.csv``: the same numbers at full precision (``repr`` of the float; an empty cell for NaN
+  or a missing paper number); columns ``method, label, learnings``, then per metric
+  ``<metric>_mean, <metric>_se, <metric>_paper``, then ``first_reach_reached,
+  first_reach_mean, first_reach_se``;
+* ``curves.csv``: :data:`CURVE_COLUMNS`, one row per method and training episode (0-based)
+  where the running mean exists: the mean and standard error over learnings of the running
+  mean of total reward and of navigation time (s);
+* ``results.json`` (checksummed JSON): the window, the threshold, and per method its label,
+  run directories (relative to the experiment directory), and per metric
+  ``{"mean", "standard_error", "count", "values"[, "paper"]}`` (NaN as ``null``), with
+  ``first_reach`` also giving ``reached`` and the per-learning ``episodes`` (``null`` where
+  never reached);
+* ``curves_total_reward.png``, ``curves_navigation_time.png``: one line (mean) and shaded band
+  (± standard error) per method, drawn by :func:`crowdnav_pz.viz.plots.plot_curves`; the
+  total-reward plot marks the threshold.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+from crowdnav_pz import __version__
+from crowdnav_pz.experiment.statistics import TABLE_METRICS, Aggregate, MethodSummary, Statistic
+from crowdnav_pz.files.atomic import atomic_open
+from crowdnav_pz.files.checked_json import write_json
+
+OUTPUT_FILES: tuple[str, ...] = (
+    "curves_total_reward.png",
+    "curves_navigation_time.png",
+    "curves.csv",
+    "table.md",
+    "table.csv",
+    "results.json",
+)
+"""What an experiment writes next to ``experiment.json`` and ``runs/``."""
+CURVE_COLUMNS: tuple[str, ...] = (
+    "method",
+    "episode",
+    "learnings",
+    "total_reward_mean",
+    "total_reward_se",
+    "navigation_time_mean",
+    "navigation_time_se",
+)
+"""Columns of ``curves.csv`` (one row per method and episode where the running mean exists)."""
+
+
+def _number(value: float) -> str:
+    return repr(float(value)) if math.isfinite(value) else ""
+
+
+def _json_number(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def _plus_minus(statistic: Statistic, decimals: int) -> str:
+    if not statistic.count:
+        return "n/a"
+    error = (
+        f"{statistic.standard_error:.{decimals}f}"
+        if math.isfinite(statistic.standard_error)
+        else "n/a"
+    )
+    return f"{statistic.mean:.{decimals}f} ± {error}"
+
+
+def _reach_text(summary: MethodSummary) -> str:
+    reached = f"{summary.reach.count}/{len(summary.first_reach)}"
+    if not summary.reach.count:
+        return f"reached in {reached}"
+    return f"reached in {reached}: {_plus_minus(summary.reach, 0)}"
+
+
+def table_markdown(result: Aggregate) -> str:
+    """``table.md``: the table with the paper's numbers in adjacent columns, and its notes."""
+    header = ["method", "learnings"]
+    for _, title, _, _ in TABLE_METRICS:
+        header += [title, "paper"]
+    header.append(f"first episode with total reward >= {result.threshold:g}")
+    lines = [
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join("---" for _ in header) + " |",
+    ]
+    for summary in result.summaries:
+        cells = [summary.label, str(len(summary.run_dirs))]
+        for key, _, decimals, paper_decimals in TABLE_METRICS:
+            paper = summary.paper.get(key) if summary.paper else None
+            cells += [
+                _plus_minus(summary.metrics[key], decimals),
+                "" if paper is None else f"{paper:.{paper_decimals}f}",
+            ]
+        cells.append(_reach_text(summary))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Mean ± standard error over learnings (std with ddof=1 / sqrt(n); n/a for one "
+        "learning). Success and collision are rates over each learning's test episodes; "
+        "navigation time (s) is the mean episode length with a timeout counted as the full 25 s "
+        "(the paper's way); total reward is the mean discounted, unshaped return. The last "
+        f"column: the first training episode (0-based) at which the running mean over "
+        f"{result.window} episodes of the total reward reaches {result.threshold:g}, as "
+        "'reached in k/n' and the mean ± standard error over those k learnings (learnings that "
+        "never reach it are left out of the mean). Paper: Okudo & Yamada, arXiv 2104.06410.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def table_csv(result: Aggregate) -> str:
+    """``table.csv``: the table's numbers at full precision (empty cells for NaN/missing)."""
+    header = ["method", "label", "learnings"]
+    for key, *_ in TABLE_METRICS:
+        header += [f"{key}_mean", f"{key}_se", f"{key}_paper"]
+    header += ["first_reach_reached", "first_reach_mean", "first_reach_se"]
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    for summary in result.summaries:
+        row: list[str] = [summary.method, summary.label, str(len(summary.run_dirs))]
+        for key, *_ in TABLE_METRICS:
+            statistic = summary.metrics[key]
+            paper = summary.paper.get(key) if summary.paper else None
+            row += [
+                _number(statistic.mean),
+                _number(statistic.standard_error),
+                "" if paper is None else repr(float(paper)),
+            ]
+        row += [
+            str(summary.reach.count),
+            _number(summary.reach.mean),
+            _number(summary.reach.standard_error),
+        ]
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+def curves_csv(result: Aggregate) -> str:
+    """``curves.csv``: :data:`CURVE_COLUMNS`, one row per method and episode."""
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(CURVE_COLUMNS)
+    for curve in result.curves:
+        for index, episode in enumerate(curve.episodes):
+            writer.writerow(
+                [
+                    curve.method,
+                    str(int(episode)),
+                    str(int(curve.learnings[index])),
+                    _number(curve.total_reward[0][index]),
+                    _number(curve.total_reward[1][index]),
+                    _number(curve.navigation_time[0][index]),
+                    _number(curve.navigation_time[1][index]),
+                ]
+            )
+    return buffer.getvalue()
+
+
+def results_record(result: Aggregate, base: Path | None = None) -> dict[str, Any]:
+    """``results.json``: every statistic with its per-learning values (NaN as null); run
+    directories relative to ``base`` when they are under it."""
+
+    def statistic(value: Statistic) -> dict[str, Any]:
+        return {
+            "mean": _json_number(value.mean),
+            "standard_error": _json_number(value.standard_error),
+            "count": value.count,
+            "values": list(value.values),
+        }
+
+    def place(path: Path) -> str:
+        if base is not None:
+            with contextlib.suppress(ValueError):
+                return str(Path(path).resolve().relative_to(Path(base).resolve()))
+        return str(path)
+
+    methods = {}
+    for summary in result.summaries:
+        metrics = {}
+        for key, value in summary.metrics.items():
+            metrics[key] = statistic(value)
+            if summary.paper and key in summary.paper:
+                metrics[key]["paper"] = summary.paper[key]
+        methods[summary.method] = {
+            "label": summary.label,
+            "learnings": len(summary.run_dirs),
+            "runs": [place(path) for path in summary.run_dirs],
+            "metrics": metrics,
+            "first_reach": {
+                **statistic(summary.reach),
+                "reached": summary.reach.count,
+                "episodes": list(summary.first_reach),
+            },
+        }
+    return {
+        "crowdnav_pz_version": __version__,
+        "window": result.window,
+        "threshold": result.threshold,
+        "standard_error": "std(ddof=1) / sqrt(n) over learnings; null for n = 1",
+        "navigation_time": "mean episode length (s), a timeout counted as the full time limit",
+        "first_reach": (
+            "first training episode (0-based) whose running mean of total reward over `window` "
+            "episodes is >= threshold; null for a learning that never reaches it; mean and "
+            "standard_error over the learnings that reach it"
+        ),
+        "methods": methods,
+    }
+
+
+def write_outputs(result: Aggregate, out: Path) -> list[Path]:
+    """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves
+
+    out = Path(out)
+    written = []
+    for name, text in (
+        ("curves.csv", curves_csv(result)),
+        ("table.md", table_markdown(result)),
+        ("table.csv", table_csv(result)),
+    ):
+        with atomic_open(out / name) as handle:
+            handle.write(text)
+        written.append(out / name)
+    write_json(out / "results.json", results_record(result, base=out))
+    written.append(out / "results.json")
+    note = (
+        f"running mean of {result.window} episodes; line: mean, band: ± standard error "
+        "over learnings"
+    )
+    for name, attribute, ylabel, reference in (
+        ("curves_total_reward.png", "total_reward", "total reward", result.threshold),
+        ("curves_navigation_time.png", "navigation_time", "navigation time (s)", None),
+    ):
+        bands = [
+            CurveBand(
+                f"{curve.label} (n={int(curve.learnings.max()) if len(curve.learnings) else 0})",
+                curve.episodes,
+                getattr(curve, attribute)[0],
+                getattr(curve, attribute)[1],
+            )
+            for curve in result.curves
+        ]
+        plot_curves(
+            out / name,
+            bands,
+            ylabel=ylabel,
+            title=f"{ylabel.split(' (')[0].capitalize()} per training episode",
+            reference=reference,
+            note=note,
+        )
+        written.append(out / name)
+    return written
