@@ -497,10 +497,21 @@ RVO2_LEAVES_THE_DISC = np.array(
 )
 
 
+# A 0.01 m/s agent 2 m from its neighbour: RVO2's linearProgram2 itself returns a speed 0.7%
+# above v_pref (float32 arithmetic on metre-sized line points); act_batch keeps RVO2's result
+# (the env clips every speed to v_pref).
+RVO2_LP2_LEAVES_THE_DISC = np.array(
+    [[1.96, 0, -0.97, -2.7, 2.66, 0, 0, 0.02, 0, 0, -1.74, -1.11, 0.02, 0.02]], dtype=np.float32
+)
+
+
 @settings(max_examples=300, deadline=None)
 @given(crowd_arrays)
 @example(RVO2_LEAVES_THE_DISC)
+@example(RVO2_LP2_LEAVES_THE_DISC)
 def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
+    """The solver equals RVO2; ``act_batch``'s speed is at most ``v_pref`` or RVO2's own speed
+    (up to rounding), and at most ``v_pref`` up to the tolerance where linearProgram3 ran."""
     obs = raw.copy()
     obs[:, 4] = np.abs(obs[:, 4]) / 6.0  # radii 0..0.5 m
     obs[:, OWN + 4 :: OTHER] = np.abs(obs[:, OWN + 4 :: OTHER]) / 6.0
@@ -516,7 +527,8 @@ def test_speed_never_exceeds_v_pref_and_matches_rvo2(raw: np.ndarray) -> None:
     velocity = policy.act_batch(obs).astype(np.float64)
     speed = np.hypot(velocity[:, 0], velocity[:, 1])
     bound = np.maximum(obs[:, 7] * (1 + 1e-6), np.hypot(reference[:, 0], reference[:, 1]))
-    assert (speed <= np.minimum(bound, obs[:, 7] * (1 + LP3_SPEED_TOLERANCE)) + 1e-6).all()
+    lp3_cap = np.minimum(bound, obs[:, 7] * (1 + LP3_SPEED_TOLERANCE))
+    assert (speed <= np.where(solution.used_lp3, lp3_cap, bound) + 1e-6).all()
     # ... and RVO2's velocity itself except where linearProgram3 left the disc
     capped = np.any(velocity != raw, axis=1)
     assert (solution.used_lp3 | ~capped).all()

@@ -71,7 +71,7 @@ def test_field_docs_read_the_docstring_under_each_field() -> None:
     docs = field_docs(Settings)
     assert docs == {
         "speed": "Walking speed (m/s).",
-        "untouched": "A switch with markup over two lines.",
+        "untouched": "A switch ``with`` markup over two lines.",
     }
     assert field_help(Settings, "speed") == "Walking speed (m/s) (default 1.5)"
     assert field_help(Settings, "untouched") == "A switch with markup over two lines"
