@@ -229,7 +229,7 @@ def read_episodes(run_dir: Path) -> list[dict[str, str]]:
     """The rows of a finished run's ``episodes.csv``, checked against its ``checkpoint.pt``
     (which records every row): a ``ValueError`` naming the file on any difference."""
     run_dir = Path(run_dir)
-    path, checkpoint = run_dir / "episodes.csv", run_dir / "checkpoint.pt"
+    path, checkpoint = run_dir / EPISODES_FILE, run_dir / CHECKPOINT_FILE
     if not path.exists():
         raise ValueError(f"{path}: no such file")
     config, _ = load_run_config(run_dir)
@@ -294,12 +294,12 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
     run_dir = Path(run_dir)
     config, _ = load_run_config(run_dir)
     network = ValueNetwork()
-    state = read_torch(run_dir / "model.pt", check_model)
+    state = read_torch(run_dir / MODEL_FILE, check_model)
     try:
         network.load_state_dict(state)
     except RuntimeError as error:
         raise ValueError(
-            f"{run_dir / 'model.pt'}: does not fit the value network ({one_line(error)})"
+            f"{run_dir / MODEL_FILE}: does not fit the value network ({one_line(error)})"
         ) from None
     return config, make_policy(config, network)
 
@@ -309,7 +309,7 @@ def load_run_config(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir}: no such run directory")
-    path = run_dir / "config.json"
+    path = run_dir / CONFIG_FILE
     record = read_json(path)
     if "train" not in record:
         raise ValueError(f"{path}: not a crowdnav-pz run configuration")

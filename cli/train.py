@@ -19,6 +19,7 @@ from crowdnav_pz.agents.config import (
     TrainConfig,
 )
 from crowdnav_pz.agents.evaluation import evaluate_policy
+from crowdnav_pz.agents.rundir import CONFIG_FILE
 from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
 from crowdnav_pz.cli.options import add_field_option, field_help
 from crowdnav_pz.experiment.recording import training_recorder
@@ -117,7 +118,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
     """The run's settings: stored ones on ``--resume``, defaults otherwise; given options win."""
     base = TrainConfig()
-    stored_path = namespace.out / "config.json"
+    stored_path = namespace.out / CONFIG_FILE
     if namespace.resume and stored_path.exists():
         record = read_json(stored_path)
         if not isinstance(record, dict) or "train" not in record:

@@ -39,6 +39,7 @@ from typing import Any, Protocol
 import torch
 
 from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.rundir import EVALUATION_FILE
 from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
 from crowdnav_pz.experiment.plan import RAY_HINT, ReproduceArgs, run_name
 from crowdnav_pz.experiment.shapers import build_shaper
@@ -65,7 +66,7 @@ class Learning:
     @property
     def finished(self) -> bool:
         """Whether the learning has its ``evaluation.json`` (then it is never retrained)."""
-        return (self.run_dir / "evaluation.json").exists()
+        return (self.run_dir / EVALUATION_FILE).exists()
 
 
 @dataclass(frozen=True)
