@@ -22,9 +22,6 @@ from crowdnav_pz.config import human_name
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 """Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
 alongside the robot, one learner per human; ORCA during imitation)."""
-HUMAN_SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
-"""Shaping of learned humans (``shaping.SHAPING_METHODS``, repeated: agents does not import
-shaping; ``tests/agents/test_learned_humans.py`` checks they agree)."""
 _DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
 """Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
 a run that does not use them hold exactly the core settings."""
@@ -76,7 +73,8 @@ class TrainConfig:
     human: str = "orca"
     """Policy of the humans: ``orca``, ``linear`` or ``cadrl`` (learned, one learner each)."""
     human_shaping: str = "none"
-    """Reward shaping of learned humans (``none``, ``dta``, ``nrs``); needs ``human="cadrl"``."""
+    """Reward shaping of learned humans (a method of the ``shaping`` package: ``none``, ``dta``,
+    ``nrs``; its shapers check the name); needs ``human="cadrl"``."""
     human_model: str = "constant_velocity"
     """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
     constrained_actions: bool = False
@@ -132,7 +130,6 @@ class TrainConfig:
         choices = (
             ("epsilon_schedule", EPSILON_SCHEDULES),
             ("human", HUMAN_POLICIES),
-            ("human_shaping", HUMAN_SHAPING_METHODS),
             ("human_model", ("constant_velocity", "orca")),
         )
         for name, accepted in choices:
@@ -142,6 +139,8 @@ class TrainConfig:
                 )
         if not isinstance(self.shaping, str) or not isinstance(self.shaping_options, dict):
             raise ValueError("shaping must be a method name and shaping_options a dict")
+        if not isinstance(self.human_shaping, str):
+            raise ValueError(f"human_shaping={self.human_shaping!r} must be a method name")
         if not isinstance(self.world, CrowdNavConfig):
             raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
         if self.human_shaping != "none" and self.human != "cadrl":
@@ -181,7 +180,7 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
-        later (``human_shaping``) are left out at their default (see ``_DEFAULT_OMITTED``)."""
+        of :data:`_DEFAULT_OMITTED` (``human_shaping``) are left out at their default."""
         data = dataclasses.asdict(self)
         for name, default in _DEFAULT_OMITTED.items():
             if data[name] == default:

@@ -25,16 +25,13 @@ import gymnasium
 import numpy as np
 from gymnasium.utils import EzPickle
 
+from crowdnav_pz import HUMAN_NAV_ID, ROBOT_NAV_ID
 from crowdnav_pz.agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
 
 __all__ = ["HUMAN_NAV_ID", "ROBOT_NAV_ID", "HumanNavEnv", "PolicySpec", "RobotNavEnv"]
 
-ROBOT_NAV_ID = "crowdnav_pz/RobotNav-v0"
-"""Gymnasium id of :class:`RobotNavEnv`."""
-HUMAN_NAV_ID = "crowdnav_pz/HumanNav-v0"
-"""Gymnasium id of :class:`HumanNavEnv`."""
 
 PolicySpec = str | os.PathLike[str] | Policy
 """A policy as the views take it: ``"orca"``, ``"linear"``, a trained run directory, or an

@@ -15,7 +15,6 @@ from crowdnav_pz.agents.cadrl import HUMAN_MODELS
 from crowdnav_pz.agents.config import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
-    HUMAN_SHAPING_METHODS,
     TrainConfig,
 )
 from crowdnav_pz.agents.evaluation import evaluate_policy
@@ -48,7 +47,7 @@ TRAIN_COUNTS: tuple[str, ...] = (
 TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
     "shaping": SHAPING_METHODS,
     "human": HUMAN_POLICIES,
-    "human_shaping": HUMAN_SHAPING_METHODS,
+    "human_shaping": SHAPING_METHODS,
     "human_model": HUMAN_MODELS,
     "epsilon_schedule": EPSILON_SCHEDULES,
 }

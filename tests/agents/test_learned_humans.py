@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz.agents.config import HUMAN_SHAPING_METHODS, TrainConfig
+from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, human_outcome, play_episode
 from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.orca import ORCAPolicy
@@ -212,9 +212,8 @@ def test_record_marks_and_drives_the_learned_humans(reference, tmp_path):
 
 
 def test_human_subgoal_series_is_pass_behind_each_other_agent():
-    from crowdnav_pz.shaping import SHAPING_METHODS, behind_human
+    from crowdnav_pz.shaping import behind_human
 
-    assert HUMAN_SHAPING_METHODS == SHAPING_METHODS
     config = TrainConfig(
         human="cadrl", world=CrowdNavConfig(scenario="circle_crossing", num_humans=3)
     )
@@ -231,16 +230,18 @@ def test_human_subgoal_series_is_pass_behind_each_other_agent():
     ("changes", "message"),
     [
         ({"human": "robot"}, "human 'robot' is unknown; accepted: orca, linear, cadrl"),
-        (
-            {"human": "cadrl", "human_shaping": "sarsa"},
-            "human_shaping 'sarsa' is unknown; accepted: none, dta, nrs",
-        ),
         ({"human_shaping": "dta"}, "needs human='cadrl'"),
     ],
 )
 def test_bad_settings_are_refused(changes, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
         TrainConfig(**changes)
+
+
+def test_an_unknown_human_shaping_method_is_refused_when_its_shapers_are_built():
+    config = TrainConfig(human="cadrl", human_shaping="sarsa")
+    with pytest.raises(ValueError, match="shaping method 'sarsa' is unknown; accepted: none, dta"):
+        build_human_shapers(config)
 
 
 def test_bad_cli_input_exits_2_and_writes_nothing(tmp_path, capsys):
