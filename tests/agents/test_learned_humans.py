@@ -4,15 +4,13 @@ record, the humans' own episodes, and bad input (tiny budgets)."""
 from __future__ import annotations
 
 import json
-import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from support import TINY_TRAIN, file_bytes, run_cli
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
 from crowdnav_pz.agents.config import TrainConfig
@@ -23,20 +21,10 @@ from crowdnav_pz.agents.rundir import CSV_COLUMNS, csv_columns, load_human_polic
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper, human_series
-from crowdnav_pz.files.faults import ENV_VAR
 
-TINY = [
-    "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
-    "--train-batches", "5", "--checkpoint-every", "4", "--target-update", "5",
-]  # fmt: skip
+TINY = TINY_TRAIN
 LEARNED = ["--human", "cadrl", "--human-shaping", "dta", "--seed", "3"]
 FILES = ("episodes.csv", "evaluation.json", "config.json", "model.pt", "model_human_0.pt")
-
-
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", *args], capture_output=True, text=True
-    )
 
 
 def _tiny_config(**changes) -> TrainConfig:
@@ -47,14 +35,14 @@ def _tiny_config(**changes) -> TrainConfig:
 
 
 def _bytes(run: Path) -> dict[str, bytes]:
-    return {name: (run / name).read_bytes() for name in FILES}
+    return file_bytes(run, FILES)
 
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
     """An uninterrupted tiny run with one learned, DTA-shaped human (seed 3)."""
     out = tmp_path_factory.mktemp("learned") / "run"
-    result = _cli("train", *TINY, *LEARNED, "--out", str(out), "--no-progress")
+    result = run_cli("train", *TINY, *LEARNED, "--out", str(out), "--no-progress")
     assert result.returncode == 0, result.stderr
     assert "human_0: success=" in result.stdout
     return out
@@ -98,15 +86,11 @@ def test_same_seed_same_bytes(reference, tmp_path):
 @pytest.mark.parametrize("episode", [7, 14])
 def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, episode):
     out = tmp_path / "killed"
-    killed = subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *LEARNED,
-         "--out", str(out), "--no-progress"],
-        env={**os.environ, ENV_VAR: f"rl.episode@{episode}:kill"},  # at an exact RL episode
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    command = ["train", *TINY, *LEARNED, "--out", str(out), "--no-progress"]
+    killed = run_cli(*command, fault=f"rl.episode@{episode}:kill")  # at an exact RL episode
     assert killed.returncode == -signal.SIGKILL, killed.stderr
     assert not (out / "evaluation.json").exists()
-    result = _cli("train", "--out", str(out), "--resume", "--no-progress")  # stored settings
+    result = run_cli("train", "--out", str(out), "--resume", "--no-progress")  # stored settings
     assert result.returncode == 0, result.stderr
     assert _bytes(out) == _bytes(reference)
 

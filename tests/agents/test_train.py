@@ -8,12 +8,11 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from support import TINY_TRAIN, file_bytes, run_cli
 
 from crowdnav_pz import CrowdNavConfig
 from crowdnav_pz.agents.cadrl import ValueNetwork
@@ -22,26 +21,13 @@ from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_shaper
-from crowdnav_pz.files.faults import ENV_VAR
 
-TINY = [
-    "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
-    "--train-batches", "5", "--checkpoint-every", "4", "--target-update", "5",
-]  # fmt: skip
+TINY = TINY_TRAIN
 FILES = ("episodes.csv", "evaluation.json", "config.json")
 
 
-def _cli(*args: str, **kwargs) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", *args],
-        capture_output=True,
-        text=True,
-        **kwargs,
-    )
-
-
 def _bytes(run: Path) -> dict[str, bytes]:
-    return {name: (run / name).read_bytes() for name in FILES}
+    return file_bytes(run, FILES)
 
 
 def _model(run: Path) -> dict[str, torch.Tensor]:
@@ -52,7 +38,7 @@ def _model(run: Path) -> dict[str, torch.Tensor]:
 def reference(tmp_path_factory) -> Path:
     """An uninterrupted tiny run (seed 3)."""
     out = tmp_path_factory.mktemp("reference") / "run"
-    result = _cli("train", *TINY, "--seed", "3", "--out", str(out), "--no-progress")
+    result = run_cli("train", *TINY, "--seed", "3", "--out", str(out), "--no-progress")
     assert result.returncode == 0, result.stderr
     assert "success=" in result.stdout
     return out
@@ -138,12 +124,8 @@ def test_bad_counts_exit_2_with_a_message_and_write_nothing(tmp_path, capsys, ar
 
 def _killed_at(out: Path, episode: int, *extra: str) -> None:
     """A ``train`` run SIGKILLed at RL episode ``episode`` (an exact fault point)."""
-    killed = subprocess.run(
-        [sys.executable, "-m", "crowdnav_pz.cli.main", "train", *TINY, *extra,
-         "--out", str(out), "--no-progress"],
-        env={**os.environ, ENV_VAR: f"rl.episode@{episode}:kill"},
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+    command = ["train", *TINY, *extra, "--out", str(out), "--no-progress"]
+    killed = run_cli(*command, fault=f"rl.episode@{episode}:kill")
     assert killed.returncode == -signal.SIGKILL, killed.stderr
 
 
@@ -189,7 +171,7 @@ def test_the_train_command_trains_single_threaded(tmp_path):
 def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
     shaped = ["--shaping", "dta", "--dta-alpha-v", "0.5", "--seed", "4"]
     whole = tmp_path / "whole"
-    assert _cli("train", *TINY, *shaped, "--out", str(whole), "--no-progress").returncode == 0
+    assert run_cli("train", *TINY, *shaped, "--out", str(whole), "--no-progress").returncode == 0
     rows = (whole / "episodes.csv").read_text().splitlines()
     header = rows[0].split(",")
     assert {"shaping_return", "subgoals", "potentials"} <= set(header)
@@ -199,7 +181,7 @@ def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
     assert config["shaping_options"]["update_on_failure"] is False  # every option recorded
     killed = tmp_path / "killed"
     _killed_at(killed, 8, *shaped)
-    result = _cli("train", "--out", str(killed), "--resume", "--no-progress")
+    result = run_cli("train", "--out", str(killed), "--resume", "--no-progress")
     assert result.returncode == 0, result.stderr
     _same_run(whole, killed)
 
@@ -251,7 +233,6 @@ def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
 
 
 def test_run_files_get_normal_permissions(tmp_path):
-    import os
 
     from crowdnav_pz.files.checked_json import write_json
 

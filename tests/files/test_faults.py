@@ -15,12 +15,12 @@ import shutil
 import signal
 import struct
 import subprocess
-import sys
 import time
 import zipfile
 from pathlib import Path
 
 import pytest
+from support import TINY_TRAIN, run_cli
 
 from crowdnav_pz.agents import rundir
 from crowdnav_pz.agents.rundir import read_torch, write_torch
@@ -29,10 +29,7 @@ from crowdnav_pz.files.checked_json import read_json, write_json
 from crowdnav_pz.files.faults import ENV_VAR, fault_point, parse_fault
 from crowdnav_pz.viz.rrd import inspect_recording
 
-TINY = [
-    "--il-episodes", "3", "--il-epochs", "2", "--episodes", "16", "--test-episodes", "3",
-    "--train-batches", "5", "--checkpoint-every", "4", "--target-update", "5", "--seed", "3",
-]  # fmt: skip
+TINY = [*TINY_TRAIN, "--seed", "3"]
 """Train: 2 imitation epochs, 16 RL episodes, checkpoints after RL episodes 0, 4, 8, 12, 16."""
 EXPERIMENT = [
     "--methods", "none,dta", "--learnings", "1", "--il-episodes", "3", "--episodes", "6",
@@ -42,21 +39,8 @@ EXPERIMENT = [
 
 
 def _run(command: list[str], fault: str | None = None) -> subprocess.CompletedProcess:
-    """``crowdnav-pz *command`` in a new session (so that ``killgroup`` kills only it)."""
-    env = {k: v for k, v in os.environ.items() if k != ENV_VAR}
-    if fault is not None:
-        env[ENV_VAR] = fault
-    argv = [sys.executable, "-m", "crowdnav_pz.cli.main", *command, "--no-progress"]
-    with subprocess.Popen(
-        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-        start_new_session=True,
-    ) as process:  # fmt: skip
-        try:
-            stdout, stderr = process.communicate(timeout=300)
-        except subprocess.TimeoutExpired:  # take its worker processes down with it
-            os.killpg(process.pid, signal.SIGKILL)
-            raise
-    return subprocess.CompletedProcess(argv, process.returncode, stdout, stderr)
+    """``crowdnav-pz *command --no-progress`` in a new session (``killgroup`` kills only it)."""
+    return run_cli(*command, "--no-progress", fault=fault)
 
 
 def _files(root: Path) -> dict[str, bytes]:
