@@ -1,4 +1,4 @@
-"""Time the numpy ORCA (agents/orca.py) against RVO2 (pyrvo), per decision.
+"""Time the numpy ORCA (``crowdnav_pz.agents.orca``) against RVO2 (pyrvo), per decision.
 
 Run with ``python -m crowdnav_pz.benchmarks.bench_orca`` (pyrvo is the test oracle: ``pip install
 --no-deps pyrvo==0.4.3``). RVO2 is timed the way CrowdNav's ``ORCA.predict`` uses it: per

@@ -1,4 +1,4 @@
-"""Tests of the numpy ORCA (agents/orca.py) against RVO2 itself and on behaviours.
+"""Tests of the numpy ORCA (``crowdnav_pz.agents.orca``) against RVO2 itself and on behaviours.
 
 The oracle is ``pyrvo`` (RVO2-Library 2.x wrapped for Python; a test-only dependency,
 ``pip install --no-deps pyrvo==0.4.3``), driven the way CrowdNav's ``ORCA.predict`` drives its

@@ -745,7 +745,7 @@ TRAIN_SECTIONS = st.one_of(
 @given(section=TRAIN_SECTIONS, command=st.sampled_from(["train", "evaluate", "record"]))
 # FOUND (fixed): TypeError escapes TrainConfig.from_dict (RewardConfig(**"paper"), dict(None)) on
 # `train --resume` via cli/train.py:config_from_arguments (evaluate and record
-# wrap it: agents/train.py:load_run); other bad sections give messages without the file
+# wrap it: agents/rundir.py:load_run); other bad sections give messages without the file
 # ("unknown training setting(s): x", "dictionary update sequence element #0 ...").
 @example(section={"world": {"reward": "paper"}}, command="train")
 @example(section={"world": None}, command="train")
@@ -788,7 +788,7 @@ BAD_RUNS = (
     "run_cfg_bad_world",
     "run_model_garbage",
     # FOUND (fixed): torch's load_state_dict text goes into the message, so it spans several lines
-    # (agents/train.py:load_run: "does not fit the value network (Error(s) ...\n\t...)").
+    # (agents/rundir.py:load_run: "does not fit the value network (Error(s) ...\n\t...)").
     "run_model_wrong",
     "run_model_list",
     "run_bad_checkpoint",
@@ -1161,7 +1161,7 @@ FOUND_BUGS = [
         [f"{ARENA}/run_cfg_bad_value"],
         id="train-resume-bad-stored-value-message",
     ),
-    # agents/train.py:load_run: a multi-line message (torch's load_state_dict error text)
+    # agents/rundir.py:load_run: a multi-line message (torch's load_state_dict error text)
     pytest.param(
         ["evaluate", f"{ARENA}/run_model_wrong"],
         [f"{ARENA}/run_model_wrong"],

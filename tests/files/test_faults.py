@@ -1,6 +1,6 @@
 """Crashes and damage: SIGKILL and SIGINT at exact points, damaged files, a full disk.
 
-Each kill is armed through ``CROWDNAV_PZ_FAULT`` (see :mod:`crowdnav_pz.faults`), so it
+Each kill is armed through ``CROWDNAV_PZ_FAULT`` (see :mod:`crowdnav_pz.files.faults`), so it
 happens at the same place in every run: no test depends on timing. Every killed run is then
 finished with ``--resume`` and compared byte for byte with an uninterrupted run.
 """
