@@ -228,28 +228,26 @@ def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
 
 
 def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
-    """The CADRL policy of a run, on ``network``."""
-    world = config.world
-    return CADRLPolicy(
-        network=network,
-        time_step=world.time_step,
-        gamma=config.gamma,
-        reward=world.reward,
-        kinematics=world.robot_kinematics,
-        constrained=config.constrained_actions,
-        human_model=config.human_model,
-    )
+    """The robot's CADRL policy of a run, on ``network`` (the run's kinematics and actions)."""
+    kinematics = config.world.robot_kinematics
+    return _cadrl_policy(config, network, kinematics, config.constrained_actions)
 
 
 def make_human_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
     """The CADRL policy of a learned human on ``network`` (holonomic, full circle)."""
+    return _cadrl_policy(config, network, "holonomic", False)
+
+
+def _cadrl_policy(
+    config: TrainConfig, network: ValueNetwork, kinematics: str, constrained: bool
+) -> CADRLPolicy:
     world = config.world
     return CADRLPolicy(
         network=network,
         time_step=world.time_step,
         gamma=config.gamma,
         reward=world.reward,
-        kinematics="holonomic",
-        constrained=False,
+        kinematics=kinematics,
+        constrained=constrained,
         human_model=config.human_model,
     )
