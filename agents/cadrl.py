@@ -32,10 +32,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from crowdnav_pz.geometry import _TINY, as_complex
+from crowdnav_pz.dynamics import advance
+from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.observation import SELF_SIZE, build_observations, split_observation
-from crowdnav_pz.rewards import RewardConfig, reward_terms
-from crowdnav_pz.transition import step_outcome
+from crowdnav_pz.rewards import RewardConfig
+from crowdnav_pz.transition import StepWork, step_outcome
 
 if TYPE_CHECKING:
     from crowdnav_pz.agents.orca import ORCAPolicy
@@ -79,11 +80,12 @@ def rotate(joint: np.ndarray, *, unicycle: bool = False) -> np.ndarray:
         radius1, da, radius_sum]``; lengths in m, speeds in m/s, theta in rad.
     """
     joint = np.asarray(joint, dtype=np.float64)
+    position = as_complex(joint[..., 0:2])
     return rotated_state(
-        position=as_complex(joint[..., 0:2]),
+        position=position,
         velocity=as_complex(joint[..., 2:4]),
         radius=joint[..., 4],
-        goal=as_complex(joint[..., 5:7]),
+        to_goal=as_complex(joint[..., 5:7]) - position,
         v_pref=joint[..., 7],
         theta=joint[..., 8],
         other_position=as_complex(joint[..., 9:11]),
@@ -98,13 +100,15 @@ def rotated_state(
     position: np.ndarray,
     velocity: np.ndarray,
     radius: np.ndarray | float,
-    goal: np.ndarray,
+    to_goal: np.ndarray,
     v_pref: np.ndarray | float,
     theta: np.ndarray | float,
     other_position: np.ndarray,
     other_velocity: np.ndarray,
     other_radius: np.ndarray | float,
     unicycle: bool,
+    goal_distance: np.ndarray | None = None,
+    work: RotatedWork | None = None,
 ) -> np.ndarray:
     """The rotated joint state from its parts, broadcast together; planar values complex.
 
@@ -112,33 +116,112 @@ def rotated_state(
     direction to the goal onto +x), so every rotated vector is one complex product. A state
     exactly on its goal gets ``u = 0`` (such a state ends the episode; its value is never used).
 
+    Args:
+        position: the agent's position ``p`` (m).
+        velocity: its velocity (m/s).
+        radius: its radius (m).
+        to_goal: ``g - p``, its goal relative to it (m).
+        v_pref: its preferred speed (m/s).
+        theta: its heading (rad), read for a unicycle only.
+        other_position: the other agent's position (m).
+        other_velocity: its velocity (m/s).
+        other_radius: its radius (m).
+        unicycle: keep theta relative to the goal direction (else 0).
+        goal_distance: ``|g - p|`` (m) when known (e.g. from the goal test of
+            :func:`~crowdnav_pz.transition.step_outcome`); computed when ``None``.
+        work: optional :class:`RotatedWork` for this batch; the result is then its
+            :attr:`RotatedWork.out`, overwritten by the next call with it. The same bits
+            either way.
+
     Returns:
         float32 ``S + (13,)``, ``S`` the broadcast shape of the planar arguments (the others
         must broadcast to it).
     """
-    to_goal = goal - position
-    dg = np.abs(to_goal)
-    unit = np.conj(to_goal) / np.maximum(dg, 1e-12)
-    relative = other_position - position
-    own_velocity = velocity * unit
-    other_rel = relative * unit
-    other_vel = other_velocity * unit
-    shape = np.broadcast_shapes(own_velocity.shape, other_rel.shape, other_vel.shape)
-    out = np.empty((*shape, ROTATED_SIZE), dtype=np.float32)
-    out[..., 0] = dg
-    out[..., 1] = v_pref
-    out[..., 2] = (theta - np.angle(to_goal)) if unicycle else 0.0
-    out[..., 3] = radius
-    out[..., 4] = own_velocity.real
-    out[..., 5] = own_velocity.imag
-    out[..., 6] = other_rel.real
-    out[..., 7] = other_rel.imag
-    out[..., 8] = other_vel.real
-    out[..., 9] = other_vel.imag
-    out[..., 10] = other_radius
-    out[..., 11] = np.abs(relative)
-    out[..., 12] = radius + other_radius
-    return out
+    if work is None:
+        planar = (position, velocity, to_goal, other_position, other_velocity)
+        work = RotatedWork(
+            np.broadcast_shapes(*(np.shape(value) for value in planar)), np.shape(to_goal)
+        )
+    dg = np.abs(to_goal, out=work.goal_distance) if goal_distance is None else goal_distance
+    floor = _DISTANCE_FLOOR if dg.dtype is _FLOAT else 1e-12
+    unit = np.divide(
+        np.conj(to_goal, out=work.unit),
+        np.maximum(dg, floor, out=work.distance_floor),
+        out=work.unit,
+    )
+    relative = np.subtract(other_position, position, out=work.relative)
+    staging = work.staging
+    staging[..., 0] = dg
+    if unicycle:
+        staging[..., 2] = theta - np.angle(to_goal)
+    np.multiply(velocity, unit, out=work.own_velocity)
+    np.multiply(relative, unit, out=work.other_relative)
+    np.multiply(other_velocity, unit, out=work.other_velocity)
+    np.abs(relative, out=staging[..., 11])
+    constants = (unicycle, _exact(v_pref), _exact(radius), _exact(other_radius))
+    if work.constants != constants:
+        staging[..., 1] = v_pref
+        if not unicycle:
+            staging[..., 2] = 0.0
+        staging[..., 3] = radius
+        staging[..., 10] = other_radius
+        staging[..., 12] = radius + other_radius
+        work.constants = constants
+    np.copyto(work.out, staging)
+    return work.out
+
+
+def _exact(value: np.ndarray | float) -> object:
+    """A key equal for two values only when they hold the same float64 bits (0.0 vs -0.0)."""
+    if type(value) is float:
+        return value if value else value.hex()  # 0.0 == -0.0, but not their hex
+    if type(value) is np.ndarray and value.dtype is _FLOAT:
+        return (value.shape, value.tobytes())
+    value = np.asarray(value, dtype=np.float64)
+    return (value.shape, value.tobytes())
+
+
+_FLOAT = np.dtype(np.float64)
+_DISTANCE_FLOOR = np.array(1e-12)
+"""The floor of ``|g - p|`` (m) as a read-only 0-d array, the operand for float64 distances
+(the Python number's values and dtype there, without its conversion on every call)."""
+_DISTANCE_FLOOR.flags.writeable = False
+_min = np.minimum.reduce
+
+
+class RotatedWork:
+    """Preallocated arrays for :func:`rotated_state` on a batch of shape ``S``.
+
+    Args:
+        shape: ``S``, the broadcast shape of the planar arguments, e.g. ``(81, H)``.
+        frame_shape: the shape of ``to_goal`` (where the frame is computed), e.g. ``(81, 1)``;
+            ``S`` by default.
+    """
+
+    def __init__(self, shape: tuple[int, ...], frame_shape: tuple[int, ...] | None = None) -> None:
+        self.shape = tuple(shape)
+        self.frame_shape = self.shape if frame_shape is None else tuple(frame_shape)
+        frame = self.frame_shape
+        self.goal_distance = np.empty(frame)
+        self.unit = np.empty(frame, dtype=np.complex128)
+        self.distance_floor = np.empty(frame)
+        self.relative = np.empty(self.shape, dtype=np.complex128)
+        self.staging = np.zeros((*self.shape, ROTATED_SIZE))
+        """The rotated states in float64, cast once into :attr:`out`."""
+        self.own_velocity = self.staging[..., 4:6].view(np.complex128)[..., 0]
+        self.other_relative = self.staging[..., 6:8].view(np.complex128)[..., 0]
+        self.other_velocity = self.staging[..., 8:10].view(np.complex128)[..., 0]
+        self.out = np.empty((*self.shape, ROTATED_SIZE), dtype=np.float32)
+        """The result, float32 ``S + (13,)``."""
+        self.constants: tuple[object, ...] | None = None
+        """``(unicycle, v_pref, radius, other radius)`` of the constant columns written."""
+
+    def __deepcopy__(self, memo: dict[int, object]) -> RotatedWork:
+        # the complex views must alias the copy's own staging array
+        return RotatedWork(self.shape, self.frame_shape)
+
+    def __reduce__(self) -> tuple[type, tuple[tuple[int, ...], tuple[int, ...]]]:
+        return (RotatedWork, (self.shape, self.frame_shape))
 
 
 # ---------------------------------------------------------------------------- actions
@@ -226,29 +309,28 @@ def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
     return hidden.numpy().astype(np.float64).reshape(rotated.shape[:-1])
 
 
-def _forward(network: ValueNetwork, rotated: torch.Tensor) -> torch.Tensor:
-    """Values ``(N, 1)`` of rotated states ``(N, 13)`` into buffers cached on the network.
+def _forward(network: ValueNetwork, rotated: torch.Tensor, hidden: list[torch.Tensor]) -> None:
+    """Values of rotated states ``(N, 13)`` into preallocated ``hidden`` outputs.
 
-    The same ``addmm`` and in-place ReLU calls as :func:`evaluate` (so the same bits), with
-    every output preallocated per row count. The result is a buffer: read it before the
-    next call with the same row count.
+    The same ``addmm`` and in-place ReLU calls as :func:`evaluate` (so the same bits).
+
+    Args:
+        network: the value network.
+        rotated: float32 ``(N, 13)``.
+        hidden: one float32 ``(N, width)`` tensor per layer (fresh ``torch.empty`` ones:
+            MKL's products can depend on the output's alignment); the last, ``(N, 1)``,
+            receives the values.
     """
     views = network.__dict__.get("_detached")
     if views is None:
         views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
         network.__dict__["_detached"] = views
-    rows = rotated.shape[0]
-    cache = network.__dict__.setdefault("_forward_buffers", {})
-    outs = cache.get(rows)
-    if outs is None:
-        outs = cache[rows] = [torch.empty(rows, weight_t.shape[1]) for weight_t, _ in views]
-    hidden = rotated
+    layer_input = rotated
     last = len(views) - 1
     for index, (weight_t, bias) in enumerate(views):
-        hidden = torch.addmm(bias, hidden, weight_t, out=outs[index])
+        layer_input = torch.addmm(bias, layer_input, weight_t, out=hidden[index])
         if index < last:
-            hidden.relu_()
-    return hidden
+            layer_input.relu_()
 
 
 @dataclass
@@ -257,40 +339,23 @@ class _Actions:
 
     velocities: np.ndarray
     """Candidate velocities (m/s), float64 ``(81, 2)``."""
-    v_pref: float
-    """The agent's preferred speed these are for (m/s)."""
     moving: np.ndarray
     """The velocities as complex ``(81,)`` (a view)."""
     moving_column: np.ndarray
     """``moving[:, None]`` ``(81, 1)``."""
-    moving_dt: np.ndarray
-    """``moving * dt``: the displacement of each candidate during a step (m), ``(81,)``."""
-    discount: float
-    """``gamma^(dt v_pref)``."""
+    discount: np.ndarray
+    """``gamma^(dt v_pref)``, a read-only 0-d float64 array (the cheapest ufunc operand)."""
     key: tuple[float, float, float]
     """``(v_pref, time_step, gamma)`` these were computed for."""
-    quiet: dict[RewardConfig, float] = field(default_factory=dict)
-    """Reward of a candidate that neither collides, arrives nor comes near, per config."""
 
     @classmethod
     def build(
         cls, velocities: np.ndarray, v_pref: float, time_step: float, gamma: float
     ) -> _Actions:
         moving = as_complex(velocities)
-        discount = gamma ** (time_step * v_pref)  # CADRLPolicy.step_discount
-        key = (v_pref, time_step, gamma)
-        return cls(velocities, v_pref, moving, moving[:, None], moving * time_step, discount, key)
-
-    def quiet_reward(self, reward: RewardConfig) -> float:
-        """``reward_terms(...).total`` of a quiet candidate (``d_min >= discomfort_dist``)."""
-        value = self.quiet.get(reward)
-        if value is None:
-            v_pref, time_step, _ = self.key
-            terms = reward_terms(
-                np.array([np.inf]), np.array([False]), None, v_pref, time_step, reward
-            )
-            value = self.quiet[reward] = float(terms.total[0])
-        return value
+        discount = np.array(gamma ** (time_step * v_pref))  # CADRLPolicy.step_discount
+        discount.flags.writeable = False
+        return cls(velocities, moving, moving[:, None], discount, (v_pref, time_step, gamma))
 
 
 class _LookaheadWork:
@@ -299,27 +364,19 @@ class _LookaheadWork:
     def __init__(self, actions: int, humans: int) -> None:
         self.actions = actions
         self.humans = humans
-        pair = (actions, humans)
-        self.relative_velocity = np.empty(pair, dtype=np.complex128)
-        self.complex_a = np.empty(pair, dtype=np.complex128)
-        self.real_a = np.empty(pair)
-        self.relative = np.empty(pair, dtype=np.complex128)
-        self.position = np.empty(actions, dtype=np.complex128)
-        self.to_goal = np.empty(actions, dtype=np.complex128)
-        self.unit = np.empty(actions, dtype=np.complex128)
-        self.dg = np.empty(actions)
-        self.dg_floor = np.empty(actions)
-        self.arrived = np.empty(actions, dtype=bool)
-        self.rotated64 = np.zeros((*pair, ROTATED_SIZE))
-        """The rotated states in float64, cast once into :attr:`rotated32`."""
-        self.own_velocity = self.rotated64[..., 4:6].view(np.complex128)[..., 0]
-        self.other_relative = self.rotated64[..., 6:8].view(np.complex128)[..., 0]
-        self.other_velocity = self.rotated64[..., 8:10].view(np.complex128)[..., 0]
-        self.rotated32 = np.empty((*pair, ROTATED_SIZE), dtype=np.float32)
-        self.rotated_tensor = torch.from_numpy(self.rotated32).view(-1, ROTATED_SIZE)
-        """:attr:`rotated32` as a ``(actions * humans, 13)`` tensor (shared memory)."""
-        self.constants: tuple[object, ...] | None = None
-        """``(v_pref, radius, unicycle, other radii)`` of the constant columns written."""
+        self.step = StepWork(actions, humans)
+        self.rotated = RotatedWork((actions, humans), (actions, 1))
+        self.rotated_tensor = torch.from_numpy(self.rotated.out).view(-1, ROTATED_SIZE)
+        """The rotated states as a ``(actions * humans, 13)`` tensor (shared memory)."""
+        step = self.step
+        self.position_column = step.position[:, None]
+        """:attr:`StepWork.position` as ``(actions, 1)``."""
+        self.to_goal_column = step.to_goal[:, None]
+        self.goal_distance_column = step.goal_distance[:, None]
+        self.hidden = [torch.empty(actions * humans, width) for width in LAYERS[1:]]
+        """The network's layer outputs, the last one the values."""
+        self.values = self.hidden[-1].numpy()
+        """The values, float32 ``(actions * humans, 1)`` (shared memory)."""
 
     def __deepcopy__(self, memo: dict[int, object]) -> _LookaheadWork:
         # scratch space: a copy gets fresh buffers (a copied tensor would stop sharing memory
@@ -328,6 +385,34 @@ class _LookaheadWork:
 
     def __reduce__(self) -> tuple[type, tuple[int, int]]:
         return (_LookaheadWork, (self.actions, self.humans))
+
+
+def _next_observations(
+    position: np.ndarray,
+    velocities: np.ndarray,
+    own: np.ndarray,
+    theta: np.ndarray | None,
+    others_next: np.ndarray,
+) -> np.ndarray:
+    """The agent's observations after each candidate, ``(N, 9 + 5 H)`` float64.
+
+    Args:
+        position: the agent's position after each candidate (m), complex ``(N,)``.
+        velocities: the candidates (m/s), ``(N, 2)``.
+        own: the agent's own state before the step ``(9,)``.
+        theta: the heading after each candidate (rad), ``(N, 1)``; ``None`` keeps ``own[8]``.
+        others_next: the others' observable states after the step ``(H, 5)``.
+    """
+    count = len(velocities)
+    next_observations = np.empty((count, SELF_SIZE + others_next.size))
+    next_observations[:, 0] = position.real
+    next_observations[:, 1] = position.imag
+    next_observations[:, 2:4] = velocities
+    next_observations[:, 4:9] = own[4:9]
+    if theta is not None:
+        next_observations[:, 8] = np.broadcast_to(theta, (count, 1))[:, 0]
+    next_observations[:, SELF_SIZE:] = others_next.reshape(-1)
+    return next_observations
 
 
 # ---------------------------------------------------------------------------- policy
@@ -435,14 +520,78 @@ class CADRLPolicy:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Lookahead scores of the candidates: ``(velocities (81, 2), scores (81,))``.
 
-        Without ``lookahead_shaping`` this runs :meth:`_scores_fast` (the same floating-point
-        operations on preallocated buffers, fewer numpy calls); with it, the reference
-        composition :meth:`_scores_reference` of the env's pure functions. Both give the same
-        bits (``tests/test_cadrl.py``).
+        One :func:`~crowdnav_pz.transition.step_outcome` call (the env's physics and reward)
+        and one :func:`rotated_state` call over all candidates, on arrays cached on the policy,
+        then one forward pass. A batch in which every step is quiet (``StepOutcome.quiet``)
+        scores its one reward plus the discounted value; otherwise a step that ends the
+        episode scores its reward alone.
         """
-        if self.lookahead_shaping is None:
-            return self._scores_fast(observation, world_state, agent_index)
-        return self._scores_reference(observation, world_state, agent_index)
+        observation = np.ascontiguousarray(observation, dtype=np.float64)
+        own, others = split_observation(observation)
+        actions = self._actions(own)
+        humans = others.shape[0]
+        work = self.__dict__.get("_lookahead_work")
+        if work is None or work.humans != humans or work.actions != len(actions.moving):
+            work = self.__dict__["_lookahead_work"] = _LookaheadWork(len(actions.moving), humans)
+        dt = self.time_step
+        radius = float(own[4])
+        v_pref = float(own[7])
+        unicycle = self.kinematics == "unicycle"
+        if self.human_model == "constant_velocity":
+            others_moving = others[:, 2:4].view(np.complex128)[:, 0]
+        else:
+            others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
+        others_position = others[:, 0:2].view(np.complex128)[:, 0]
+        outcome = step_outcome(
+            actions.moving,
+            own[0:2].view(np.complex128)[0, ...],  # 0-d arrays: the cheapest operands
+            own[5:7].view(np.complex128)[0, ...],
+            radius,
+            v_pref,
+            others_position,
+            others_moving,
+            others[:, 4],
+            time_step=dt,
+            reward=self.reward,
+            work=work.step,
+        )
+        # s': the agent moved by each candidate (81, 1), the others by the model (H,)
+        moving = actions.moving_column
+        theta = np.where(moving != 0, np.angle(moving), float(own[8])) if unicycle else 0.0
+        moved = advance(others_position, others_moving, dt)
+        rotated_state(
+            position=work.position_column,  # outcome.position as (81, 1)
+            velocity=moving,
+            radius=radius,
+            to_goal=work.to_goal_column,
+            v_pref=v_pref,
+            theta=theta,
+            other_position=moved,
+            other_velocity=others_moving,
+            other_radius=others[:, 4],
+            unicycle=unicycle,
+            goal_distance=work.goal_distance_column,
+            work=work.rotated,
+        )
+        _forward(self.network, work.rotated_tensor, work.hidden)
+        values = work.values  # float32 (81 H, 1)
+        # pairwise rule: the worst human decides
+        value = values[:, 0] if humans == 1 else _min(values.reshape(-1, humans), axis=1)
+        discounted = np.multiply(value, actions.discount, dtype=np.float64)
+        if outcome.quiet is not None:  # one reward for all, and no step ends the episode
+            score = np.add(outcome.quiet.total, discounted, out=discounted)
+        else:
+            score = outcome.reward + discounted * ~outcome.done  # a final step scores r alone
+        if self.lookahead_shaping is not None:
+            others_next = np.stack(
+                [moved.real, moved.imag, others_moving.real, others_moving.imag, others[:, 4]],
+                axis=1,
+            )
+            next_observations = _next_observations(
+                outcome.position, actions.velocities, own, theta if unicycle else None, others_next
+            )
+            score = score + self.lookahead_shaping(observation, next_observations, outcome.done)
+        return actions.velocities, score
 
     def _actions(self, own: np.ndarray) -> _Actions:
         """The candidate actions of an own state ``(9,)`` with their per-action constants."""
@@ -455,155 +604,6 @@ class CADRLPolicy:
         if not self.constrained:
             self.__dict__["_actions_cache"] = actions
         return actions
-
-    def _scores_fast(
-        self, observation: np.ndarray, world_state: np.ndarray | None, agent_index: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_scores_reference` without shaping, op for op, on cached buffers.
-
-        Every array below is computed by the same numpy ufunc on the same operands as in
-        :func:`~crowdnav_pz.transition.step_outcome` and :func:`rotated_state` (so the same
-        bits); what is saved is allocation, repeated conversions and the reward terms of a
-        "quiet" step (no candidate collides, arrives or comes within the discomfort distance:
-        then every reward is the same constant, computed once by
-        :func:`~crowdnav_pz.rewards.reward_terms`).
-        """
-        observation = np.ascontiguousarray(observation, dtype=np.float64)
-        own, others = split_observation(observation)
-        actions = self._actions(own)
-        humans = others.shape[0]
-        work = self.__dict__.get("_lookahead_work")
-        if work is None or work.humans != humans:
-            work = self.__dict__["_lookahead_work"] = _LookaheadWork(len(actions.moving), humans)
-        dt = self.time_step
-        radius = float(own[4])
-        unicycle = self.kinematics == "unicycle"
-        if self.human_model == "constant_velocity":
-            others_moving = others[:, 2:4].view(np.complex128)[:, 0]
-        else:
-            others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
-        others_position = others[:, 0:2].view(np.complex128)[:, 0]
-        here = own[0:2].view(np.complex128)[0]
-        moving = actions.moving_column  # (81, 1)
-        # closest approach during the step (geometry.closest_separation), (81, H)
-        relative_velocity = np.subtract(others_moving, moving, out=work.relative_velocity)
-        offset = np.add(relative_velocity, _TINY, out=work.complex_a)
-        relative_position = others_position - here  # (H,)
-        quotient = np.divide(relative_position, offset, out=work.complex_a)
-        s = np.maximum(quotient.real, -dt, out=work.real_a)
-        np.minimum(s, 0.0, out=s)
-        closest = np.multiply(relative_velocity, s, out=work.complex_a)
-        np.subtract(relative_position, closest, out=closest)
-        separation = np.abs(closest, out=work.real_a)
-        np.subtract(separation, radius + others[:, 4], out=separation)
-        d_min = separation[:, 0] if humans == 1 else separation.min(axis=-1)
-        # s': the agent moved by each candidate (dynamics.advance), the others by the model
-        position = np.add(here, actions.moving_dt, out=work.position)
-        to_goal = np.subtract(complex(own[5], own[6]), position, out=work.to_goal)
-        rotated = work.rotated64
-        dg = np.abs(to_goal, out=work.dg)  # = |position - goal| of geometry.reached_goal
-        arrived = np.less(dg, radius, out=work.arrived)
-        unit = np.divide(
-            np.conj(to_goal, out=work.unit), np.maximum(dg, 1e-12, out=work.dg_floor), out=work.unit
-        )
-        unit_column = unit[:, None]
-        other_next = others_position + others_moving * dt
-        relative = np.subtract(other_next, position[:, None], out=work.relative)
-        rotated[..., 0] = dg[:, None]
-        if unicycle:
-            theta = np.where(moving != 0, np.angle(moving), float(own[8]))
-            rotated[..., 2] = theta - np.angle(to_goal[:, None])
-        np.multiply(moving, unit_column, out=work.own_velocity)
-        np.multiply(relative, unit_column, out=work.other_relative)
-        np.multiply(others_moving, unit_column, out=work.other_velocity)
-        np.abs(relative, out=rotated[..., 11])
-        constants = (float(own[7]), radius, unicycle, others[:, 4].tobytes())
-        if work.constants != constants:
-            rotated[..., 1] = constants[0]
-            if not unicycle:
-                rotated[..., 2] = 0.0
-            rotated[..., 3] = radius
-            rotated[..., 10] = others[:, 4]
-            rotated[..., 12] = radius + others[:, 4]
-            work.constants = constants
-        np.copyto(work.rotated32, rotated)
-        values = _forward(self.network, work.rotated_tensor).numpy()  # float32 (81 H, 1)
-        value = values[:, 0] if humans == 1 else values.reshape(-1, humans).min(axis=1)
-        discounted = np.multiply(value, actions.discount, dtype=np.float64)
-        quiet = not arrived.any() and float(d_min.min()) >= self.reward.discomfort_dist
-        if quiet and self.reward.preset != "scr":
-            # every candidate's reward is the quiet constant and none ends the episode
-            quiet_reward = actions.quiet_reward(self.reward)
-            return actions.velocities, np.add(quiet_reward, discounted, out=discounted)
-        speed = np.abs(actions.moving) if self.reward.preset == "scr" else None
-        terms = reward_terms(d_min, arrived, speed, float(own[7]), dt, self.reward)
-        done = (d_min < 0.0) | arrived
-        return actions.velocities, terms.total + discounted * ~done
-
-    def _scores_reference(
-        self,
-        observation: np.ndarray,
-        world_state: np.ndarray | None = None,
-        agent_index: int = 0,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`scores` composed from the env's pure functions (and ``lookahead_shaping``)."""
-        observation = np.asarray(observation, dtype=np.float64)
-        own, others = split_observation(observation)
-        velocities = self.candidate_velocities(own)
-        others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
-        others_position = as_complex(others[:, 0:2])
-        outcome = step_outcome(
-            velocities,
-            own[0:2],
-            own[5:7],
-            float(own[4]),
-            float(own[7]),
-            others_position,
-            others_moving,
-            others[:, 4],
-            time_step=self.time_step,
-            reward=self.reward,
-        )
-        # s': the agent moved by each candidate (81, 1), the others by the model (H,)
-        moving = as_complex(velocities)[:, None]  # a view: velocities are float64 (81, 2)
-        theta = (
-            np.where(moving != 0, np.angle(moving), float(own[8]))
-            if self.kinematics == "unicycle"
-            else 0.0
-        )
-        rotated = rotated_state(
-            position=outcome.position[:, None],
-            velocity=moving,
-            radius=float(own[4]),
-            goal=complex(own[5], own[6]),
-            v_pref=float(own[7]),
-            theta=theta,
-            other_position=others_position + others_moving * self.time_step,
-            other_velocity=others_moving,
-            other_radius=others[:, 4],
-            unicycle=self.kinematics == "unicycle",
-        )
-        values = evaluate(self.network, rotated)  # (81, H)
-        value = values.min(axis=1)  # pairwise rule: the worst human decides
-        discount = self.step_discount(float(own[7]))
-        reward = outcome.reward
-        score = reward + (discount * value) * ~outcome.done  # a final step scores r alone
-        if self.lookahead_shaping is not None:
-            next_observations = np.empty((len(velocities), observation.shape[-1]))
-            next_observations[:, 0] = outcome.position.real
-            next_observations[:, 1] = outcome.position.imag
-            next_observations[:, 2:4] = velocities
-            next_observations[:, 4:9] = own[4:9]
-            if self.kinematics == "unicycle":
-                next_observations[:, 8] = np.broadcast_to(theta, (len(velocities), 1))[:, 0]
-            moved = others_position + others_moving * self.time_step
-            others_next = np.concatenate(
-                [moved.real[:, None], moved.imag[:, None], others_moving.real[:, None],
-                 others_moving.imag[:, None], others[:, 4:5]], axis=1
-            )  # fmt: skip
-            next_observations[:, SELF_SIZE:] = others_next.reshape(-1)
-            score = score + self.lookahead_shaping(observation, next_observations, outcome.done)
-        return velocities, score
 
     def act(
         self,

@@ -97,9 +97,16 @@ def step_velocity(
     raise ValueError(f"kinematics {kinematics!r} is unknown; accepted: {', '.join(KINEMATICS)}")
 
 
-def advance(position: np.ndarray, velocity: np.ndarray, time_step: float) -> np.ndarray:
+def advance(
+    position: np.ndarray,
+    velocity: np.ndarray,
+    time_step: float,
+    *,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
     """Positions after moving at constant ``velocity`` (m/s) for ``time_step`` (s).
 
-    Shapes ``(..., 2)`` real, or ``(...)`` complex (``x + 1j y``).
+    Shapes ``(..., 2)`` real, or ``(...)`` complex (``x + 1j y``); ``out``, optional, is an array
+    of the broadcast shape that receives the result (m).
     """
-    return position + velocity * time_step
+    return np.add(position, np.multiply(velocity, time_step, out=out), out=out)

@@ -3,12 +3,16 @@
 All functions broadcast over leading axes and never touch an environment object. Planar
 vectors are given either as real arrays of shape ``(..., 2)`` or as complex arrays of shape
 ``(...)`` (``x + 1j y``); the complex form is what the hot paths use, since it needs fewer
-numpy calls.
+numpy calls. A caller that repeats a call on arrays of one shape (a planner scoring its
+candidates every decision) may pass preallocated ``out`` and ``scratch`` arrays: the result is
+then written into ``out`` and is the same, bit for bit, as without them.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+_COMPLEX = np.dtype(np.complex128)
 
 
 def as_complex(vectors: np.ndarray) -> np.ndarray:
@@ -16,7 +20,7 @@ def as_complex(vectors: np.ndarray) -> np.ndarray:
 
     A float64 array whose last axis is contiguous is viewed, not copied.
     """
-    if type(vectors) is np.ndarray and vectors.dtype.kind == "c":
+    if type(vectors) is np.ndarray and (vectors.dtype is _COMPLEX or vectors.dtype.kind == "c"):
         return vectors  # the hot path: already complex
     vectors = np.asarray(vectors)
     if vectors.dtype.kind == "c":
@@ -33,6 +37,9 @@ def closest_separation(
     relative_velocity: np.ndarray,
     radius_sum: np.ndarray | float,
     time_step: float,
+    *,
+    out: np.ndarray | None = None,
+    scratch: np.ndarray | None = None,
 ) -> np.ndarray:
     """Minimum separation of two discs moving at constant velocity for one step.
 
@@ -48,18 +55,24 @@ def closest_separation(
         radius_sum: sum of the two radii (m), broadcastable to ``(...)``; ``-inf`` marks a pair
             to ignore (the result is ``+inf`` there).
         time_step: step duration ``dt`` (s), >= 0.
+        out: optional float64 array of shape ``(...)`` that receives the result.
+        scratch: optional complex128 array of shape ``(...)`` for the intermediate values; it
+            must not be an input.
 
     Returns:
-        ``d_min`` (m), float64 of shape ``(...)``: closest centre distance minus ``radius_sum``
-        (negative when the discs overlap at some time in the step).
+        ``d_min`` (m), float64 of shape ``(...)`` (``out`` when given): closest centre distance
+        minus ``radius_sum`` (negative when the discs overlap at some time in the step).
     """
     p = as_complex(relative_position)
     v = as_complex(relative_velocity)
+    tiny, zero = _CONSTANTS if v.dtype is _COMPLEX else (_TINY, 0.0)
     # t* = -Re(p conj(v)) / |v|^2 = -Re(p / v), clipped to [0, dt]; written as p - v s with
     # s = clip(Re(p / v), -dt, 0) to save a negation. The tiny real offset keeps v = 0 finite:
     # there v s = 0 whatever s is, so the closest point is p itself, as it must be.
-    s = np.minimum(np.maximum((p / (v + _TINY)).real, -time_step), 0.0)
-    return np.abs(p - v * s) - radius_sum
+    quotient = np.divide(p, np.add(v, tiny, out=scratch), out=scratch)
+    s = np.minimum(np.maximum(quotient.real, -time_step, out=out), zero, out=out)
+    closest = np.subtract(p, np.multiply(v, s, out=scratch), out=scratch)
+    return np.subtract(np.abs(closest, out=out), radius_sum, out=out)
 
 
 _TINY = 1e-290
@@ -67,15 +80,45 @@ _TINY = 1e-290
 any quotient of a relative speed above ~1e-274 m/s."""
 
 
-def reached_goal(position: np.ndarray, goal: np.ndarray, radius: np.ndarray | float) -> np.ndarray:
+def _constant(value: float) -> np.ndarray:
+    """``value`` as a read-only 0-d float64 array.
+
+    As the operand of a ufunc on float64 or complex128 arrays it gives the same values and
+    result dtype as the Python number, without numpy converting the number on every call.
+    (With float32 or complex64 arrays the result would be float64: there use the number.)
+    """
+    array = np.array(value, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+_CONSTANTS = (_constant(_TINY), _constant(0.0))
+"""``_TINY`` and ``0``, the operands used with complex128 velocities (see :func:`_constant`)."""
+
+
+def reached_goal(
+    position: np.ndarray,
+    goal: np.ndarray,
+    radius: np.ndarray | float,
+    *,
+    out: np.ndarray | None = None,
+    distance: np.ndarray | None = None,
+    scratch: np.ndarray | None = None,
+) -> np.ndarray:
     """Whether each centre lies strictly within its radius of its goal.
 
     Args:
         position: agent centres (m), ``(..., 2)`` real or ``(...)`` complex.
         goal: goal positions (m), same form.
         radius: agent radii (m), broadcastable to ``(...)``.
+        out: optional bool array of shape ``(...)`` that receives the result.
+        distance: optional float64 array of shape ``(...)`` that receives the distance from
+            each centre to its goal (m).
+        scratch: optional complex128 array of shape ``(...)`` that receives ``goal - position``
+            (m).
 
     Returns:
-        bool array of shape ``(...)``.
+        bool array of shape ``(...)`` (``out`` when given).
     """
-    return np.abs(as_complex(position) - as_complex(goal)) < radius
+    offset = np.subtract(as_complex(goal), as_complex(position), out=scratch)
+    return np.less(np.abs(offset, out=distance), radius, out=out)

@@ -75,12 +75,15 @@ def split_observation(observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         ValueError: when the last axis is not ``9 + 5 k`` long.
     """
     observation = np.asarray(observation)
-    length = observation.shape[-1] if observation.ndim else 0
+    shape = observation.shape
+    length = shape[-1] if shape else 0
     if length < SELF_SIZE or (length - SELF_SIZE) % OTHER_SIZE:
         raise ValueError(
             f"observation of shape {observation.shape} has a last axis of {length}; "
             f"expected 9 + 5 k (own state then 5 values per other agent)"
         )
+    if len(shape) == 1:  # one observation, every decision: the cheapest slicing
+        return observation[:SELF_SIZE], observation[SELF_SIZE:].reshape(-1, OTHER_SIZE)
     own = observation[..., :SELF_SIZE]
-    others = observation[..., SELF_SIZE:].reshape(*observation.shape[:-1], -1, OTHER_SIZE)
+    others = observation[..., SELF_SIZE:].reshape(*shape[:-1], -1, OTHER_SIZE)
     return own, others

@@ -19,12 +19,15 @@ a sum of three named terms that are mutually exclusive, in CrowdNav's order of p
   ==========  =====================================================  ======================
 
 All functions here are pure and broadcast over any leading axes, so that a policy can score
-81 candidate actions against every human in one call.
+81 candidate actions against every human in one call. A *quiet* step (no collision, goal not
+reached, ``d_min >= discomfort_dist``) has the same terms whatever its ``d_min``
+(:func:`quiet_terms`), which lets a batch in which every step is quiet skip the formula.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -117,19 +120,82 @@ def reward_terms(
         d_min = np.asarray(d_min, dtype=np.float64)
     if type(reached_goal) is not np.ndarray:
         reached_goal = np.asarray(reached_goal, dtype=bool)
-    collided = d_min < 0.0
+    zero, success, penalty, near_limit, offset, slope = _operands(config, d_min.dtype is _FLOAT64)
+    collided = d_min < zero
     blocked = collided | reached_goal  # collision, then goal, take precedence over discomfort
-    goal = (reached_goal > collided) * config.success_reward  # reached and not collided
-    collision = collided * config.collision_penalty
-    near = np.minimum(d_min, config.discomfort_dist)  # finite where the term applies
+    goal = (reached_goal > collided) * success  # reached and not collided
+    collision = collided * penalty
+    near = np.minimum(d_min, near_limit)  # finite where the term applies
     if config.preset == "paper":
-        value = -0.1 - 0.5 * near
+        value = offset - slope * near
     else:
-        value = (near - config.discomfort_dist) * (config.discomfort_factor * time_step)
+        value = (near - near_limit) * (config.discomfort_factor * time_step)
         if config.preset == "scr":
             if speed is None:
                 raise ValueError("the scr reward preset needs the agents' speed; got None")
             # the env's speed clip can leave speed / v_pref a rounding error above 1
             value = value * np.maximum(0.0, 1.0 - np.asarray(speed) / np.asarray(v_pref))
-    discomfort = value * ((d_min < config.discomfort_dist) > blocked)
-    return RewardTerms(goal=goal, collision=collision, discomfort=discomfort)
+    discomfort = value * ((d_min < near_limit) > blocked)
+    return tuple.__new__(RewardTerms, (goal, collision, discomfort))  # without namedtuple's __new__
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _operands(config: RewardConfig, arrays: bool) -> tuple[np.ndarray | float, ...]:
+    """:func:`_operands_of`, kept for the last ``config`` object (frozen): every step of an
+    episode asks for the same one, and this spares hashing it."""
+    recent_config, recent_arrays, operands = _recent_operands[0]  # one tuple: thread-safe
+    if recent_config is config and recent_arrays is arrays:
+        return operands
+    operands = _operands_of(config, arrays)
+    _recent_operands[0] = (config, arrays, operands)
+    return operands
+
+
+@lru_cache(maxsize=64)
+def _operands_of(config: RewardConfig, arrays: bool) -> tuple[np.ndarray | float, ...]:
+    """The constants of :func:`reward_terms`: ``0``, the success reward, the collision penalty,
+    the discomfort distance (m) and the paper formula's ``-0.1`` and ``0.5``.
+
+    With ``arrays`` (for float64 batches) they are read-only 0-d arrays: the same values and
+    result dtypes as the Python numbers there, without numpy converting a Python number on
+    every call. Other batches get the Python numbers (they keep, e.g., float32 results).
+    """
+    values = (
+        0.0,
+        config.success_reward,
+        config.collision_penalty,
+        config.discomfort_dist,
+        -0.1,
+        0.5,
+    )
+    if not arrays:
+        return values
+    operands = tuple(np.array(value) for value in values)  # int stays int, as the number
+    for operand in operands:
+        operand.flags.writeable = False
+    return operands
+
+
+_recent_operands: list[tuple[RewardConfig | None, bool, tuple[np.ndarray | float, ...]]] = [
+    (None, False, ())
+]
+
+
+@lru_cache(maxsize=64)
+def quiet_terms(time_step: float, config: RewardConfig) -> RewardTerms | None:
+    """The terms of every quiet step (no collision, goal not reached, ``d_min >=
+    discomfort_dist``): :func:`reward_terms` of one step without a neighbour.
+
+    Args:
+        time_step: step duration ``dt`` (s).
+        config: the reward parameters.
+
+    Returns:
+        :class:`RewardTerms` of batch shape ``()`` (numpy float64 scalars), or ``None`` for the
+        ``scr`` preset (its discomfort term reads the speed, which this does not know).
+    """
+    if config.preset == "scr":
+        return None
+    return reward_terms(np.array(np.inf), np.array(False), None, 1.0, time_step, config)

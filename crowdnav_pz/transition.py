@@ -5,7 +5,8 @@ agent's candidate actions against the others' predicted motion. Both compose the
 functions (:func:`~crowdnav_pz.dynamics.step_velocity`,
 :func:`~crowdnav_pz.geometry.closest_separation`, :func:`~crowdnav_pz.geometry.reached_goal`,
 :func:`~crowdnav_pz.rewards.reward_terms`), so the lookahead sees exactly the env's physics and
-reward.
+reward. A planner that scores a batch of one shape every decision passes a :class:`StepWork`
+(preallocated arrays) and gets the same bits without allocating.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 
 from crowdnav_pz.dynamics import advance
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
-from crowdnav_pz.rewards import RewardConfig, RewardTerms, reward_terms
+from crowdnav_pz.rewards import RewardConfig, RewardTerms, quiet_terms, reward_terms
 
 
 class StepOutcome(NamedTuple):
@@ -30,6 +31,11 @@ class StepOutcome(NamedTuple):
     """Whether the agent ends the step at its goal, bool ``S``."""
     terms: RewardTerms
     """The unshaped reward terms, each ``S``; ``terms.total`` is the reward."""
+    quiet: RewardTerms | None = None
+    """When every step of the batch is quiet (no collision, goal not reached, ``d_min >=
+    discomfort_dist``; not detected for the ``scr`` preset): the terms they all have, of
+    shape ``()`` (:func:`~crowdnav_pz.rewards.quiet_terms`), and no step ends the episode.
+    Else ``None``."""
 
     @property
     def position_xy(self) -> np.ndarray:
@@ -47,6 +53,91 @@ class StepOutcome(NamedTuple):
         return (self.d_min < 0.0) | self.reached_goal
 
 
+class StepWork:
+    """Preallocated arrays for :func:`step_outcome` on a batch of shape ``S`` against ``H``
+    others; the outcome's arrays are these, overwritten by the next call that is given them.
+
+    Args:
+        batch: ``S`` (e.g. 81 candidate actions), an int or a shape.
+        others: ``H``, the number of other agents.
+    """
+
+    __slots__ = (
+        "_filled",
+        "_quiet",
+        "arrived",
+        "batch",
+        "d_min",
+        "goal_distance",
+        "others",
+        "position",
+        "relative_velocity",
+        "scratch",
+        "separation",
+        "to_goal",
+    )
+
+    def __init__(self, batch: int | tuple[int, ...], others: int) -> None:
+        shape = (batch,) if isinstance(batch, int) else tuple(batch)
+        pair = (*shape, others)
+        self.batch = shape
+        self.others = others
+        self.relative_velocity: np.ndarray | None = np.empty(pair, dtype=np.complex128)
+        """The others' velocities relative to each candidate's (m/s), ``S + (H,)``."""
+        self.scratch: np.ndarray | None = np.empty(pair, dtype=np.complex128)
+        """Intermediate values of the closest approach, complex ``S + (H,)``."""
+        self.separation: np.ndarray | None = np.empty(pair)
+        """Closest separation to each other agent during the step (m), ``S + (H,)``."""
+        self.d_min: np.ndarray | None = np.empty(shape)
+        """Closest separation to any of them (m), ``S`` (used when ``H > 1``)."""
+        self.position: np.ndarray | None = np.empty(shape, dtype=np.complex128)
+        """Position after the step (m), complex ``S``."""
+        self.to_goal: np.ndarray | None = np.empty(shape, dtype=np.complex128)
+        """``goal - position`` after the step (m), complex ``S``."""
+        self.goal_distance: np.ndarray | None = np.empty(shape)
+        """``|goal - position|`` after the step (m), ``S``."""
+        self.arrived: np.ndarray | None = np.empty(shape, dtype=bool)
+        """Whether the step ends at the goal, bool ``S``."""
+        self._quiet: tuple[RewardConfig | None, float, RewardTerms | None] = (None, 0.0, None)
+        self._filled: tuple[RewardTerms | None, RewardTerms | None] = (None, None)
+
+    @classmethod
+    def unbuffered(cls) -> StepWork:
+        """A workspace without arrays: every result is a new array."""
+        work = cls.__new__(cls)
+        for name in cls.__slots__:
+            setattr(work, name, None)
+        work._quiet = (None, 0.0, None)
+        work._filled = (None, None)
+        return work
+
+    def quiet_terms(self, time_step: float, reward: RewardConfig) -> RewardTerms | None:
+        """:func:`~crowdnav_pz.rewards.quiet_terms`, kept for the next call with the same
+        ``reward`` object (frozen) and ``time_step`` (no hashing of the config)."""
+        kept_reward, kept_time_step, quiet = self._quiet  # one tuple: safe across threads
+        if kept_reward is not reward or kept_time_step != time_step:
+            quiet = quiet_terms(time_step, reward)
+            self._quiet = (reward, time_step, quiet)
+        return quiet
+
+    def filled(self, quiet: RewardTerms, shape: tuple[int, ...]) -> RewardTerms:
+        """``quiet`` (terms of shape ``()``) filled into arrays of ``shape``: new ones without
+        arrays, else read-only ones kept for the next call with the same ``quiet`` object."""
+        if self.batch is None:
+            return RewardTerms(*(np.full(shape, term) for term in quiet))
+        source, filled = self._filled
+        if source is not quiet or filled is None:
+            filled = RewardTerms(*(np.full(shape, term) for term in quiet))
+            for term in filled:
+                term.flags.writeable = False
+            self._filled = (quiet, filled)
+        return filled
+
+
+_UNBUFFERED = StepWork.unbuffered()
+_min = np.minimum.reduce
+
+
 def step_outcome(
     velocity: np.ndarray,
     position: np.ndarray,
@@ -59,6 +150,7 @@ def step_outcome(
     *,
     time_step: float,
     reward: RewardConfig,
+    work: StepWork | None = None,
 ) -> StepOutcome:
     """The outcome of one step for a batch of candidate velocities of one agent.
 
@@ -79,21 +171,47 @@ def step_outcome(
         others_radius: their radii (m), broadcastable to ``S + (H,)``.
         time_step: ``dt`` (s).
         reward: the env's reward parameters.
+        work: optional :class:`StepWork` for this ``S`` and ``H``; the outcome's arrays are
+            then its arrays (read them before the next call with it). The same bits either way.
 
     Returns:
         :class:`StepOutcome` with arrays of batch shape ``S``.
     """
+    buffers = _UNBUFFERED if work is None else work
     moving = as_complex(velocity)
     here = as_complex(position)
     separation = closest_separation(
-        as_complex(others_position) - here[..., None],
-        as_complex(others_velocity) - moving[..., None],
+        as_complex(others_position) - (here[..., None] if here.ndim else here),
+        np.subtract(as_complex(others_velocity), moving[..., None], out=buffers.relative_velocity),
         radius + np.asarray(others_radius),
         time_step,
+        out=buffers.separation,
+        scratch=buffers.scratch,
     )
-    d_min = separation[..., 0] if separation.shape[-1] == 1 else separation.min(axis=-1)
-    new_position = advance(here, moving, time_step)
-    arrived = reached_goal(new_position, as_complex(goal), radius)
-    speed = np.abs(moving) if reward.preset == "scr" else None
-    terms = reward_terms(d_min, arrived, speed, v_pref, time_step, reward)
-    return StepOutcome(new_position, d_min, arrived, terms)
+    if separation.shape[-1] == 1:
+        d_min = separation[..., 0]
+    else:
+        d_min = _min(separation, axis=-1, out=buffers.d_min)
+    new_position = advance(here, moving, time_step, out=buffers.position)
+    arrived = reached_goal(
+        new_position,
+        goal,
+        radius,
+        out=buffers.arrived,
+        distance=buffers.goal_distance,
+        scratch=buffers.to_goal,
+    )
+    quiet = buffers.quiet_terms(time_step, reward)
+    if (
+        quiet is not None
+        and d_min.size
+        and not np.count_nonzero(arrived)
+        and _min(d_min, axis=None) >= reward.discomfort_dist
+    ):
+        terms = buffers.filled(quiet, d_min.shape)
+    else:
+        speed = np.abs(moving) if reward.preset == "scr" else None
+        terms = reward_terms(d_min, arrived, speed, v_pref, time_step, reward)
+        quiet = None
+    # tuple.__new__: the namedtuple without its Python-level __new__ (a planner's every call)
+    return tuple.__new__(StepOutcome, (new_position, d_min, arrived, terms, quiet))

@@ -18,9 +18,11 @@ from crowdnav_pz.agents.cadrl import (
     evaluate,
     joint_states,
     rotate,
+    rotated_state,
 )
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.observation import build_observations
 from crowdnav_pz.transition import step_outcome
 
@@ -280,11 +282,11 @@ def test_lookahead_shaping_is_added_to_each_candidates_score():
         (3, "unicycle", False, "orca", "paper"),
     ],
 )
-def test_fast_lookahead_equals_the_reference_composition_bit_for_bit(
+def test_lookahead_equals_the_plain_composition_bit_for_bit(
     num_humans, kinematics, constrained, human_model, preset
 ):
-    """``_scores_fast`` vs ``_scores_reference`` (step_outcome + rotated_state + evaluate),
-    in quiet states and in states where candidates collide, come near or reach the goal."""
+    """``scores`` (cached arrays, the quiet shortcut) vs :func:`_plain_scores`, in quiet states
+    and in states where candidates collide, come near or reach the goal."""
     reward = RewardConfig(preset=preset)
     policy = CADRLPolicy(
         network=_random_network(7),
@@ -311,23 +313,48 @@ def test_fast_lookahead_equals_the_reference_composition_bit_for_bit(
             state[h, 0:2] = state[0, 0:2] + rng.uniform(-1, 1, 2) * (0.8 if episode % 2 else 5)
             state[h, 2:4] = rng.uniform(-1, 1, 2)
         observation = build_observations(state)[0].astype(np.float32)
-        fast = policy._scores_fast(observation, state, 0)
-        reference = policy._scores_reference(observation, state, 0)
-        assert np.array_equal(fast[0], reference[0])
-        assert fast[1].tobytes() == reference[1].tobytes(), episode
-        own, others = observation[:9].astype(np.float64), observation[9:].reshape(-1, 5)
-        outcome = step_outcome(
-            reference[0], own[0:2], own[5:7], float(own[4]), float(own[7]),
-            others[:, 0:2].astype(np.float64), others[:, 2:4].astype(np.float64), others[:, 4],
-            time_step=policy.time_step, reward=reward,
-        )  # fmt: skip
+        velocities, scores = policy.scores(observation, state, 0)
+        plain_velocities, plain, outcome = _plain_scores(policy, observation, state)
+        assert np.array_equal(velocities, plain_velocities)
+        assert scores.tobytes() == plain.tobytes(), episode
         kinds.add(bool((outcome.d_min < reward.discomfort_dist).any() | outcome.reached_goal.any()))
-        # the public entry point takes the fast path without shaping
-        assert policy.scores(observation, state)[1].tobytes() == reference[1].tobytes()
     assert kinds == {False, True}  # both quiet and eventful lookaheads were compared
 
 
-def test_fast_lookahead_survives_a_copy_of_a_used_policy():
+def _plain_scores(policy, observation, world_state=None):
+    """The lookahead from the unbuffered kernels: ``(velocities, scores, StepOutcome)``."""
+    observation = np.asarray(observation, dtype=np.float64)
+    own, others = observation[:9], observation[9:].reshape(-1, 5)
+    velocities = policy.candidate_velocities(own)
+    others_moving = as_complex(policy.predict_others(observation, world_state))
+    others_position = as_complex(others[:, 0:2])
+    outcome = step_outcome(
+        velocities, own[0:2], own[5:7], float(own[4]), float(own[7]),
+        others_position, others_moving, others[:, 4],
+        time_step=policy.time_step, reward=policy.reward,
+    )  # fmt: skip
+    moving = as_complex(velocities)[:, None]
+    unicycle = policy.kinematics == "unicycle"
+    theta = np.where(moving != 0, np.angle(moving), float(own[8])) if unicycle else 0.0
+    position = outcome.position[:, None]
+    rotated = rotated_state(
+        position=position,
+        velocity=moving,
+        radius=float(own[4]),
+        to_goal=complex(own[5], own[6]) - position,
+        v_pref=float(own[7]),
+        theta=theta,
+        other_position=others_position + others_moving * policy.time_step,
+        other_velocity=others_moving,
+        other_radius=others[:, 4],
+        unicycle=unicycle,
+    )
+    value = evaluate(policy.network, rotated).min(axis=1)  # the worst human decides
+    discount = policy.step_discount(float(own[7]))
+    return velocities, outcome.reward + (discount * value) * ~outcome.done, outcome
+
+
+def test_lookahead_survives_a_copy_of_a_used_policy():
     env = parallel_env()
     observations, _ = env.reset(seed=0)
     observation = observations["robot_0"]
@@ -336,5 +363,5 @@ def test_fast_lookahead_survives_a_copy_of_a_used_policy():
     twin = copy.deepcopy(policy)  # its scratch buffers must not alias the original's
     moved = observation.copy()
     moved[0:2] += 0.5
-    assert twin.scores(moved)[1].tobytes() == twin._scores_reference(moved)[1].tobytes()
+    assert twin.scores(moved)[1].tobytes() == _plain_scores(twin, moved)[1].tobytes()
     assert policy.scores(observation)[1].tobytes() == first.tobytes()

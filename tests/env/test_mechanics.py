@@ -10,11 +10,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crowdnav_pz import RewardConfig, parallel_env
-from crowdnav_pz.dynamics import clip_speed, holonomic_velocity, unicycle_velocity, wrap_angle
+from crowdnav_pz.dynamics import (
+    advance,
+    clip_speed,
+    holonomic_velocity,
+    unicycle_velocity,
+    wrap_angle,
+)
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.observation import build_observations, split_observation
-from crowdnav_pz.rewards import reward_terms
-from crowdnav_pz.transition import step_outcome
+from crowdnav_pz.rewards import quiet_terms, reward_terms
+from crowdnav_pz.transition import StepWork, step_outcome
 
 
 def _brute_force_separation(p, v, radius_sum, dt, samples=20001):
@@ -147,6 +153,93 @@ def test_batched_81_action_evaluation_equals_the_envs_step(num_humans):
             np.testing.assert_allclose(
                 observations["robot_0"][:2], outcome.position_xy[k], atol=1e-6
             )
+
+
+def _same(a, b):
+    """Same dtype, shape and bits."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_kernels_give_the_same_bits_into_preallocated_arrays():
+    rng = np.random.default_rng(5)
+    p = as_complex(rng.normal(size=(81, 3, 2)))
+    v = as_complex(rng.normal(size=(81, 3, 2)))
+    v[:5] = 0.0
+    radius_sum = np.array([0.6, 0.5, -np.inf])
+    out, scratch = np.empty((81, 3)), np.empty((81, 3), dtype=np.complex128)
+    separation = closest_separation(p, v, radius_sum, 0.25, out=out, scratch=scratch)
+    assert separation is out and _same(out, closest_separation(p, v, radius_sum, 0.25))
+    # one pair (0-d arrays in, a scalar out) and single precision keep their old types
+    assert np.isscalar(closest_separation(np.array([1.0, 0.0]), np.array([0.0, 1.0]), 0.6, 0.25))
+    single = closest_separation(p[5:].astype(np.complex64), v[5:].astype(np.complex64), 0.6, 0.25)
+    assert single.dtype == np.float32
+
+    position, goal = p[:, 0], as_complex(rng.normal(size=2))
+    arrived, distance = np.empty(81, dtype=bool), np.empty(81)
+    offset = np.empty(81, dtype=np.complex128)
+    result = reached_goal(position, goal, 0.8, out=arrived, distance=distance, scratch=offset)
+    assert result is arrived and _same(arrived, reached_goal(position, goal, 0.8))
+    assert _same(offset, goal - position) and _same(distance, np.abs(position - goal))
+
+    moved = np.empty(81, dtype=np.complex128)
+    assert advance(position, v[:, 0], 0.25, out=moved) is moved
+    assert _same(moved, position + v[:, 0] * 0.25)
+
+
+@pytest.mark.parametrize("preset", ["paper", "crowdnav", "scr"])
+def test_quiet_terms_are_the_terms_of_every_quiet_step(preset):
+    config = RewardConfig(preset=preset)
+    quiet = quiet_terms(0.25, config)
+    if preset == "scr":
+        assert quiet is None  # the speed enters the discomfort term
+        return
+    d_min = np.array([0.2, 0.3, 7.0, np.inf])
+    terms = reward_terms(d_min, np.zeros(4, dtype=bool), None, 1.0, 0.25, config)
+    for term, constant in zip(terms, quiet, strict=True):
+        assert _same(term, np.full(4, constant))
+    # float32 separations keep float32 discomfort terms
+    single = reward_terms(d_min.astype(np.float32), np.zeros(4, dtype=bool), None, 1, 0.25, config)
+    assert single.discomfort.dtype == np.float32 and single.goal.dtype == np.float64
+
+
+@pytest.mark.parametrize("preset", ["paper", "crowdnav", "scr"])
+@pytest.mark.parametrize("humans", [1, 4])
+def test_step_outcome_into_a_workspace_equals_the_allocating_call(preset, humans):
+    """Quiet and eventful batches, as a planner makes them, with and without a StepWork."""
+    reward = RewardConfig(preset=preset)
+    rng = np.random.default_rng(humans)
+    velocity = as_complex(rng.uniform(-1, 1, (81, 2)))
+    work = StepWork(81, humans)
+    kinds = set()
+    for trial in range(30):
+        position = as_complex(rng.uniform(-3, 3, 2))
+        goal = position + as_complex(rng.uniform(-1, 1, 2)) * (0.3 if trial % 3 == 0 else 5)
+        spread = 0.7 if trial % 2 else 6.0
+        others = position + as_complex(rng.uniform(-1, 1, (humans, 2))) * spread
+        others_velocity = as_complex(rng.uniform(-1, 1, (humans, 2)))
+        args = (velocity, position, goal, 0.3, 1.0, others, others_velocity, np.full(humans, 0.3))
+        kwargs = {"time_step": 0.25, "reward": reward}
+        fresh = step_outcome(*args, **kwargs)
+        kept = step_outcome(*args, **kwargs, work=work)
+        assert kept.position is work.position and kept.reached_goal is work.arrived
+        for name in ("position", "d_min", "reached_goal", "reward", "done"):
+            assert _same(getattr(kept, name), getattr(fresh, name)), name
+        for a, b in zip(kept.terms, fresh.terms, strict=True):
+            assert _same(a, b)
+        assert _same(work.to_goal, goal - kept.position)
+        assert _same(work.goal_distance, np.abs(kept.position - goal))
+        # a quiet batch is flagged, and its terms are those of a full evaluation
+        assert (kept.quiet is None) == (fresh.quiet is None)
+        speed = np.abs(velocity) if preset == "scr" else None
+        full = reward_terms(fresh.d_min, fresh.reached_goal, speed, 1.0, 0.25, reward)
+        for a, b in zip(fresh.terms, full, strict=True):
+            assert _same(a, b)
+        if kept.quiet is not None:
+            assert not kept.done.any()
+            assert _same(kept.reward, np.full(81, kept.quiet.total))
+        kinds.add(kept.quiet is None)
+    assert kinds == ({True} if preset == "scr" else {True, False})
 
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
