@@ -13,18 +13,30 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_pz import CrowdNavConfig, RewardConfig
+from crowdnav_pz import SCENARIOS, CrowdNavConfig, RewardConfig
 from crowdnav_pz.agents.cadrl import ROTATED_SIZE, CADRLPolicy, ValueNetwork
 from crowdnav_pz.agents.linear import LinearPolicy
 from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.presets import check_preset
 from crowdnav_pz.config import human_name
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 """Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
 alongside the robot, one learner per human; ORCA during imitation)."""
-_DEFAULT_OMITTED: dict[str, Any] = {"human_shaping": "none"}
+_DEFAULT_OMITTED: dict[str, Any] = {
+    "human_shaping": "none",
+    "il_scenario": "same",
+    "value_target": "td",
+    "preset": "paper",
+}
 """Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
 a run that does not use them hold exactly the core settings."""
+VALUE_TARGETS: tuple[str, ...] = ("td", "monte_carlo")
+"""How an RL episode's states get their value targets when it is stored: ``td``, CrowdNav's
+``r + gamma_step V_target(s')`` at push time; ``monte_carlo``, the discounted return of the rest
+of the episode (a cut episode's return ends at the cut: no bootstrap)."""
+IL_SCENARIOS: tuple[str, ...] = ("same", *SCENARIOS)
+"""Scenarios of the imitation episodes: ``same`` (the world's) or any scenario."""
 EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
 """``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
 
@@ -42,6 +54,9 @@ class TrainConfig:
 
     seed: int = 0
     """Seed of every generator of the run."""
+    preset: str = "paper"
+    """The preset the settings came from (:mod:`crowdnav_pz.agents.presets`): ``paper`` (the
+    paper's protocol) or ``robust``; recorded only (the settings themselves are the fields)."""
     episodes: int = 1001
     """RL episodes (>= 0)."""
     il_episodes: int = 300
@@ -54,6 +69,10 @@ class TrainConfig:
     """SGD learning rate of imitation (> 0)."""
     il_safety_space: float = 0.15
     """Safety space of the demonstrating ORCA robot (m, >= 0)."""
+    il_scenario: str = "same"
+    """Scenario of the imitation episodes: ``same`` (the world's) or a scenario name, e.g.
+    ``circle_crossing``, whose random human starts make the demonstrations differ (the paper's
+    world repeats one demonstration ``il_episodes`` times)."""
     rl_learning_rate: float = 0.001
     """SGD learning rate of RL (> 0)."""
     momentum: float = 0.9
@@ -81,6 +100,9 @@ class TrainConfig:
     """Headings within +-pi/6 of the current one instead of the full circle."""
     store_timeouts: bool = False
     """Also store timeout episodes (bootstrapped at the truncation); CrowdNav drops them."""
+    value_target: str = "td"
+    """RL value targets: ``td`` (CrowdNav's ``r + gamma_step V_target(s')``, at push time) or
+    ``monte_carlo`` (the discounted return of the rest of the stored episode)."""
     shaping: str = "none"
     """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
     shaping_options: dict[str, Any] = field(default_factory=dict)
@@ -131,6 +153,8 @@ class TrainConfig:
             ("epsilon_schedule", EPSILON_SCHEDULES),
             ("human", HUMAN_POLICIES),
             ("human_model", ("constant_velocity", "orca")),
+            ("il_scenario", IL_SCENARIOS),
+            ("value_target", VALUE_TARGETS),
         )
         for name, accepted in choices:
             if getattr(self, name) not in accepted:
@@ -148,8 +172,21 @@ class TrainConfig:
                 f"human_shaping {self.human_shaping!r} shapes learned humans: it needs "
                 f"human='cadrl' (got human={self.human!r})"
             )
+        check_preset(self.preset)
+        if self.il_scenario != "same":
+            try:
+                self.il_world  # noqa: B018 - the imitation world must exist
+            except ValueError as error:
+                raise ValueError(f"il_scenario {self.il_scenario!r}: {error}") from None
         if self.human == "cadrl" and self.world.num_humans < 1:  # the world refuses it today
             raise ValueError("human='cadrl' needs at least one human (num_humans >= 1)")
+
+    @classmethod
+    def from_preset(cls, name: str, **settings: Any) -> TrainConfig:
+        """The settings of preset ``name`` (its training settings; ``settings`` win). Its
+        shaping options are the caller's to resolve
+        (:func:`~crowdnav_pz.agents.presets.preset_shaping_options`)."""
+        return cls(**{**check_preset(name).train, "preset": name, **settings})
 
     def epsilon(self, episode: int) -> float:
         """Exploration rate of RL episode ``episode`` (0-based), CrowdNav's linear decay."""
@@ -160,6 +197,14 @@ class TrainConfig:
         if episode >= decay:
             return end
         return start + (end - start) / decay * episode
+
+    @property
+    def il_world(self) -> CrowdNavConfig:
+        """The world of the imitation episodes: :attr:`world`, in ``il_scenario`` unless
+        that is ``same``."""
+        if self.il_scenario == "same":
+            return self.world
+        return dataclasses.replace(self.world, scenario=self.il_scenario)
 
     @property
     def step_discount(self) -> float:
@@ -180,7 +225,8 @@ class TrainConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
-        of :data:`_DEFAULT_OMITTED` (``human_shaping``) are left out at their default."""
+        of :data:`_DEFAULT_OMITTED` (``human_shaping``, ``il_scenario``, ``value_target``,
+        ``preset``) are left out at their default."""
         data = dataclasses.asdict(self)
         for name, default in _DEFAULT_OMITTED.items():
             if data[name] == default:

@@ -387,6 +387,28 @@ class EpisodeCache:
         return len(self._episodes)
 
 
+def replay_to_shaper(shaper: Shaper, episode: Episode) -> None:
+    """Play a recorded robot ``episode`` through ``shaper`` as :func:`play_episode` would
+    have (``reset``, one ``step`` per transition with the outcome on the last, then
+    ``end_episode``), so that a learning shaper (DTA) learns from it; the ``F`` values are
+    dropped. Used for the imitation demonstrations of a shaper whose
+    ``learns_from_demonstrations`` is true."""
+    observations = episode.observations
+    steps = episode.steps
+    shaper.reset(observations[0])
+    for index in range(steps):
+        last = index == steps - 1
+        next_observation = episode.final_observation if last else observations[index + 1]
+        shaper.step(
+            observations[index],
+            float(episode.rewards[index]),
+            next_observation,
+            last,
+            outcome=episode.outcome if last else None,
+        )
+    shaper.end_episode(episode.outcome)
+
+
 def _annotations(
     shaper: Shaper | None, shaping: list[float], observation: np.ndarray
 ) -> dict[str, float]:

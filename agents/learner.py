@@ -8,7 +8,9 @@ procedure that drives them is :class:`crowdnav_pz.agents.train.Trainer`.
 
 Which episodes are stored: those the agent ends in ``success`` or ``collision``; with
 ``store_timeouts`` also ``timeout`` and ``truncated`` (the robot's episode ended while the
-human walked), whose last TD target is bootstrapped at the cut.
+human walked), whose last TD target is bootstrapped at the cut. The targets are CrowdNav's
+push-time TD targets (:func:`td_targets`), or with ``value_target="monte_carlo"`` the discounted
+returns of the rest of the episode.
 """
 
 from __future__ import annotations
@@ -192,9 +194,13 @@ class Learner:
         """
         if self.stores(outcome):
             states = self.rotated(observations)
-            cut = outcome in CUT_OUTCOMES
-            final = self.rotated(final_observation[None]) if cut else None
-            self.memory.push(states, td_targets(self.target, states, rewards, self.discount, final))
+            if self.config.value_target == "monte_carlo":
+                targets = returns_to_go(rewards, self.discount).astype(np.float32)
+            else:
+                cut = outcome in CUT_OUTCOMES
+                final = self.rotated(final_observation[None]) if cut else None
+                targets = td_targets(self.target, states, rewards, self.discount, final)
+            self.memory.push(states, targets)
         losses = sgd_batches(self.sgd, self.memory, self.rng, self.config)
         if (episode + 1) % self.config.target_update == 0:
             self.copy_to_target()

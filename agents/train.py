@@ -3,8 +3,10 @@
 CrowdNav's procedure as the paper ran it:
 
 1. **Imitation**: ``il_episodes`` episodes with the robot driven by ORCA (safety space
-   0.15 m); every robot state of a success or collision episode goes to the replay memory with
-   its discounted return as value target; ``il_epochs`` epochs of SGD (lr 0.01, momentum 0.9,
+   0.15 m), in the world's scenario or ``il_scenario``; every robot state of a success or
+   collision episode goes to the replay memory with its discounted return as value target; a
+   shaper that ``learns_from_demonstrations`` (DTA's option) sees every demonstration;
+   ``il_epochs`` epochs of SGD (lr 0.01, momentum 0.9,
    batch 100) over the memory.
 2. **RL**: ``episodes`` episodes, epsilon-greedy with epsilon linear from 0.5 to 0.4 over all
    episodes (``epsilon_schedule="authors"``: 0.5 to 0.1 over 500, the authors' code). After
@@ -12,7 +14,8 @@ CrowdNav's procedure as the paper ran it:
    ``r + F + gamma_step V_target(s')`` (``r + F`` at the last step), then ``train_batches``
    batches of SGD (lr 0.001); the target network is copied every ``target_update`` episodes.
    Timeout episodes are not stored, as CrowdNav (``store_timeouts=True`` stores them,
-   bootstrapping at the truncation).
+   bootstrapping at the truncation). ``value_target="monte_carlo"`` stores each state with the
+   discounted return of the rest of its episode instead (no bootstrap, not even at a cut).
 3. **Evaluation**: ``test_episodes`` greedy episodes, no learning
    (:func:`crowdnav_pz.agents.evaluation.evaluate_policy`).
 
@@ -104,6 +107,7 @@ from crowdnav_pz.agents.episodes import (
     NoShaping,
     Shaper,
     play_episode,
+    replay_to_shaper,
 )
 from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.learner import Learner
@@ -346,14 +350,18 @@ class Trainer:
             velocity = demonstrator.act(observation)
             return self.policy.to_action(velocity, observation)
 
+        env = self.env if config.il_scenario == "same" else parallel_env(config.il_world)
         demonstrations = EpisodeCache()  # ORCA demonstrations are deterministic
         track = config.learned_humans  # the humans are ORCA here: their own demonstrations
+        shaper_learns = bool(getattr(self.shaper, "learns_from_demonstrations", False))
         for episode in progress_bar(range(config.il_episodes), self.progress, "imitation episodes"):
             self._stop_if_requested("during imitation; --resume restarts imitation")
             seed = episode_seed(config.seed, PHASE_IL, episode)
-            played = demonstrations.play(self.env, robot, self.humans, seed, track=track)
+            played = demonstrations.play(env, robot, self.humans, seed, track=track)
             if self.robot.stores(played.outcome):
                 self.robot.push_returns(played.observations, played.rewards)
+            if shaper_learns:
+                replay_to_shaper(self.shaper, played)
             for human in self.human_learners:
                 own = played.humans[human.name]
                 if human.stores(own.outcome):

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from crowdnav_pz.agents.presets import PRESET_NAMES
 from crowdnav_pz.cli.options import field_docs
 from crowdnav_pz.experiment.backends import ExecutionReport, ExperimentInterrupted, learnings
 from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS, parse_method
@@ -76,6 +77,7 @@ _MIRRORED: dict[str, _Mirror] = {
     "--store-timeouts": _Mirror(
         ExperimentConfig, "store_timeouts", {"action": "store_const", "const": True}, True
     ),
+    "--preset": _Mirror(ExperimentConfig, "preset", {"choices": PRESET_NAMES}, True),
     "--workers": _Mirror(ReproduceArgs, "workers", {"type": int}),
     "--resume": _Mirror(ReproduceArgs, "resume", {"action": "store_true"}),
     "--backend": _Mirror(ReproduceArgs, "backend", {"choices": BACKENDS}),
@@ -133,7 +135,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``reproduce`` (settings default to None: unset ones keep stored values)."""
-    _add_mirrored(parser, "--out", "--learnings", "--methods")
+    _add_mirrored(parser, "--out", "--preset", "--learnings", "--methods")
     parser.add_argument(
         "--ablation",
         action="store_true",
@@ -165,7 +167,14 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
             episodes=QUICK.episodes,
             test_episodes=QUICK.test_episodes,
         )
-    for name in ("learnings", "il_episodes", "episodes", "test_episodes", "store_timeouts"):
+    for name in (
+        "learnings",
+        "il_episodes",
+        "episodes",
+        "test_episodes",
+        "store_timeouts",
+        "preset",
+    ):
         if getattr(namespace, name) is not None:
             requested[name] = getattr(namespace, name)
     if namespace.methods is not None:

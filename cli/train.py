@@ -15,9 +15,17 @@ from crowdnav_pz.agents.cadrl import HUMAN_MODELS
 from crowdnav_pz.agents.config import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
+    IL_SCENARIOS,
+    VALUE_TARGETS,
     TrainConfig,
 )
 from crowdnav_pz.agents.evaluation import evaluate_policy
+from crowdnav_pz.agents.presets import (
+    PRESET_NAMES,
+    PRESETS,
+    check_preset,
+    preset_shaping_options,
+)
 from crowdnav_pz.agents.rundir import CONFIG_FILE
 from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
 from crowdnav_pz.cli.options import add_field_option, field_help
@@ -29,6 +37,7 @@ from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.shaping import (
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
+    SHAPING_OPTIONS,
     resolve_options,
 )
 
@@ -50,6 +59,8 @@ TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
     "human_shaping": SHAPING_METHODS,
     "human_model": HUMAN_MODELS,
     "epsilon_schedule": EPSILON_SCHEDULES,
+    "il_scenario": IL_SCENARIOS,
+    "value_target": VALUE_TARGETS,
 }
 """The named settings of :class:`TrainConfig` and their choices."""
 TRAIN_FLAGS: tuple[str, ...] = ("constrained_actions", "store_timeouts")
@@ -63,8 +74,17 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...]]] = {
     "--nrs-eta": ("eta", ("nrs",)),
     "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs")),
     "--shape-lookahead": ("shape_lookahead", ("dta", "nrs")),
+    "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",)),
 }
 """Shaping option flags -> (option name, the methods that take it)."""
+
+
+PRESET_HELP = (
+    "the settings to start from; explicit options win: "
+    + "; ".join(f"{name}: {preset.summary}" for name, preset in PRESETS.items())
+    + " (default paper)"
+)
+"""``--preset``'s help (``train`` and ``reproduce``)."""
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -72,13 +92,14 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     options not given keep the stored settings on ``--resume``, else the defaults)."""
     parser.add_argument("--out", type=Path, required=True, help="run directory")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    add_field_option(parser, TrainConfig, "preset", choices=PRESET_NAMES, help=PRESET_HELP)
     for name in TRAIN_COUNTS:
         add_field_option(parser, TrainConfig, name)
     add_field_option(parser, CrowdNavConfig, "num_humans")
     for name, choices in TRAIN_CHOICES.items():
         add_field_option(parser, TrainConfig, name, choices=choices)
     for flag, (name, methods) in SHAPING_FLAGS.items():
-        default = resolve_options(methods[0])[name]
+        default = SHAPING_OPTIONS[methods[0]][name]
         kind = type(default)
         extra: dict[str, Any] = (
             {"action": "store_const", "const": True}
@@ -127,6 +148,8 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         except ValueError as error:
             raise ValueError(f"{stored_path}: {error}") from None
     given: dict[str, Any] = {}
+    if namespace.preset is not None:  # under every explicit option
+        given.update(check_preset(namespace.preset).train, preset=namespace.preset)
     for name in (*TRAIN_COUNTS, *TRAIN_CHOICES):
         if getattr(namespace, name) is not None:
             given[name] = getattr(namespace, name)
@@ -138,10 +161,6 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         for flag, (name, _) in SHAPING_FLAGS.items()
         if getattr(namespace, flag[2:].replace("-", "_")) is not None
     }
-    method = given.get("shaping", base.shaping)
-    if options or "shaping" in given:
-        stored = base.shaping_options if method == base.shaping else {}
-        given["shaping_options"] = resolve_options(method, {**stored, **options})
     world = {
         name: getattr(namespace, name)
         for name in ("num_humans", *WORLD_CHOICES)
@@ -150,7 +169,15 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
     if world:
         fields = {f.name: getattr(base.world, f.name) for f in dataclasses.fields(CrowdNavConfig)}
         given["world"] = CrowdNavConfig(**{**fields, **world})
-    return dataclasses.replace(base, **given) if given else base
+    config = dataclasses.replace(base, **given) if given else base
+    method = config.shaping
+    if options or "shaping" in given or "preset" in given:
+        stored = base.shaping_options if method == base.shaping else {}
+        preset = preset_shaping_options(config.preset, method, config.step_discount)
+        # the preset's options, then the stored ones (on --resume), then the given ones
+        resolved = resolve_options(method, {**preset, **stored, **options})
+        config = dataclasses.replace(config, shaping_options=resolved)
+    return config
 
 
 def format_evaluation(metrics: dict[str, Any]) -> str:

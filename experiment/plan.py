@@ -43,6 +43,7 @@ from typing import Any
 
 from crowdnav_pz import __version__
 from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.presets import check_preset, preset_shaping_options
 from crowdnav_pz.experiment.methods import PAPER_METHODS, parse_method
 from crowdnav_pz.files.atomic import holds_files
 from crowdnav_pz.files.checked_json import read_json
@@ -83,6 +84,10 @@ class ExperimentConfig:
     """Greedy test episodes per learning (>= 1)."""
     store_timeouts: bool = _TRAIN_DEFAULTS.store_timeouts
     """Every learning also learns from timeout episodes (CrowdNav and the default drop them)."""
+    preset: str = "paper"
+    """The learnings' settings: ``paper`` (the paper's protocol) or ``robust`` (demonstrations
+    from random human starts; DTA with gamma_v = the step discount, alpha_v 0.1, V learned from
+    the demonstrations); a method's switched options flip the preset's values."""
 
     def __post_init__(self) -> None:
         if isinstance(self.methods, str) or not isinstance(self.methods, tuple | list):
@@ -97,16 +102,19 @@ class ExperimentConfig:
         check_count("learnings", self.learnings, 1)
         if not isinstance(self.store_timeouts, bool):
             raise ValueError(f"store_timeouts={self.store_timeouts!r} must be true or false")
+        check_preset(self.preset)
         self.train_config(names[0], 0)  # TrainConfig checks the budget and names the field
 
     def train_config(self, method: str, seed: int) -> TrainConfig:
         """The settings of one learning: ``crowdnav-pz train --shaping ... --seed seed``'s."""
         parsed = parse_method(method)
+        base = TrainConfig.from_preset(self.preset)
+        preset_options = preset_shaping_options(self.preset, parsed.shaping, base.step_discount)
         return dataclasses.replace(
-            _TRAIN_DEFAULTS,
+            base,
             seed=seed,
             shaping=parsed.shaping,
-            shaping_options=parsed.shaping_options,
+            shaping_options=parsed.options_over(preset_options),
             il_episodes=self.il_episodes,
             episodes=self.episodes,
             test_episodes=self.test_episodes,
@@ -114,8 +122,12 @@ class ExperimentConfig:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready settings."""
-        return {**dataclasses.asdict(self), "methods": list(self.methods)}
+        """JSON-ready settings (``preset`` left out when it is ``paper``: the paper's
+        ``experiment.json`` stays as it was)."""
+        data = {**dataclasses.asdict(self), "methods": list(self.methods)}
+        if data["preset"] == "paper":
+            del data["preset"]
+        return data
 
     @classmethod
     def from_dict(cls, data: object) -> ExperimentConfig:

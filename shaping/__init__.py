@@ -28,6 +28,7 @@ Depends on numpy and ``crowdnav_pz`` only (no torch, no ``agents``).
 from crowdnav_pz.shaping.base import PHASES, NoShaper, SeriesShaper
 from crowdnav_pz.shaping.dta import DTAShaper
 from crowdnav_pz.shaping.factory import (
+    RECORDED_WHEN_SET,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     SHAPING_OPTIONS,
@@ -54,6 +55,7 @@ __all__ = [
     "CONE_LOW_DEG",
     "MAX_ABSTRACT_STATES",
     "PHASES",
+    "RECORDED_WHEN_SET",
     "SHAPING_METHODS",
     "SHAPING_OPTIONS",
     "SHAPING_OPTION_HELP",

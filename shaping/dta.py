@@ -62,6 +62,10 @@ class DTAShaper(SeriesShaper):
         zero_terminal_potential: the potential of a terminal ``s'`` is 0 (paper: no).
         shape_lookahead: the learner adds ``F`` to its action lookahead through
             :meth:`potential_batch` (paper: no); stored and reported only.
+        learn_from_demonstrations: the learner also plays its imitation demonstrations
+            through this shaper before RL (:attr:`learns_from_demonstrations`), so that ``V``
+            is learned from them (the paper's future work; paper: no); stored and reported
+            only.
 
     Raises:
         ValueError: naming the bad argument, its value and the accepted range.
@@ -79,6 +83,7 @@ class DTAShaper(SeriesShaper):
         update_on_failure: bool = False,
         zero_terminal_potential: bool = False,
         shape_lookahead: bool = False,
+        learn_from_demonstrations: bool = False,
     ) -> None:
         if not isinstance(series, SubgoalSeries):
             raise ValueError(f"series={series!r} must be a SubgoalSeries")
@@ -88,6 +93,7 @@ class DTAShaper(SeriesShaper):
         self._update_on_failure = check_flag("update_on_failure", update_on_failure)
         self._zero_terminal = check_flag("zero_terminal_potential", zero_terminal_potential)
         self._lookahead = check_flag("shape_lookahead", shape_lookahead)
+        self._demonstrations = check_flag("learn_from_demonstrations", learn_from_demonstrations)
         self._values = np.zeros(series.num_states)
         self._r_h = 0.0
         self._k = 0
@@ -96,19 +102,27 @@ class DTAShaper(SeriesShaper):
     @property
     def options(self) -> dict[str, object]:
         """``alpha_v``, ``gamma_v``, ``update_on_failure``, ``zero_terminal_potential``,
-        ``shape_lookahead``."""
-        return {
+        ``shape_lookahead``, and ``learn_from_demonstrations`` when set."""
+        options: dict[str, object] = {
             "alpha_v": self._alpha_v,
             "gamma_v": self._gamma_v,
             "update_on_failure": self._update_on_failure,
             "zero_terminal_potential": self._zero_terminal,
             "shape_lookahead": self._lookahead,
         }
+        if self._demonstrations:  # left out at its default: the paper's records stay as they are
+            options["learn_from_demonstrations"] = True
+        return options
 
     @property
     def shape_lookahead(self) -> bool:
         """Whether the learner should add ``F`` to its action lookahead."""
         return self._lookahead
+
+    @property
+    def learns_from_demonstrations(self) -> bool:
+        """Whether the learner should play its imitation demonstrations through this shaper."""
+        return self._demonstrations
 
     @property
     def values(self) -> np.ndarray:

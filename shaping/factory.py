@@ -29,6 +29,7 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
                 "update_on_failure": False,
                 "zero_terminal_potential": False,
                 "shape_lookahead": False,
+                "learn_from_demonstrations": False,
             }
         ),
         "nrs": MappingProxyType(
@@ -42,6 +43,11 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
 )
 """Each method's options and their defaults (read-only)."""
 
+RECORDED_WHEN_SET: frozenset[str] = frozenset({"learn_from_demonstrations"})
+"""Options that :func:`resolve_options` leaves out of its result at their default, so that the
+records (a run's ``config.json``, a shaper's state) of runs that do not use them hold exactly the
+paper's options."""
+
 SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
     {
         "alpha_v": "learning rate of DTA's abstract value table V(z), in (0, 1]",
@@ -50,6 +56,8 @@ SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
         "zero_terminal_potential": "the potential of a terminal state is 0 (so F = -Phi(s))",
         "shape_lookahead": "the learner adds F to its action lookahead (via potential_batch)",
         "eta": "NRS: the potential of a subgoal state, a finite number",
+        "learn_from_demonstrations": "DTA: learn V(z) from the imitation demonstrations too, "
+        "before RL starts (else V is 0 until the learner first succeeds)",
     }
 )
 """One line of help per option name, for a CLI."""
@@ -62,6 +70,7 @@ _CHECKS = MappingProxyType(
         "update_on_failure": check_flag,
         "zero_terminal_potential": check_flag,
         "shape_lookahead": check_flag,
+        "learn_from_demonstrations": check_flag,
     }
 )
 
@@ -83,7 +92,8 @@ def resolve_options(method: str, options: Mapping[str, object] | None = None) ->
 
     Returns:
         a new dict of plain Python values (floats and bools), in :data:`SHAPING_OPTIONS`'
-        order, fit for a run's config record.
+        order, fit for a run's config record; options of :data:`RECORDED_WHEN_SET` are left
+        out at their default.
 
     Raises:
         ValueError: on an unknown method, an option the method does not take (naming it and
@@ -99,7 +109,12 @@ def resolve_options(method: str, options: Mapping[str, object] | None = None) ->
                 f"shaping option {name!r} is unknown for method {method!r}; accepted: {listing}"
             )
     merged = {**accepted, **options}
-    return {name: _CHECKS[name](name, merged[name]) for name in accepted}
+    resolved = {name: _CHECKS[name](name, merged[name]) for name in accepted}
+    return {
+        name: value
+        for name, value in resolved.items()
+        if name not in RECORDED_WHEN_SET or value != accepted[name]
+    }
 
 
 def make_shaper(

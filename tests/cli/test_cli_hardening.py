@@ -54,7 +54,7 @@ from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments
 from crowdnav_pz.experiment.plan import ExperimentConfig, experiment_record
 from crowdnav_pz.files.checked_json import write_json
-from crowdnav_pz.shaping import SHAPING_OPTIONS
+from crowdnav_pz.shaping import RECORDED_WHEN_SET, SHAPING_OPTIONS
 
 ARENA = "@ARENA@"
 """Placeholder in drawn argv for the example's directory (a fresh copy of the template)."""
@@ -68,6 +68,7 @@ SHAPINGS = ("none", "dta", "nrs")
 HUMANS = ("orca", "linear", "cadrl")
 HUMAN_MODELS = ("constant_velocity", "orca")
 EPSILON_SCHEDULES = ("paper", "authors")
+IL_SCENARIOS = ("same", "circle_crossing", "square_crossing")  # "paper" needs 1 human
 BACKENDS = ("local", "ray")
 VIEWERS = ("none", "spawn", "serve")
 WORLD = frozenset({"--scenario", "--num-humans"})
@@ -81,6 +82,7 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...], bool]] = {
     "--nrs-eta": ("eta", ("nrs",), True),
     "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs"), False),
     "--shape-lookahead": ("shape_lookahead", ("dta", "nrs"), False),
+    "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",), False),
 }
 SHAPING = frozenset({"--shaping", *SHAPING_FLAGS})
 # train count option -> (TrainConfig field, lowest accepted value, highest drawn valid value)
@@ -591,6 +593,8 @@ def train_valid(draw: st.DrawFn, out: bool = True) -> dict[str, str | None]:
     _maybe(draw, options, "--human-shaping", st.sampled_from(shapings))
     _maybe(draw, options, "--human-model", st.sampled_from(HUMAN_MODELS))
     _maybe(draw, options, "--epsilon-schedule", st.sampled_from(EPSILON_SCHEDULES))
+    _maybe(draw, options, "--il-scenario", st.sampled_from(IL_SCENARIOS))
+    _maybe(draw, options, "--value-target", st.sampled_from(("td", "monte_carlo")))
     _maybe(draw, options, "--reward", st.sampled_from(REWARDS))
     for flag in ("--constrained-actions", "--store-timeouts", "--no-progress"):
         _maybe(draw, options, flag, None)
@@ -1202,7 +1206,10 @@ def test_train_config_takes_the_given_values(
     for option, (name, _, _) in TRAIN_COUNTS.items():
         expected = _int(options, option) if option in options else getattr(defaults, name)
         assert getattr(config, name) == expected, option
-    for option in ("--human", "--human-shaping", "--human-model", "--epsilon-schedule"):
+    for option in (
+        "--human", "--human-shaping", "--human-model", "--epsilon-schedule", "--il-scenario",
+        "--value-target",
+    ):  # fmt: skip
         name = option[2:].replace("-", "_")
         assert getattr(config, name) == options.get(option, getattr(defaults, name)), option
     for option in ("--constrained-actions", "--store-timeouts"):
@@ -1211,7 +1218,11 @@ def test_train_config_takes_the_given_values(
     assert config.shaping == (method or defaults.shaping)
     expected_options: dict[str, object] = {}
     if method is not None:  # every option of the method, the given ones as given
-        expected_options = dict(SHAPING_OPTIONS[method])
+        expected_options = {
+            name: value
+            for name, value in SHAPING_OPTIONS[method].items()
+            if name not in RECORDED_WHEN_SET  # recorded only when set
+        }
         for flag, (name, _, takes_value) in SHAPING_FLAGS.items():
             if flag in options:
                 value = options[flag]

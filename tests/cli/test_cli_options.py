@@ -17,7 +17,7 @@ from crowdnav_pz.cli.train import (
     TRAIN_FLAGS,
     add_train_arguments,
 )
-from crowdnav_pz.shaping import resolve_options
+from crowdnav_pz.shaping import SHAPING_OPTIONS
 
 
 def _train_actions() -> dict[str, argparse.Action]:
@@ -53,7 +53,7 @@ def test_train_options_carry_the_fields_docs_and_defaults() -> None:
 def test_shaping_flags_show_the_methods_defaults() -> None:
     actions = _train_actions()
     for flag, (name, methods) in SHAPING_FLAGS.items():
-        default = resolve_options(methods[0])[name]
+        default = SHAPING_OPTIONS[methods[0]][name]
         if not isinstance(default, bool):
             assert actions[flag].help.endswith(f"(default {default})"), flag
 

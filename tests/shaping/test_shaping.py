@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from crowdnav_pz import OUTCOMES, parallel_env
 from crowdnav_pz.shaping import (
     ANGLE_TOLERANCE_DEG,
+    RECORDED_WHEN_SET,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     SHAPING_OPTIONS,
@@ -474,7 +475,7 @@ def test_dta_outcome_may_come_with_the_step_or_with_end_episode():
 
 def test_dta_with_the_papers_defaults():
     shaper = make_shaper("dta", gamma=GAMMA, num_humans=1)
-    assert shaper.options == dict(SHAPING_OPTIONS["dta"])
+    assert shaper.options == _recorded_defaults("dta")
     shaper.reset(FRONT)
     shaper.step(FRONT, -0.2, FRONT, False)
     shaper.step(FRONT, -0.1, BEHIND, False)  # r_h = -0.2 + 0.9 * -0.1 = -0.29, k = 2
@@ -758,12 +759,28 @@ def test_protocol_misuse_is_reported():
         shaper.end_episode("collision")
 
 
+def _recorded_defaults(method):
+    """A method's default options as recorded: those added later only when set."""
+    return {k: v for k, v in SHAPING_OPTIONS[method].items() if k not in RECORDED_WHEN_SET}
+
+
+def test_options_added_later_are_recorded_only_when_set():
+    assert {"learn_from_demonstrations"} == RECORDED_WHEN_SET
+    assert "learn_from_demonstrations" not in resolve_options("dta")
+    set_ = resolve_options("dta", {"learn_from_demonstrations": True})
+    assert set_["learn_from_demonstrations"] is True
+    shaper = make_shaper("dta", gamma=GAMMA, num_humans=1, learn_from_demonstrations=True)
+    assert shaper.learns_from_demonstrations and shaper.options == set_
+    with pytest.raises(ValueError, match="learn_from_demonstrations"):
+        resolve_options("dta", {"learn_from_demonstrations": 2})
+
+
 def test_options_table_matches_the_shapers():
     assert set(SHAPING_OPTIONS) == set(SHAPING_METHODS)
     for method in SHAPING_METHODS:
         shaper = make_shaper(method, gamma=GAMMA, num_humans=1)
         assert shaper.method == method
-        assert shaper.options == dict(SHAPING_OPTIONS[method]) == resolve_options(method)
+        assert shaper.options == _recorded_defaults(method) == resolve_options(method)
         assert all(name in SHAPING_OPTION_HELP for name in SHAPING_OPTIONS[method])
     resolved = resolve_options("nrs", {"eta": np.float32(3.0), "shape_lookahead": np.True_})
     assert resolved == {"eta": 3.0, "zero_terminal_potential": False, "shape_lookahead": True}
