@@ -309,6 +309,18 @@ def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
     return hidden.numpy().astype(np.float64).reshape(rotated.shape[:-1])
 
 
+def observation_values(
+    network: ValueNetwork, observations: np.ndarray, *, unicycle: bool = False
+) -> np.ndarray:
+    """CADRL's value of agents' observations ``(..., 9 + 5 H)`` as float64 ``(...)``.
+
+    The pairwise rule of :meth:`CADRLPolicy.scores`: the network's value of each rotated joint
+    state with one other agent, the minimum over the ``H`` others (the worst one decides).
+    """
+    rotated = rotate(joint_states(np.asarray(observations)), unicycle=unicycle)
+    return evaluate(network, rotated).min(axis=-1)
+
+
 def _forward(network: ValueNetwork, rotated: torch.Tensor, hidden: list[torch.Tensor]) -> None:
     """Values of rotated states ``(N, 13)`` into preallocated ``hidden`` outputs.
 

@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from crowdnav_pz.cli import record, reproduce, rollout, train
+from crowdnav_pz.cli import diagnose, record, reproduce, rollout, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +48,14 @@ def build_parser() -> argparse.ArgumentParser:
             description="Record greedy episodes of a trained run to a headless .rrd file.",
         )
     )
+    diagnose.add_arguments(
+        commands.add_parser(
+            "diagnose",
+            help="value maps, greedy paths and training outcomes of a trained run (PNG, JSON)",
+            description="Why a learning works or fails: V over the plane after imitation and "
+            "after RL with the greedy paths, and the RL episodes' outcomes and stored share.",
+        )
+    )
     record.add_inspect_arguments(
         commands.add_parser(
             "inspect", help="print the episodes of a .rrd recording (steps, outcome, ...)"
@@ -66,6 +74,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "evaluate": train.evaluate_main,
         "record": record.record_main,
         "inspect": record.inspect_main,
+        "diagnose": diagnose.diagnose_main,
         "reproduce": reproduce.reproduce_main,
     }
     try:

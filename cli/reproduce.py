@@ -37,7 +37,7 @@ from crowdnav_pz.experiment.plan import (
     read_aggregation,
     resolve_experiment,
 )
-from crowdnav_pz.experiment.reports import OUTPUT_FILES, table_markdown
+from crowdnav_pz.experiment.reports import OUTPUT_FILES, comparisons_text, table_markdown
 from crowdnav_pz.experiment.runner import run_experiment
 from crowdnav_pz.files.atomic import check_output_directory
 
@@ -233,5 +233,6 @@ def reproduce_main(namespace: argparse.Namespace) -> int:
         )
         return 1
     print(table_markdown(result), end="")
+    print(comparisons_text(result), end="")
     print(f"experiment directory: {args.out} ({', '.join(OUTPUT_FILES)})")
     return 0

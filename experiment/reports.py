@@ -20,6 +20,10 @@ atomically (:mod:`crowdnav_pz.files.atomic`), from an
   ``{"mean", "standard_error", "count", "values"[, "paper"]}`` (NaN as ``null``), with
   ``first_reach`` also giving ``reached`` and the per-learning ``episodes`` (``null`` where
   never reached);
+* ``comparisons.md``, ``comparisons.json`` (checksummed JSON): every ordered pair of methods
+  on final success, total reward and first reach, paired by seed, with a bootstrap confidence
+  interval of the mean difference and whether the paper's ordering DTA >= CADRL > NRS holds
+  at that confidence (:mod:`crowdnav_pz.experiment.comparisons`);
 * ``curves_total_reward.png``, ``curves_navigation_time.png``: one line (mean) and shaded band
   (± standard error) per method, drawn by :func:`crowdnav_pz.viz.plots.plot_curves`; the
   total-reward plot marks the threshold.
@@ -35,6 +39,13 @@ from pathlib import Path
 from typing import Any
 
 from crowdnav_pz import __version__
+from crowdnav_pz.experiment.comparisons import (
+    BOOTSTRAP_SAMPLES,
+    BOOTSTRAP_SEED,
+    CONFIDENCE,
+    comparisons_markdown,
+    paper_ordering,
+)
 from crowdnav_pz.experiment.statistics import TABLE_METRICS, Aggregate, MethodSummary, Statistic
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import write_json
@@ -46,6 +57,8 @@ OUTPUT_FILES: tuple[str, ...] = (
     "table.md",
     "table.csv",
     "results.json",
+    "comparisons.md",
+    "comparisons.json",
 )
 """What an experiment writes next to ``experiment.json`` and ``runs/``."""
 CURVE_COLUMNS: tuple[str, ...] = (
@@ -221,6 +234,36 @@ def results_record(result: Aggregate, base: Path | None = None) -> dict[str, Any
     }
 
 
+def comparisons_record(result: Aggregate) -> dict[str, Any]:
+    """``comparisons.json``: the paired comparisons and the paper's ordering per metric."""
+    return {
+        "crowdnav_pz_version": __version__,
+        "window": result.window,
+        "threshold": result.threshold,
+        "bootstrap": {
+            "samples": BOOTSTRAP_SAMPLES,
+            "seed": BOOTSTRAP_SEED,
+            "confidence": CONFIDENCE,
+            "method": "percentile bootstrap of the mean over seeds of A - B",
+        },
+        "first_reach": (
+            "first training episode whose running mean of total reward reaches the threshold; "
+            "a learning that never reaches it counts as its number of RL episodes"
+        ),
+        "comparisons": [comparison.to_dict() for comparison in result.comparisons],
+        "paper_ordering": paper_ordering(result.comparisons),
+    }
+
+
+def comparisons_text(result: Aggregate) -> str:
+    """``comparisons.md``."""
+    labels = {summary.method: summary.label for summary in result.summaries}
+    return (
+        f"# Paired comparisons (threshold {result.threshold:g}, window {result.window})\n\n"
+        + comparisons_markdown(result.comparisons, labels)
+    )
+
+
 def write_outputs(result: Aggregate, out: Path) -> list[Path]:
     """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
     from crowdnav_pz.viz.plots import CurveBand, plot_curves
@@ -231,12 +274,15 @@ def write_outputs(result: Aggregate, out: Path) -> list[Path]:
         ("curves.csv", curves_csv(result)),
         ("table.md", table_markdown(result)),
         ("table.csv", table_csv(result)),
+        ("comparisons.md", comparisons_text(result)),
     ):
         with atomic_open(out / name) as handle:
             handle.write(text)
         written.append(out / name)
     write_json(out / "results.json", results_record(result, base=out))
     written.append(out / "results.json")
+    write_json(out / "comparisons.json", comparisons_record(result))
+    written.append(out / "comparisons.json")
     note = (
         f"running mean of {result.window} episodes; line: mean, band: ± standard error "
         "over learnings"

@@ -16,6 +16,9 @@ unshaped discounted return of every RL episode, the "total reward") and ``naviga
   ``>= threshold`` (:func:`first_reach`); a learning that never reaches it counts as "not
   reached" and is left out of the mean and standard error (``reach`` of
   :class:`MethodSummary`: "reached in k/n").
+* Comparisons: every ordered pair of methods, paired by seed, with bootstrap intervals
+  (:mod:`crowdnav_pz.experiment.comparisons`; there a learning that never reaches the
+  threshold counts as its number of RL episodes).
 
 :func:`aggregate` reads the run directories; :func:`aggregate_runs` is the same on data
 already read, with no file access.
@@ -31,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz.agents.rundir import EPISODES_FILE, EVALUATION_FILE, read_episodes
+from crowdnav_pz.experiment.comparisons import Comparison, compare_methods
 from crowdnav_pz.experiment.methods import PAPER_RESULTS, method_label
 from crowdnav_pz.experiment.plan import REACH_THRESHOLD, WINDOW, check_count
 from crowdnav_pz.files.checked_json import read_json
@@ -191,6 +195,8 @@ class Aggregate:
     """Table rows, in method order."""
     curves: tuple[MethodCurves, ...]
     """Curves, in method order."""
+    comparisons: tuple[Comparison, ...] = ()
+    """Every ordered pair of methods, paired by seed (:mod:`crowdnav_pz.experiment.comparisons`)."""
 
 
 def aggregate(
@@ -207,10 +213,15 @@ def aggregate(
 def aggregate_runs(
     runs: Mapping[str, Sequence[RunData]], window: int = WINDOW, threshold: float = REACH_THRESHOLD
 ) -> Aggregate:
-    """:func:`aggregate` on data already read (pure: no file access)."""
+    """:func:`aggregate` on data already read (pure: no file access).
+
+    Each method's learnings are in seed order (learning ``i`` has seed ``i``, as the
+    experiment's runs are listed), so that the methods are compared pair by pair per seed.
+    """
     check_count("window", window, 1)
     summaries = []
     curves = []
+    paired: dict[str, dict[str, list[float | None]]] = {}
     for method, data in runs.items():
         if not data:
             raise ValueError(f"method {method!r} has no finished learning to aggregate")
@@ -232,7 +243,18 @@ def aggregate_runs(
             )
         )
         curves.append(_curves(method, label, data, window))
-    return Aggregate(window, float(threshold), tuple(summaries), tuple(curves))
+        paired[method] = {
+            "success_rate": [_metric(run, "success_rate") for run in data],
+            "total_reward": [_metric(run, "total_reward") for run in data],
+            # never reached: censored at the learning's RL episodes
+            "first_reach": [
+                float(len(run.returns) if episode is None else episode)
+                for run, episode in zip(data, reached, strict=True)
+            ],
+        }
+    return Aggregate(
+        window, float(threshold), tuple(summaries), tuple(curves), compare_methods(paired)
+    )
 
 
 def _metric(run: RunData, key: str) -> float | None:

@@ -120,6 +120,78 @@ def plot_curves(
     return _save_atomically(figure, Path(path))
 
 
+@dataclass(frozen=True)
+class ValuePanel:
+    """One value map: a scalar field over the plane with paths drawn on it."""
+
+    title: str
+    """Panel title."""
+    xs: np.ndarray
+    """Grid x coordinates (m), ``(W,)``."""
+    ys: np.ndarray
+    """Grid y coordinates (m), ``(H,)``."""
+    values: np.ndarray
+    """The field at each grid point, ``(H, W)`` (row ``i`` at ``ys[i]``)."""
+    robot_path: np.ndarray | None = None
+    """The robot's positions (m), ``(T, 2)``, drawn solid, start marked."""
+    human_paths: tuple[np.ndarray, ...] = ()
+    """Each human's positions (m), ``(T, 2)``, drawn dashed, start marked."""
+    demonstrations: tuple[np.ndarray, ...] = ()
+    """Further robot paths (m), ``(T, 2)`` each, drawn thin and grey."""
+    goal: tuple[float, float] | None = None
+    """The robot's goal (m), drawn as a star."""
+
+
+def plot_value_maps(
+    path: str | os.PathLike[str],
+    panels: Sequence[ValuePanel],
+    *,
+    note: str = "",
+    colorbar: str = "V",
+    panel_size: float = 4.2,
+    dpi: int = 120,
+) -> Path:
+    """Draw ``panels`` side by side into one PNG at ``path`` (written atomically).
+
+    Each panel has its own colour scale and colour bar (labelled ``colorbar``); equal axes
+    in m.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    if not panels:
+        raise ValueError("plot_value_maps needs at least one panel")
+    figure = Figure(
+        figsize=(panel_size * len(panels) + 0.6, panel_size + 0.6), dpi=dpi, layout="constrained"
+    )
+    FigureCanvasAgg(figure)
+    for index, panel in enumerate(panels):
+        axes = figure.add_subplot(1, len(panels), index + 1)
+        mesh = axes.pcolormesh(panel.xs, panel.ys, panel.values, shading="auto", cmap="viridis")
+        figure.colorbar(mesh, ax=axes, label=colorbar, shrink=0.85)
+        for demonstration in panel.demonstrations:
+            axes.plot(*np.asarray(demonstration).T, color="0.85", linewidth=0.6)
+        for human in panel.human_paths:
+            human = np.asarray(human)
+            axes.plot(*human.T, color="tab:orange", linestyle="--", linewidth=1.2)
+            axes.plot(*human[0], "o", color="tab:orange", markersize=5)
+        if panel.robot_path is not None:
+            robot = np.asarray(panel.robot_path)
+            axes.plot(*robot.T, color="white", linewidth=1.8)
+            axes.plot(*robot[0], "o", color="white", markersize=6, markeredgecolor="black")
+        if panel.goal is not None:
+            axes.plot(*panel.goal, "*", color="red", markersize=12, markeredgecolor="black")
+        axes.set_xlim(float(panel.xs[0]), float(panel.xs[-1]))
+        axes.set_ylim(float(panel.ys[0]), float(panel.ys[-1]))
+        axes.set_aspect("equal")
+        axes.set_xlabel("x (m)")
+        axes.set_ylabel("y (m)")
+        axes.set_title(panel.title, fontsize="medium")
+    if note:
+        figure.supxlabel(note, fontsize="small")
+    return _save_atomically(figure, Path(path))
+
+
 def _save_atomically(figure: Figure, path: Path) -> Path:
     """``figure`` as PNG at ``path``, written atomically (temporary sibling, fsync, rename)."""
     with atomic_open(path, "wb") as handle:

@@ -1104,6 +1104,8 @@ def test_bad_paths_are_rejected_before_any_work(
         ["record"],
         ["inspect"],
         ["reproduce"],
+        ["diagnose"],
+        ["diagnose", "x"],
         ["rollout", "--seed"],
         ["record", "x", "--out"],
     ],

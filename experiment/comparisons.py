@@ -1,0 +1,194 @@
+"""Paired comparisons of an experiment's methods over seeds, with bootstrap confidence intervals.
+
+Learning ``i`` of every method uses seed ``i`` (the same demonstrations, the same test
+episodes), so methods are compared pair by pair over the seeds they share: for each ordered
+pair of methods ``(A, B)`` (table order, ``A`` before ``B``) and each metric, the differences
+``d_i = A_i - B_i`` over the shared seeds, their mean, and a percentile bootstrap confidence
+interval of that mean (:data:`BOOTSTRAP_SAMPLES` resamples of the seeds with replacement, from
+``numpy.random.default_rng(BOOTSTRAP_SEED)``: the same inputs give the same interval).
+
+Metrics (:data:`COMPARED`):
+
+* ``success_rate``: greedy test success rate after learning (higher is better);
+* ``total_reward``: greedy test total reward (higher is better);
+* ``first_reach``: the first training episode at which the running mean of total reward
+  reaches the threshold (lower is better). A learning that never reaches it counts as its
+  number of RL episodes (censored at the budget: a conservative reading that never favours a
+  method for failing).
+
+A difference is *detected* when its interval excludes 0; ``better`` names the method it
+favours (``"-"`` when none). :func:`paper_ordering` then says whether the paper's ordering
+DTA >= CADRL > NRS holds at that confidence: "DTA >= CADRL" unless CADRL is detected better,
+"CADRL > NRS" only if CADRL is detected better.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+BOOTSTRAP_SAMPLES = 10_000
+"""Bootstrap resamples of the seeds."""
+BOOTSTRAP_SEED = 0
+"""Seed of the bootstrap's generator."""
+CONFIDENCE = 0.95
+"""Two-sided confidence of the intervals."""
+COMPARED: Mapping[str, bool] = {"success_rate": True, "total_reward": True, "first_reach": False}
+"""Compared metric -> whether higher is better."""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One metric of one ordered pair of methods, paired over seeds."""
+
+    first: str
+    """Method ``A``."""
+    second: str
+    """Method ``B``."""
+    metric: str
+    """A key of :data:`COMPARED`."""
+    pairs: int
+    """Seeds both methods have."""
+    difference: float
+    """Mean over the seeds of ``A - B`` (NaN without pairs)."""
+    low: float
+    """Lower end of the bootstrap interval of the mean difference."""
+    high: float
+    """Upper end."""
+    better: str
+    """The method the interval favours, or ``"-"`` when it contains 0."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN as None)."""
+
+        def number(value: float) -> float | None:
+            return None if not np.isfinite(value) else float(value)
+
+        return {
+            "first": self.first,
+            "second": self.second,
+            "metric": self.metric,
+            "pairs": self.pairs,
+            "difference": number(self.difference),
+            "low": number(self.low),
+            "high": number(self.high),
+            "better": self.better,
+        }
+
+
+def bootstrap_interval(
+    differences: np.ndarray,
+    samples: int = BOOTSTRAP_SAMPLES,
+    confidence: float = CONFIDENCE,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
+    """``(mean, low, high)`` of the mean of ``differences`` ``(n,)``: the percentile bootstrap
+    interval over ``samples`` resamples with replacement; NaNs without differences."""
+    differences = np.asarray(differences, dtype=float)
+    if len(differences) == 0:
+        return float("nan"), float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(differences), size=(samples, len(differences)))
+    means = differences[picks].mean(axis=1)
+    tail = (1.0 - confidence) / 2.0
+    low, high = np.quantile(means, [tail, 1.0 - tail])
+    return float(differences.mean()), float(low), float(high)
+
+
+def compare_methods(
+    values: Mapping[str, Mapping[str, Sequence[float | None]]],
+    samples: int = BOOTSTRAP_SAMPLES,
+    confidence: float = CONFIDENCE,
+) -> tuple[Comparison, ...]:
+    """Every ordered pair of methods (in mapping order) on every metric of :data:`COMPARED`.
+
+    Args:
+        values: method -> metric -> one value per seed ``0 .. n-1`` (None: that learning lacks
+            it, so its seed is left out of the pairs).
+        samples: bootstrap resamples.
+        confidence: two-sided confidence.
+    """
+    methods = list(values)
+    comparisons = []
+    for index, first in enumerate(methods):
+        for second in methods[index + 1 :]:
+            for metric, higher in COMPARED.items():
+                a, b = values[first][metric], values[second][metric]
+                pairs = [
+                    (x, y) for x, y in zip(a, b, strict=False) if x is not None and y is not None
+                ]
+                differences = np.array([x - y for x, y in pairs], dtype=float)
+                mean, low, high = bootstrap_interval(differences, samples, confidence)
+                better = "-"
+                if pairs and (low > 0 or high < 0):
+                    a_higher = low > 0
+                    better = first if a_higher == higher else second
+                comparisons.append(
+                    Comparison(first, second, metric, len(pairs), mean, low, high, better)
+                )
+    return tuple(comparisons)
+
+
+def paper_ordering(comparisons: Sequence[Comparison]) -> dict[str, Any]:
+    """Whether DTA >= CADRL > NRS holds, per metric, at the intervals' confidence.
+
+    Returns:
+        ``{metric: {"dta >= none": bool, "none > nrs": bool, "holds": bool}}`` for the
+        metrics where the experiment has the methods ``dta``, ``none`` and ``nrs``; empty
+        otherwise.
+    """
+    found = {(c.first, c.second, c.metric): c for c in comparisons}
+
+    def favoured(a: str, b: str, metric: str) -> str | None:
+        comparison = found.get((a, b, metric)) or found.get((b, a, metric))
+        return None if comparison is None else comparison.better
+
+    verdict: dict[str, Any] = {}
+    for metric in COMPARED:
+        dta_none = favoured("dta", "none", metric)
+        none_nrs = favoured("none", "nrs", metric)
+        if dta_none is None or none_nrs is None:
+            continue
+        first = dta_none != "none"
+        second = none_nrs == "none"
+        verdict[metric] = {"dta >= none": first, "none > nrs": second, "holds": first and second}
+    return verdict
+
+
+def comparisons_markdown(
+    comparisons: Sequence[Comparison],
+    labels: Mapping[str, str],
+    confidence: float = CONFIDENCE,
+) -> str:
+    """The comparisons as a Markdown table, then the paper's ordering per metric."""
+    percent = f"{confidence:.0%}"
+    lines = [
+        f"| A | B | metric | seeds | mean of A - B | {percent} interval | favours |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for c in comparisons:
+        interval = "n/a" if not np.isfinite(c.low) else f"[{c.low:.3g}, {c.high:.3g}]"
+        difference = "n/a" if not np.isfinite(c.difference) else f"{c.difference:.3g}"
+        favours = labels.get(c.better, c.better)
+        lines.append(
+            f"| {labels.get(c.first, c.first)} | {labels.get(c.second, c.second)} | {c.metric} "
+            f"| {c.pairs} | {difference} | {interval} | {favours} |"
+        )
+    lines.append("")
+    lines.append(
+        f"Paired over seeds (learning i of each method has seed i); percentile bootstrap of the "
+        f"mean difference, {BOOTSTRAP_SAMPLES} resamples, {percent} two-sided. first_reach: "
+        "the first training episode whose running mean of total reward reaches the threshold "
+        "(lower is better; never reached counts as the learning's RL episodes)."
+    )
+    for metric, verdict in paper_ordering(comparisons).items():
+        lines.append(
+            f"- {metric}: the paper's ordering DTA >= CADRL > NRS "
+            f"{'holds' if verdict['holds'] else 'does not hold'} at {percent} "
+            f"(DTA >= CADRL: {'yes' if verdict['dta >= none'] else 'no'}; CADRL > NRS: "
+            f"{'yes' if verdict['none > nrs'] else 'no'})."
+        )
+    return "\n".join(lines) + "\n"

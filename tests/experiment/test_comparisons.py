@@ -1,0 +1,111 @@
+"""Paired comparisons of an experiment's methods: bootstrap intervals, the paper's ordering."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from crowdnav_pz.experiment.comparisons import (
+    BOOTSTRAP_SAMPLES,
+    bootstrap_interval,
+    compare_methods,
+    comparisons_markdown,
+    paper_ordering,
+)
+from crowdnav_pz.experiment.reports import comparisons_record
+from crowdnav_pz.experiment.statistics import RunData, aggregate_runs
+
+
+def _values(success, reward, reach):
+    return {"success_rate": success, "total_reward": reward, "first_reach": reach}
+
+
+def test_bootstrap_interval_of_constant_and_of_spread_differences():
+    assert bootstrap_interval(np.full(7, 0.25)) == (0.25, 0.25, 0.25)
+    mean, low, high = bootstrap_interval(np.array([-1.0, 1.0, -1.0, 1.0, 0.0, 0.0]))
+    assert mean == 0.0 and low < 0.0 < high
+    # the percentile interval of the mean lies within the differences' range, and is seeded
+    again = bootstrap_interval(np.array([-1.0, 1.0, -1.0, 1.0, 0.0, 0.0]))
+    assert again == (mean, low, high) and low >= -1.0 and high <= 1.0
+    assert all(math.isnan(x) for x in bootstrap_interval(np.zeros(0)))
+
+
+def test_bootstrap_interval_matches_a_direct_resampling():
+    differences = np.array([0.3, -0.1, 0.2, 0.5, 0.0])
+    rng = np.random.default_rng(0)
+    picks = rng.integers(0, 5, size=(BOOTSTRAP_SAMPLES, 5))
+    expected = np.quantile(differences[picks].mean(axis=1), [0.025, 0.975])
+    _, low, high = bootstrap_interval(differences)
+    assert (low, high) == pytest.approx(tuple(expected))
+
+
+def test_compare_methods_names_the_favoured_method_per_metric_direction():
+    values = {
+        "dta": _values([1.0, 1.0, 1.0, 1.0], [0.4, 0.4, 0.4, 0.4], [20.0, 30.0, 25.0, 19.0]),
+        "none": _values([0.0, 0.0, 0.0, 0.0], [0.4, 0.3, 0.5, 0.4], [120.0, 130.0, 90.0, 99.0]),
+    }
+    found = {c.metric: c for c in compare_methods(values)}
+    assert set(found) == {"success_rate", "total_reward", "first_reach"}
+    assert found["success_rate"].better == "dta" and found["success_rate"].difference == 1.0
+    assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0
+    # first reach: lower is better, so a negative difference favours the first method
+    assert found["first_reach"].difference == pytest.approx((94.0 - 439.0) / 4)
+    assert found["first_reach"].high < 0 and found["first_reach"].better == "dta"
+    assert all(c.pairs == 4 and (c.first, c.second) == ("dta", "none") for c in found.values())
+
+
+def test_compare_methods_leaves_out_seeds_a_method_lacks():
+    values = {
+        "a": _values([1.0, None, 0.0], [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
+        "b": _values([0.0, 1.0, 0.0], [0.1, 0.2, 0.3], [1.0, 2.0, 3.0]),
+    }
+    found = {c.metric: c for c in compare_methods(values)}
+    assert found["success_rate"].pairs == 2 and found["success_rate"].difference == 0.5
+    assert found["total_reward"].difference == 0.0 and found["total_reward"].better == "-"
+    record = found["success_rate"].to_dict()
+    assert record["first"] == "a" and record["pairs"] == 2
+
+
+def test_paper_ordering_holds_only_when_cadrl_is_detected_better_than_nrs():
+    same = [0.5] * 5
+    values = {
+        "none": _values([1.0] * 5, same, same),
+        "dta": _values([1.0] * 5, same, same),
+        "nrs": _values([0.0] * 5, same, same),
+    }
+    verdict = paper_ordering(compare_methods(values))
+    assert verdict["success_rate"] == {"dta >= none": True, "none > nrs": True, "holds": True}
+    # equal total rewards: DTA >= CADRL holds (no detected loss), CADRL > NRS does not
+    assert verdict["total_reward"] == {"dta >= none": True, "none > nrs": False, "holds": False}
+    values["none"]["success_rate"] = [1.0] * 5
+    values["dta"]["success_rate"] = [0.0] * 5
+    assert not paper_ordering(compare_methods(values))["success_rate"]["dta >= none"]
+    assert paper_ordering(compare_methods({"none": values["none"], "a": values["dta"]})) == {}
+    text = comparisons_markdown(compare_methods(values), {"none": "CADRL", "dta": "CADRL+DTA"})
+    assert "| CADRL | CADRL+DTA | success_rate | 5 | 1 | [1, 1] | CADRL |" in text
+    assert "success_rate: the paper's ordering DTA >= CADRL > NRS does not hold" in text
+
+
+def _run(name: str, returns: list[float], success: float, reward: float) -> RunData:
+    evaluation = {"success_rate": success, "total_reward": reward, "navigation_time": 10.0,
+                  "collision_rate": 0.0}  # fmt: skip
+    returns_array = np.array(returns, dtype=float)
+    return RunData(name, returns_array, np.full(len(returns), 10.0), evaluation)
+
+
+def test_aggregate_pairs_by_seed_and_censors_first_reach_at_the_budget():
+    runs = {
+        "dta": [_run("d0", [0.1, 0.1, 0.1], 1.0, 0.4), _run("d1", [0.1, 0.1, 0.1], 1.0, 0.3)],
+        "none": [_run("n0", [0.0, 0.0, 0.0], 0.0, 0.0), _run("n1", [0.0, 0.1, 0.1], 1.0, 0.2)],
+    }
+    result = aggregate_runs(runs, window=2, threshold=0.08)
+    found = {c.metric: c for c in result.comparisons}
+    # first reach: dta 1, 1; none never (counts as its 3 RL episodes), 2 -> differences -2, -1
+    assert found["first_reach"].difference == pytest.approx(-1.5)
+    assert found["first_reach"].better == "dta"
+    assert found["success_rate"].difference == 0.5 and found["success_rate"].better == "-"
+    record = comparisons_record(result)
+    assert record["comparisons"][0]["first"] == "dta" and record["paper_ordering"] == {}
+    assert record["bootstrap"]["samples"] == BOOTSTRAP_SAMPLES
