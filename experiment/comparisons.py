@@ -132,13 +132,37 @@ def compare_methods(
     return tuple(comparisons)
 
 
+def values_from_results(record: Mapping[str, Any], rl_episodes: int) -> dict[str, dict[str, list]]:
+    """The per-seed inputs of :func:`compare_methods` from a ``results.json`` record.
+
+    Args:
+        record: a ``results.json`` (its methods' per-learning ``values``, in seed order).
+        rl_episodes: the experiment's RL episodes per learning (``experiment.json``), where a
+            learning that never reaches the threshold is censored.
+    """
+    values: dict[str, dict[str, list]] = {}
+    for method, entry in record["methods"].items():
+        metrics = entry["metrics"]
+        values[method] = {
+            "success_rate": list(metrics["success_rate"]["values"]),
+            "total_reward": list(metrics["total_reward"]["values"]),
+            "first_reach": [
+                float(rl_episodes if episode is None else episode)
+                for episode in entry["first_reach"]["episodes"]
+            ],
+        }
+    return values
+
+
 def paper_ordering(comparisons: Sequence[Comparison]) -> dict[str, Any]:
     """Whether DTA >= CADRL > NRS holds, per metric, at the intervals' confidence.
 
     Returns:
-        ``{metric: {"dta >= none": bool, "none > nrs": bool, "holds": bool}}`` for the
-        metrics where the experiment has the methods ``dta``, ``none`` and ``nrs``; empty
-        otherwise.
+        ``{metric: {"dta >= none": bool, "dta > none": bool, "none > nrs": bool, "holds":
+        bool}}`` for the metrics where the experiment has the methods ``dta``, ``none`` and
+        ``nrs``; empty otherwise. ``dta >= none``: CADRL is not detected better (a difference
+        the interval cannot tell from 0 counts as ``>=``); ``dta > none``: DTA is detected
+        better; ``none > nrs``: CADRL is detected better; ``holds``: the first and the last.
     """
     found = {(c.first, c.second, c.metric): c for c in comparisons}
 
@@ -154,7 +178,12 @@ def paper_ordering(comparisons: Sequence[Comparison]) -> dict[str, Any]:
             continue
         first = dta_none != "none"
         second = none_nrs == "none"
-        verdict[metric] = {"dta >= none": first, "none > nrs": second, "holds": first and second}
+        verdict[metric] = {
+            "dta >= none": first,
+            "dta > none": dta_none == "dta",
+            "none > nrs": second,
+            "holds": first and second,
+        }
     return verdict
 
 
@@ -188,7 +217,9 @@ def comparisons_markdown(
         lines.append(
             f"- {metric}: the paper's ordering DTA >= CADRL > NRS "
             f"{'holds' if verdict['holds'] else 'does not hold'} at {percent} "
-            f"(DTA >= CADRL: {'yes' if verdict['dta >= none'] else 'no'}; CADRL > NRS: "
+            f"(DTA >= CADRL, i.e. CADRL not detected better: "
+            f"{'yes' if verdict['dta >= none'] else 'no'}; DTA detected better than CADRL: "
+            f"{'yes' if verdict['dta > none'] else 'no'}; CADRL detected better than NRS: "
             f"{'yes' if verdict['none > nrs'] else 'no'})."
         )
     return "\n".join(lines) + "\n"

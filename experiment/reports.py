@@ -46,6 +46,7 @@ from crowdnav_pz.experiment.comparisons import (
     comparisons_markdown,
     paper_ordering,
 )
+from crowdnav_pz.experiment.methods import method_label
 from crowdnav_pz.experiment.statistics import TABLE_METRICS, Aggregate, MethodSummary, Statistic
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import write_json
@@ -257,7 +258,8 @@ def comparisons_record(result: Aggregate) -> dict[str, Any]:
 
 def comparisons_text(result: Aggregate) -> str:
     """``comparisons.md``."""
-    labels = {summary.method: summary.label for summary in result.summaries}
+    methods = {name for c in result.comparisons for name in (c.first, c.second)}
+    labels = {method: method_label(method) for method in methods}
     return (
         f"# Paired comparisons (threshold {result.threshold:g}, window {result.window})\n\n"
         + comparisons_markdown(result.comparisons, labels)

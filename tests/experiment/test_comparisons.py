@@ -13,8 +13,9 @@ from crowdnav_pz.experiment.comparisons import (
     compare_methods,
     comparisons_markdown,
     paper_ordering,
+    values_from_results,
 )
-from crowdnav_pz.experiment.reports import comparisons_record
+from crowdnav_pz.experiment.reports import comparisons_record, results_record
 from crowdnav_pz.experiment.statistics import RunData, aggregate_runs
 
 
@@ -76,12 +77,18 @@ def test_paper_ordering_holds_only_when_cadrl_is_detected_better_than_nrs():
         "nrs": _values([0.0] * 5, same, same),
     }
     verdict = paper_ordering(compare_methods(values))
-    assert verdict["success_rate"] == {"dta >= none": True, "none > nrs": True, "holds": True}
+    assert verdict["success_rate"] == {
+        "dta >= none": True, "dta > none": False, "none > nrs": True, "holds": True
+    }  # fmt: skip
     # equal total rewards: DTA >= CADRL holds (no detected loss), CADRL > NRS does not
-    assert verdict["total_reward"] == {"dta >= none": True, "none > nrs": False, "holds": False}
+    assert verdict["total_reward"] == {
+        "dta >= none": True, "dta > none": False, "none > nrs": False, "holds": False
+    }  # fmt: skip
     values["none"]["success_rate"] = [1.0] * 5
     values["dta"]["success_rate"] = [0.0] * 5
     assert not paper_ordering(compare_methods(values))["success_rate"]["dta >= none"]
+    values["dta"]["total_reward"] = [0.9] * 5
+    assert paper_ordering(compare_methods(values))["total_reward"]["dta > none"]
     assert paper_ordering(compare_methods({"none": values["none"], "a": values["dta"]})) == {}
     text = comparisons_markdown(compare_methods(values), {"none": "CADRL", "dta": "CADRL+DTA"})
     assert "| CADRL | CADRL+DTA | success_rate | 5 | 1 | [1, 1] | CADRL |" in text
@@ -109,3 +116,15 @@ def test_aggregate_pairs_by_seed_and_censors_first_reach_at_the_budget():
     record = comparisons_record(result)
     assert record["comparisons"][0]["first"] == "dta" and record["paper_ordering"] == {}
     assert record["bootstrap"]["samples"] == BOOTSTRAP_SAMPLES
+
+
+def test_comparisons_from_results_json_equal_the_aggregates():
+    runs = {
+        "none": [_run("n0", [0.0, 0.0, 0.0], 0.0, 0.0), _run("n1", [0.0, 0.1, 0.1], 1.0, 0.2),
+                 _run("n2", [0.1, 0.1, 0.0], 1.0, 0.3)],
+        "dta": [_run("d0", [0.1, 0.1, 0.1], 1.0, 0.4), _run("d1", [0.0, 0.0, 0.2], 0.0, 0.1),
+                _run("d2", [0.0, 0.0, 0.0], 0.0, 0.0)],
+    }  # fmt: skip
+    result = aggregate_runs(runs, window=2, threshold=0.08)
+    again = compare_methods(values_from_results(results_record(result), rl_episodes=3))
+    assert again == result.comparisons
