@@ -19,7 +19,8 @@ For one finished run directory, :func:`diagnose_run` writes into an output folde
   the greedy test episode's outcome, steps, start / closest / final distance to the goal (m),
   ``V`` at the start, and where on the grid ``V`` is highest and its distance to the goal; the
   demonstrations' count of distinct robot paths; the RL episodes' outcome counts, stored share,
-  first success and the last ``window`` episodes' success share.
+  first success and the last ``window`` episodes' success share (``window`` shrinks to the
+  number of RL episodes for a shorter learning).
 
 Torch is needed (the value network); the plots are drawn by :mod:`crowdnav_pz.viz.plots`.
 """
@@ -297,7 +298,9 @@ def diagnose_run(
                 goal=(float(goal[0]), float(goal[1])),
             )
         )
+    window = max(1, min(window, len(rows)))  # a short learning still gets its curves
     outcomes = training_outcomes(rows, config.store_timeouts, window)
+    outcomes["window"] = window
     curves = outcomes.pop("curves")
     record["rl"].update(outcomes)
     plot_value_maps(

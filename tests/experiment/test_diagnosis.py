@@ -52,6 +52,7 @@ def test_diagnose_writes_the_figures_and_their_numbers(runs, tmp_path, capsys):
                             for o in ("success", "collision", "timeout")}  # fmt: skip
     stored = sum(r["outcome"] != "timeout" for r in rows) / 8
     assert rl["stored_share"] == pytest.approx(stored)
+    assert rl["window"] == 3
     assert record["demonstrations"] == {"episodes": 5, "distinct_robot_paths": 1}  # paper world
     for phase in ("imitation", "rl"):
         part = record[phase]
@@ -63,7 +64,8 @@ def test_diagnose_writes_the_figures_and_their_numbers(runs, tmp_path, capsys):
     # a second call refuses to overwrite; --force overwrites
     assert main(argv) == 2
     assert "--force" in capsys.readouterr().err
-    assert main([*argv, "--force"]) == 0
+    assert main([*argv, "--force", "--window", "50"]) == 0  # 8 RL episodes: a window of 8
+    assert json.loads((out / "diagnosis.json").read_text())["rl"]["window"] == 8
 
 
 def test_the_replayed_imitation_is_the_runs_own(runs):
