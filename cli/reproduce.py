@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from crowdnav_pz import REWARD_PRESETS, SCENARIOS
 from crowdnav_pz.agents.presets import PRESET_NAMES
 from crowdnav_pz.cli.options import field_docs
 from crowdnav_pz.experiment.backends import ExecutionReport, ExperimentInterrupted, learnings
@@ -78,6 +79,9 @@ _MIRRORED: dict[str, _Mirror] = {
         ExperimentConfig, "store_timeouts", {"action": "store_const", "const": True}, True
     ),
     "--preset": _Mirror(ExperimentConfig, "preset", {"choices": PRESET_NAMES}, True),
+    "--scenario": _Mirror(ExperimentConfig, "scenario", {"choices": SCENARIOS}, True),
+    "--num-humans": _Mirror(ExperimentConfig, "num_humans", {"type": int}, True),
+    "--reward": _Mirror(ExperimentConfig, "reward", {"choices": REWARD_PRESETS}, True),
     "--workers": _Mirror(ReproduceArgs, "workers", {"type": int}),
     "--resume": _Mirror(ReproduceArgs, "resume", {"action": "store_true"}),
     "--backend": _Mirror(ReproduceArgs, "backend", {"choices": BACKENDS}),
@@ -148,6 +152,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"{QUICK.episodes} RL, {QUICK.test_episodes} test episodes (explicit options win)",
     )
     _add_mirrored(parser, "--il-episodes", "--episodes", "--test-episodes", "--store-timeouts")
+    _add_mirrored(parser, "--scenario", "--num-humans", "--reward")
     _add_mirrored(parser, "--workers", "--resume", "--backend", "--ray-address")
     _add_mirrored(parser, "--window", "--threshold", "--no-progress")
 
@@ -174,6 +179,9 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
         "test_episodes",
         "store_timeouts",
         "preset",
+        "scenario",
+        "num_humans",
+        "reward",
     ):
         if getattr(namespace, name) is not None:
             requested[name] = getattr(namespace, name)
@@ -185,7 +193,10 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
     if namespace.ablation:
         base = requested.get("methods", PAPER_METHODS)
         requested["methods"] = (*base, *(m for m in ABLATION_METHODS if m not in base))
-    ExperimentConfig(**requested)  # bad values are refused before --out is looked at
+    # bad values are refused before --out is looked at; on --resume they are checked over the
+    # stored settings (--num-humans alone is valid or not with the stored --scenario)
+    if not namespace.resume:
+        ExperimentConfig(**requested)
     check_output_directory(namespace.out)
     experiment, existing = resolve_experiment(namespace.out, requested, namespace.resume)
     stored = read_aggregation(namespace.out) if existing else {}

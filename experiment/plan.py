@@ -2,7 +2,8 @@
 
 The experiment (SPEC, "The experiment to reproduce"): the methods of
 :mod:`crowdnav_pz.experiment.methods` (by default CADRL, CADRL+DTA and CADRL+NRS), ``learnings``
-learnings each (seeds ``0 .. learnings - 1``) on the default world, with the paper's budget
+learnings each (seeds ``0 .. learnings - 1``) in the paper's world (or another: ``scenario``,
+``num_humans``, ``reward``), with the paper's budget
 (:class:`~crowdnav_pz.agents.config.TrainConfig`'s defaults) unless overridden.
 
 * :class:`ExperimentConfig`: what to run (methods, learnings, budget); recorded, and a resume
@@ -24,7 +25,9 @@ Layout of the experiment directory ``out``:
        "seeds": [0, ..., N - 1],
        "runs": {"<method>": ["runs/<method>_seed0", ...], ...}}
 
-  ``aggregation`` holds the defaults of later resumed aggregations (a resume may pass others);
+  ``experiment`` also holds ``preset``, ``scenario``, ``num_humans`` and ``reward`` when they
+  differ from the paper's; ``aggregation`` holds the defaults of later resumed aggregations (a
+  resume may pass others);
 * ``runs/<method>_seed<S>/``: one ordinary run directory per learning
   (:mod:`crowdnav_pz.agents.rundir`), exactly what ``crowdnav-pz train --shaping <method>
   --seed S`` makes; a method ``dta+OPTION`` is ``--shaping dta`` with that option switched;
@@ -39,14 +42,17 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from crowdnav_pz import __version__
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.presets import check_preset, preset_shaping_options
+from crowdnav_pz.config import CrowdNavConfig
 from crowdnav_pz.experiment.methods import PAPER_METHODS, parse_method
 from crowdnav_pz.files.atomic import holds_files
 from crowdnav_pz.files.checked_json import read_json
+from crowdnav_pz.rewards import RewardConfig
 
 WINDOW = 20
 """Episodes of the running mean of the learning curves (the paper's figures)."""
@@ -60,6 +66,15 @@ RAY_HINT = "--backend ray needs ray: pip install 'crowdnav-pz[ray]'"
 """The error message when the Ray backend is asked for without ray installed."""
 
 _TRAIN_DEFAULTS = TrainConfig()
+_WORLD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
+    {
+        "scenario": _TRAIN_DEFAULTS.world.scenario,
+        "num_humans": _TRAIN_DEFAULTS.world.num_humans,
+        "reward": _TRAIN_DEFAULTS.world.reward.preset,
+    }
+)
+"""The experiment's settings of the world at their defaults (the paper's world); left out of
+``experiment.json`` there."""
 
 
 def check_count(name: str, value: object, low: int) -> None:
@@ -88,6 +103,14 @@ class ExperimentConfig:
     """The learnings' settings: ``paper`` (the paper's protocol) or ``robust`` (demonstrations
     from random human starts; DTA with gamma_v = the step discount, alpha_v 0.1, V learned from
     the demonstrations); a method's switched options flip the preset's values."""
+    scenario: str = _WORLD_DEFAULTS["scenario"]
+    """The world's scenario: ``paper`` (the paper's one crossing human, one start) or one with
+    random starts and goals (``circle_crossing``, ``square_crossing``); the table shows the
+    paper's numbers in the paper's world only."""
+    num_humans: int = _WORLD_DEFAULTS["num_humans"]
+    """Humans in the world (exactly 1 in the paper's scenario)."""
+    reward: str = _WORLD_DEFAULTS["reward"]
+    """The world's reward: ``paper``, ``crowdnav`` (CrowdNav's discomfort penalty) or ``scr``."""
 
     def __post_init__(self) -> None:
         if isinstance(self.methods, str) or not isinstance(self.methods, tuple | list):
@@ -103,7 +126,26 @@ class ExperimentConfig:
         if not isinstance(self.store_timeouts, bool):
             raise ValueError(f"store_timeouts={self.store_timeouts!r} must be true or false")
         check_preset(self.preset)
-        self.train_config(names[0], 0)  # TrainConfig checks the budget and names the field
+        if isinstance(self.num_humans, bool) or not isinstance(self.num_humans, int):
+            raise ValueError(f"num_humans={self.num_humans!r} must be an integer")
+        self.train_config(names[0], 0)  # TrainConfig and the world check the rest, naming it
+
+    @property
+    def is_paper_world(self) -> bool:
+        """Whether the learnings run in the paper's world (where the paper's numbers apply)."""
+        return all(getattr(self, name) == value for name, value in _WORLD_DEFAULTS.items())
+
+    @property
+    def world(self) -> CrowdNavConfig:
+        """The learnings' world: the default world with the experiment's world settings."""
+        if self.is_paper_world:
+            return _TRAIN_DEFAULTS.world
+        return dataclasses.replace(
+            _TRAIN_DEFAULTS.world,
+            scenario=self.scenario,
+            num_humans=self.num_humans,
+            reward=RewardConfig(preset=self.reward),
+        )
 
     def train_config(self, method: str, seed: int) -> TrainConfig:
         """The settings of one learning: ``crowdnav-pz train --shaping ... --seed seed``'s."""
@@ -119,14 +161,18 @@ class ExperimentConfig:
             episodes=self.episodes,
             test_episodes=self.test_episodes,
             store_timeouts=self.store_timeouts,
+            world=self.world,
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready settings (``preset`` left out when it is ``paper``: the paper's
-        ``experiment.json`` stays as it was)."""
+        """JSON-ready settings (``preset`` left out when it is ``paper`` and each
+        world setting at its default: the paper's ``experiment.json`` stays as it was)."""
         data = {**dataclasses.asdict(self), "methods": list(self.methods)}
         if data["preset"] == "paper":
             del data["preset"]
+        for name, value in _WORLD_DEFAULTS.items():
+            if data[name] == value:
+                del data[name]
         return data
 
     @classmethod

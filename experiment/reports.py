@@ -6,8 +6,9 @@ atomically (:mod:`crowdnav_pz.files.atomic`), from an
 
 * ``table.md``: one row per method: learnings, then success rate, navigation time (s),
   collision rate and total reward as ``mean ± standard error`` over learnings (``n/a`` for one
-  learning), each next to the paper's number, and the first training episode at which the
-  running mean of total reward reaches the threshold ("reached in k/n: mean ± se"); then notes;
+  learning), each next to the paper's number (in the paper's world only), and the first
+  training episode at which the running mean of total reward reaches the threshold ("reached
+  in k/n: mean ± se"); then notes;
 * ``table.csv``: the same numbers at full precision (``repr`` of the float; an empty cell for NaN
   or a missing paper number); columns ``method, label, learnings``, then per metric
   ``<metric>_mean, <metric>_se, <metric>_paper``, then ``first_reach_reached,
@@ -101,10 +102,12 @@ def _reach_text(summary: MethodSummary) -> str:
 
 
 def table_markdown(result: Aggregate) -> str:
-    """``table.md``: the table with the paper's numbers in adjacent columns, and its notes."""
+    """``table.md``: the table with the paper's numbers in adjacent columns (when any method
+    has them: the paper's world), and its notes."""
+    with_paper = any(summary.paper for summary in result.summaries)
     header = ["method", "learnings"]
     for _, title, _, _ in TABLE_METRICS:
-        header += [title, "paper"]
+        header += [title, "paper"] if with_paper else [title]
     header.append(f"first episode with total reward >= {result.threshold:g}")
     lines = [
         "| " + " | ".join(header) + " |",
@@ -114,10 +117,9 @@ def table_markdown(result: Aggregate) -> str:
         cells = [summary.label, str(len(summary.run_dirs))]
         for key, _, decimals, paper_decimals in TABLE_METRICS:
             paper = summary.paper.get(key) if summary.paper else None
-            cells += [
-                _plus_minus(summary.metrics[key], decimals),
-                "" if paper is None else f"{paper:.{paper_decimals}f}",
-            ]
+            cells.append(_plus_minus(summary.metrics[key], decimals))
+            if with_paper:
+                cells.append("" if paper is None else f"{paper:.{paper_decimals}f}")
         cells.append(_reach_text(summary))
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
@@ -129,7 +131,8 @@ def table_markdown(result: Aggregate) -> str:
         f"column: the first training episode (0-based) at which the running mean over "
         f"{result.window} episodes of the total reward reaches {result.threshold:g}, as "
         "'reached in k/n' and the mean ± standard error over those k learnings (learnings that "
-        "never reach it are left out of the mean). Paper: Okudo & Yamada, arXiv 2104.06410.",
+        "never reach it are left out of the mean)."
+        + (" Paper: Okudo & Yamada, arXiv 2104.06410." if with_paper else ""),
         "",
     ]
     return "\n".join(lines)

@@ -66,6 +66,6 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     runs: dict[str, list[Path]] = {method: [] for method in args.experiment.methods}
     for learning in every:  # seed by seed, so each method's runs are in seed order
         runs[learning.method].append(learning.run_dir)
-    result = aggregate(runs, args.window, args.threshold)
+    result = aggregate(runs, args.window, args.threshold, args.experiment.is_paper_world)
     write_outputs(result, args.out)
     return report, result

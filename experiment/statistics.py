@@ -200,18 +200,26 @@ class Aggregate:
 
 
 def aggregate(
-    runs: Mapping[str, Sequence[Path]], window: int = WINDOW, threshold: float = REACH_THRESHOLD
+    runs: Mapping[str, Sequence[Path]],
+    window: int = WINDOW,
+    threshold: float = REACH_THRESHOLD,
+    paper_numbers: bool = True,
 ) -> Aggregate:
-    """Tables and curves of finished run directories, grouped by method (in mapping order)."""
+    """Tables and curves of finished run directories, grouped by method (in mapping order);
+    ``paper_numbers``: show the paper's numbers beside ours (only for the paper's world)."""
     return aggregate_runs(
         {method: [read_run(path) for path in paths] for method, paths in runs.items()},
         window,
         threshold,
+        paper_numbers,
     )
 
 
 def aggregate_runs(
-    runs: Mapping[str, Sequence[RunData]], window: int = WINDOW, threshold: float = REACH_THRESHOLD
+    runs: Mapping[str, Sequence[RunData]],
+    window: int = WINDOW,
+    threshold: float = REACH_THRESHOLD,
+    paper_numbers: bool = True,
 ) -> Aggregate:
     """:func:`aggregate` on data already read (pure: no file access).
 
@@ -239,7 +247,7 @@ def aggregate_runs(
                 metrics,
                 reached,
                 Statistic.of(reached),
-                PAPER_RESULTS.get(method),
+                PAPER_RESULTS.get(method) if paper_numbers else None,
             )
         )
         curves.append(_curves(method, label, data, window))

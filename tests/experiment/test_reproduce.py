@@ -144,6 +144,43 @@ def test_local_backend_equals_direct_trainer_and_train_command(experiment, tmp_p
         assert torch.equal(tensor, theirs[key]), key
 
 
+WORLD = ["--scenario", "circle_crossing", "--num-humans", "2", "--reward", "crowdnav"]
+
+
+def test_another_world_is_the_train_commands_and_shows_no_paper_numbers(tmp_path, capsys):
+    out = tmp_path / "exp"
+    assert _reproduce(out, "--methods", "dta", "--learnings", "1", *TINY, *WORLD) == 0
+    printed = capsys.readouterr().out
+    stored = json.loads((out / "experiment.json").read_text())["experiment"]
+    assert (stored["scenario"], stored["num_humans"], stored["reward"]) == (
+        "circle_crossing", 2, "crowdnav")  # fmt: skip
+    args = ["train", "--shaping", "dta", "--seed", "0", *TINY, *WORLD, "--out", str(tmp_path / "t")]
+    config = config_from_arguments(build_parser().parse_args(args))
+    assert config.world.num_humans == 2 and config.world.reward.preset == "crowdnav"
+    assert config == ExperimentConfig.from_dict(stored).train_config("dta", 0)
+    Trainer(config, tmp_path / "t", shaper=build_shaper(config), progress=False).run()
+    for name in ("config.json", "episodes.csv", "evaluation.json"):
+        ours = (out / "runs" / "dta_seed0" / name).read_bytes()
+        assert ours == (tmp_path / "t" / name).read_bytes(), name
+    # the paper's numbers belong to the paper's world: no paper column, no paper values
+    header = (out / "table.md").read_text().splitlines()[0]
+    assert "paper" not in header and header in printed
+    assert "Okudo" not in (out / "table.md").read_text()
+    metrics = json.loads((out / "results.json").read_text())["methods"]["dta"]["metrics"]
+    assert not any("paper" in metric for metric in metrics.values())
+    # a resume keeps the stored world; another world is refused
+    assert _reproduce(out, "--resume") == 0
+    assert _reproduce(out, "--resume", "--num-humans", "3") == 2
+    assert "num_humans: 2 there, 3 here" in capsys.readouterr().err
+
+
+def test_the_paper_world_is_left_out_of_experiment_json():
+    assert not {"scenario", "num_humans", "reward"} & set(ExperimentConfig().to_dict())
+    paper = ExperimentConfig(scenario="paper", num_humans=1, reward="paper")
+    assert paper == ExperimentConfig() and paper.is_paper_world
+    assert paper.train_config("dta", 3).world == TrainConfig().world
+
+
 # ---------------------------------------------------------------------- resume
 def test_resume_runs_only_what_is_missing_then_only_aggregates(experiment, tmp_path):
     out = tmp_path / "exp"
@@ -295,6 +332,8 @@ def test_defaults_quick_and_ablation_parse_to_their_settings(tmp_path):
         ("missing", ["--learnings", "0"], "learnings=0 must be an integer >= 1"),
         ("missing", ["--test-episodes", "0"], "test_episodes=0 must be an integer >= 1"),
         ("missing", ["--workers", "0"], "workers=0 must be an integer >= 1"),
+        ("missing", ["--num-humans", "5"], "the paper scenario has exactly 1 human"),
+        ("missing", ["--scenario", "circle_crossing", "--num-humans", "0"], "num_humans=0"),
         ("missing", ["--ray-address", "auto"], "--ray-address needs --backend ray"),
         ("other", [], "holds another experiment's settings (learnings: 2 there, 10 here"),
         ("other", ["--resume", "--learnings", "3"], "holds another experiment's settings"),
