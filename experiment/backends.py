@@ -30,7 +30,7 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent import futures
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -136,6 +136,9 @@ def _init_worker(stop: Any, runner: int) -> None:
     global _WORKER_STOP
     _WORKER_STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the runner spawned this process with SIGINT blocked (LocalBackend.submit): a Ctrl-C during
+    # its start-up waited, and is dropped now that SIGINT is ignored
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
     def watch() -> None:
         stop.wait()
@@ -195,17 +198,16 @@ class LocalBackend:
     def submit(self, learning: Learning) -> futures.Future[LearningResult]:
         """Queue ``learning`` on the pool.
 
-        The first submit spawns the workers; SIGINT is ignored meanwhile, so that the workers
-        start with it ignored and a Ctrl-C during their start-up cannot kill them half-way.
+        A submit may spawn a worker; SIGINT is blocked in this thread meanwhile, so that the
+        worker starts with it blocked (a Ctrl-C during its start-up cannot kill it half-way; it
+        unblocks SIGINT once it ignores it) and a Ctrl-C meant for this process waits until
+        the submit is done instead of being lost.
         """
-        try:
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        except ValueError:  # not the main thread: leave signals alone
-            return self._pool.submit(run_learning, learning)
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             return self._pool.submit(run_learning, learning)
         finally:
-            signal.signal(signal.SIGINT, previous)
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     def wait(self, handles: list[Any], timeout: float) -> list[Any]:
         """Done futures."""
@@ -351,9 +353,10 @@ def execute(
     try:
         try:
             while queue or running:
-                while queue and len(running) < backend.slots:
-                    learning = queue.popleft()
-                    running[backend.submit(learning)] = learning
+                with _sigint_held():  # a Ctrl-C here stops once ``running`` holds the handle
+                    while queue and len(running) < backend.slots:
+                        learning = queue.popleft()
+                        running[backend.submit(learning)] = learning
                 bar.set_postfix_str(f"running={len(running)} left={len(queue)}")
                 fault_point("experiment.wait")
                 for handle in backend.wait(list(running), timeout=1.0):
@@ -368,6 +371,28 @@ def execute(
     finally:
         bar.close()
     return report
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Hold a SIGINT that arrives inside the block, and deliver it again at the block's end.
+
+    So a Ctrl-C cannot strike between submitting a learning and recording its handle; the
+    signal then reaches the handler in place before the block (Python's raises
+    ``KeyboardInterrupt``). Outside the main thread (where handlers cannot be set) a no-op.
+    """
+    held: list[int] = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: held.append(signum))
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if held:
+            signal.raise_signal(signal.SIGINT)
 
 
 def _collect(backend: Backend, handle: Any, learning: Learning, report: ExecutionReport) -> None:
