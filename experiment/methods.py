@@ -75,8 +75,19 @@ class Method:
     @property
     def label(self) -> str:
         """Display name: ``CADRL``, ``CADRL+DTA``, ``CADRL+DTA (shape_lookahead)``."""
-        base = _LABELS.get(self.shaping, self.shaping)
-        return f"{base} ({', '.join(self.parts)})" if self.parts else base
+        return self.label_over({})
+
+    def label_over(self, base: Mapping[str, object]) -> str:
+        """Display name on top of ``base`` (a preset's options, as :meth:`options_over`): a
+        switched option that ends up off reads ``option off``, e.g. ``CADRL+DTA
+        (learn_from_demonstrations off)`` under a preset that turns it on."""
+        resolved = {**SHAPING_OPTIONS[self.shaping], **self.options_over(base)}
+        parts = [
+            part if part not in self.switched or resolved[part] else f"{part} off"
+            for part in self.parts
+        ]
+        name = _LABELS.get(self.shaping, self.shaping)
+        return f"{name} ({', '.join(parts)})" if parts else name
 
     @property
     def shaping_options(self) -> dict[str, object]:

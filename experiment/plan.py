@@ -147,6 +147,13 @@ class ExperimentConfig:
             reward=RewardConfig(preset=self.reward),
         )
 
+    def method_label(self, method: str) -> str:
+        """``method``'s display name under this experiment's preset (a switched option that the
+        preset turns off reads ``option off``)."""
+        parsed = parse_method(method)
+        step_discount = TrainConfig.from_preset(self.preset).step_discount
+        return parsed.label_over(preset_shaping_options(self.preset, parsed.shaping, step_discount))
+
     def train_config(self, method: str, seed: int) -> TrainConfig:
         """The settings of one learning: ``crowdnav-pz train --shaping ... --seed seed``'s."""
         parsed = parse_method(method)

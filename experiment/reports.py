@@ -263,6 +263,7 @@ def comparisons_text(result: Aggregate) -> str:
     """``comparisons.md``."""
     methods = {name for c in result.comparisons for name in (c.first, c.second)}
     labels = {method: method_label(method) for method in methods}
+    labels.update((summary.method, summary.label) for summary in result.summaries)
     return (
         f"# Paired comparisons (threshold {result.threshold:g}, window {result.window})\n\n"
         + comparisons_markdown(result.comparisons, labels)

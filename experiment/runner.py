@@ -66,6 +66,8 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     runs: dict[str, list[Path]] = {method: [] for method in args.experiment.methods}
     for learning in every:  # seed by seed, so each method's runs are in seed order
         runs[learning.method].append(learning.run_dir)
-    result = aggregate(runs, args.window, args.threshold, args.experiment.is_paper_world)
+    experiment = args.experiment
+    labels = {method: experiment.method_label(method) for method in experiment.methods}
+    result = aggregate(runs, args.window, args.threshold, experiment.is_paper_world, labels)
     write_outputs(result, args.out)
     return report, result

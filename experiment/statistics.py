@@ -204,14 +204,17 @@ def aggregate(
     window: int = WINDOW,
     threshold: float = REACH_THRESHOLD,
     paper_numbers: bool = True,
+    labels: Mapping[str, str] | None = None,
 ) -> Aggregate:
     """Tables and curves of finished run directories, grouped by method (in mapping order);
-    ``paper_numbers``: show the paper's numbers beside ours (only for the paper's world)."""
+    ``paper_numbers``: show the paper's numbers beside ours (only for the paper's world);
+    ``labels``: display names by method (by default the methods' own labels)."""
     return aggregate_runs(
         {method: [read_run(path) for path in paths] for method, paths in runs.items()},
         window,
         threshold,
         paper_numbers,
+        labels,
     )
 
 
@@ -220,6 +223,7 @@ def aggregate_runs(
     window: int = WINDOW,
     threshold: float = REACH_THRESHOLD,
     paper_numbers: bool = True,
+    labels: Mapping[str, str] | None = None,
 ) -> Aggregate:
     """:func:`aggregate` on data already read (pure: no file access).
 
@@ -233,7 +237,7 @@ def aggregate_runs(
     for method, data in runs.items():
         if not data:
             raise ValueError(f"method {method!r} has no finished learning to aggregate")
-        label = method_label(method)
+        label = labels[method] if labels and method in labels else method_label(method)
         metrics = {
             key: Statistic.of(_metric(run, key) for run in data)
             for key in (*(m[0] for m in TABLE_METRICS), *EXTRA_METRICS)

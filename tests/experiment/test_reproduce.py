@@ -323,6 +323,23 @@ def test_defaults_quick_and_ablation_parse_to_their_settings(tmp_path):
     assert not (tmp_path / "new").exists()  # parsing writes nothing
 
 
+def test_a_methods_label_says_what_its_switched_option_ends_up_as(tmp_path):
+    robust = ExperimentConfig(preset="robust", methods=("dta+learn_from_demonstrations",
+                              "dta+alpha_v=0.001+update_on_failure"))  # fmt: skip
+    assert robust.train_config(robust.methods[0], 0).shaping_options.get(
+        "learn_from_demonstrations", False) is False  # fmt: skip
+    assert [robust.method_label(m) for m in robust.methods] == [
+        "CADRL+DTA (learn_from_demonstrations off)",
+        "CADRL+DTA (alpha_v=0.001, update_on_failure)",
+    ]
+    paper = ExperimentConfig(methods=("dta+learn_from_demonstrations",))
+    assert paper.method_label(paper.methods[0]) == "CADRL+DTA (learn_from_demonstrations)"
+    run = _hand_made_run(tmp_path / "r", [0.0, 0.1], [25.0, 20.0], _evaluation(1.0, 10.0, 0.0, 0.3))
+    labels = {robust.methods[0]: robust.method_label(robust.methods[0])}
+    result = aggregate({robust.methods[0]: [run]}, window=1, labels=labels)
+    assert "| CADRL+DTA (learn_from_demonstrations off) | 1 |" in table_markdown(result)
+
+
 @pytest.mark.parametrize(
     ("state", "argv", "message"),
     [
