@@ -314,10 +314,17 @@ def diagnose_run(
     nan = np.full(len(curves["episodes"]), np.nan)
     plot_curves(
         out / "outcomes.png",
-        [CurveBand(name, curves["episodes"], curves[name], nan) for name in (*OUTCOMES, "stored")],
+        [
+            CurveBand(
+                name, curves["episodes"], curves[name], nan, "--" if name == "stored" else "-"
+            )
+            for name in (*OUTCOMES, "stored")
+        ],
         ylabel="share of RL episodes",
         title=f"Outcomes per RL episode ({run.run_dir.name})",
-        note=f"running share over {window} episodes; stored: what goes to the replay memory",
+        note=(
+            f"running share over {window} episodes; stored (dashed): what goes to the replay memory"
+        ),
     )
     write_json(out / "diagnosis.json", record)
     return record

@@ -41,6 +41,8 @@ class CurveBand:
     """y values: the mean over learnings, same length as ``episodes``."""
     standard_error: np.ndarray
     """Half-width of the band, same length; NaN where undefined (no band drawn there)."""
+    linestyle: str = "-"
+    """The line's matplotlib style (``"--"`` for a line that may lie on top of another)."""
 
     def __post_init__(self) -> None:
         lengths = {len(self.episodes), len(self.mean), len(self.standard_error)}
@@ -91,7 +93,9 @@ def plot_curves(
         if len(episodes) == 0:
             axes.plot([], [], color=color, label=f"{band.label} (no data)")
             continue
-        axes.plot(episodes, mean, color=color, linewidth=1.5, label=band.label)
+        axes.plot(
+            episodes, mean, color=color, linewidth=1.5, linestyle=band.linestyle, label=band.label
+        )
         finite = np.isfinite(error)
         if finite.any():
             axes.fill_between(
