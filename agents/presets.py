@@ -13,12 +13,15 @@ method, shaping options; explicit settings win over it. Its name is recorded in 
     In the paper's world all 300 demonstrations are one and the same trajectory; the value
     network then extrapolates badly off it and the greedy robot of most seeds walks away from
     its goal, never succeeds and (as CrowdNav stores only successes and collisions) never
-    learns. With varied demonstrations every seed measured reaches its goal from the first RL
-    episode on.
+    learns. With varied demonstrations all 10 learnings of CADRL and of CADRL+DTA learn the
+    paper's world (greedy success 1.0; ``docs/results/robust``).
   - DTA: ``gamma_v`` equal to the learner's per-step discount ``gamma^(dt v_pref)`` (the
     paper's 0.9 per step bounds ``V(z)`` by about 0.02, so ``F ~ 1e-3``), ``alpha_v = 0.1``
     and ``learn_from_demonstrations`` (``V`` learned from the demonstrations before RL, so the
-    shaping acts from the first RL episode).
+    shaping acts from the first RL episode). Measured: DTA is not detected better than CADRL
+    under this preset, nor is any of these settings taken back
+    (``docs/results/robust_ablation``): the base learner already succeeds from its first RL
+    episode.
 
 The shaping options are plain values here (this package does not import the shaping package);
 the caller resolves them (:func:`crowdnav_pz.shaping.resolve_options`) with its own options
