@@ -1,11 +1,22 @@
-"""Paired comparisons of an experiment's methods over seeds, with bootstrap confidence intervals.
+"""Paired comparisons of an experiment's methods over seeds: a test and a confidence interval.
 
 Learning ``i`` of every method uses seed ``i`` (the same demonstrations, the same test
 episodes), so methods are compared pair by pair over the seeds they share: for each ordered
 pair of methods ``(A, B)`` (table order, ``A`` before ``B``) and each metric, the differences
-``d_i = A_i - B_i`` over the shared seeds, their mean, and a percentile bootstrap confidence
-interval of that mean (:data:`BOOTSTRAP_SAMPLES` resamples of the seeds with replacement, from
-``numpy.random.default_rng(BOOTSTRAP_SEED)``: the same inputs give the same interval).
+``d_i = A_i - B_i`` over the shared seeds, their mean, and
+
+* the two-sided p-value of the paired sign-flip (randomisation) test of "no difference": the
+  share of the ``2^n`` assignments of signs to the ``d_i`` whose mean is at least as far from 0
+  as the observed one. Exact (every assignment) up to :data:`EXACT_SIGN_FLIPS_UP_TO` seeds,
+  else :data:`SIGN_FLIP_SAMPLES` random assignments. It is valid for any number of seeds (with
+  ``n`` seeds it cannot go below ``2 / 2^n``: 5 seeds or fewer never detect a difference at
+  5 %), where the percentile bootstrap is far too confident (with 2 seeds it calls about half
+  of equal pairs different);
+* a percentile bootstrap interval of the mean difference (:data:`BOOTSTRAP_SAMPLES` resamples
+  of the seeds with replacement), to show the size of the difference; ``n/a`` below 2 seeds.
+
+Every random draw comes from ``numpy.random.default_rng(BOOTSTRAP_SEED)``: the same inputs
+give the same numbers.
 
 Metrics (:data:`COMPARED`):
 
@@ -16,10 +27,10 @@ Metrics (:data:`COMPARED`):
   number of RL episodes (censored at the budget: a conservative reading that never favours a
   method for failing).
 
-A difference is *detected* when its interval excludes 0; ``better`` names the method it
-favours (``"-"`` when none). :func:`paper_ordering` then says whether the paper's ordering
-DTA >= CADRL > NRS holds at that confidence: "DTA >= CADRL" unless CADRL is detected better,
-"CADRL > NRS" only if CADRL is detected better.
+A difference is *detected* when the test's p-value is below ``1 - CONFIDENCE`` (5 %);
+``better`` names the method it favours (``"-"`` when none). :func:`paper_ordering` then says
+whether the paper's ordering DTA >= CADRL > NRS holds at that level: "DTA >= CADRL" unless CADRL
+is detected better, "CADRL > NRS" only if CADRL is detected better.
 """
 
 from __future__ import annotations
@@ -33,9 +44,13 @@ import numpy as np
 BOOTSTRAP_SAMPLES = 10_000
 """Bootstrap resamples of the seeds."""
 BOOTSTRAP_SEED = 0
-"""Seed of the bootstrap's generator."""
+"""Seed of the generator of the bootstrap (and of the sign flips beyond the exact test)."""
 CONFIDENCE = 0.95
-"""Two-sided confidence of the intervals."""
+"""Two-sided confidence of the intervals; a difference is detected at ``1 - CONFIDENCE``."""
+EXACT_SIGN_FLIPS_UP_TO = 16
+"""Seeds up to which the sign-flip test enumerates every assignment (``2^16`` of them)."""
+SIGN_FLIP_SAMPLES = 100_000
+"""Random sign assignments of the test beyond :data:`EXACT_SIGN_FLIPS_UP_TO` seeds."""
 COMPARED: Mapping[str, bool] = {"success_rate": True, "total_reward": True, "first_reach": False}
 """Compared metric -> whether higher is better."""
 
@@ -55,11 +70,13 @@ class Comparison:
     difference: float
     """Mean over the seeds of ``A - B`` (NaN without pairs)."""
     low: float
-    """Lower end of the bootstrap interval of the mean difference."""
+    """Lower end of the bootstrap interval of the mean difference (NaN below 2 pairs)."""
     high: float
     """Upper end."""
     better: str
-    """The method the interval favours, or ``"-"`` when it contains 0."""
+    """The method the test favours (p-value below ``1 - CONFIDENCE``), or ``"-"``."""
+    p_value: float = float("nan")
+    """Two-sided p-value of the paired sign-flip test (NaN without pairs)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN as None)."""
@@ -75,6 +92,7 @@ class Comparison:
             "difference": number(self.difference),
             "low": number(self.low),
             "high": number(self.high),
+            "p_value": number(self.p_value),
             "better": self.better,
         }
 
@@ -86,16 +104,41 @@ def bootstrap_interval(
     seed: int = BOOTSTRAP_SEED,
 ) -> tuple[float, float, float]:
     """``(mean, low, high)`` of the mean of ``differences`` ``(n,)``: the percentile bootstrap
-    interval over ``samples`` resamples with replacement; NaNs without differences."""
+    interval over ``samples`` resamples with replacement; NaN mean without differences, NaN
+    ends below 2 differences (one seed says nothing about the spread)."""
     differences = np.asarray(differences, dtype=float)
-    if len(differences) == 0:
-        return float("nan"), float("nan"), float("nan")
+    if len(differences) < 2:
+        mean = float(differences.mean()) if len(differences) else float("nan")
+        return mean, float("nan"), float("nan")
     rng = np.random.default_rng(seed)
     picks = rng.integers(0, len(differences), size=(samples, len(differences)))
     means = differences[picks].mean(axis=1)
     tail = (1.0 - confidence) / 2.0
     low, high = np.quantile(means, [tail, 1.0 - tail])
     return float(differences.mean()), float(low), float(high)
+
+
+def sign_flip_p_value(
+    differences: np.ndarray, samples: int = SIGN_FLIP_SAMPLES, seed: int = BOOTSTRAP_SEED
+) -> float:
+    """Two-sided p-value of the paired sign-flip test that the differences ``(n,)`` are
+    centred on 0: the share of sign assignments whose ``|mean|`` reaches the observed one
+    (every ``2^n`` of them up to :data:`EXACT_SIGN_FLIPS_UP_TO` differences, else ``samples``
+    random ones plus the observed); NaN without differences."""
+    differences = np.asarray(differences, dtype=float)
+    n = len(differences)
+    if n == 0:
+        return float("nan")
+    if n <= EXACT_SIGN_FLIPS_UP_TO:
+        bits = (np.arange(2**n)[:, None] >> np.arange(n)) & 1
+        signs = 1.0 - 2.0 * bits
+    else:
+        rng = np.random.default_rng(seed)
+        signs = np.vstack([np.ones(n), rng.choice([-1.0, 1.0], size=(samples, n))])
+    means = np.abs(signs @ differences) / n
+    observed = abs(float(differences.mean()))
+    tolerance = 1e-12 * (1.0 + observed)  # ties (0/1 outcomes) count as reaching it
+    return float(np.mean(means >= observed - tolerance))
 
 
 def compare_methods(
@@ -109,7 +152,7 @@ def compare_methods(
         values: method -> metric -> one value per seed ``0 .. n-1`` (None: that learning lacks
             it, so its seed is left out of the pairs).
         samples: bootstrap resamples.
-        confidence: two-sided confidence.
+        confidence: two-sided confidence (a difference is detected at ``1 - confidence``).
     """
     methods = list(values)
     comparisons = []
@@ -117,17 +160,17 @@ def compare_methods(
         for second in methods[index + 1 :]:
             for metric, higher in COMPARED.items():
                 a, b = values[first][metric], values[second][metric]
-                pairs = [
-                    (x, y) for x, y in zip(a, b, strict=False) if x is not None and y is not None
-                ]
+                # seeds 0 .. n-1 of each: a method with fewer learnings shares its first seeds
+                shared = zip(a, b, strict=False)
+                pairs = [(x, y) for x, y in shared if x is not None and y is not None]
                 differences = np.array([x - y for x, y in pairs], dtype=float)
                 mean, low, high = bootstrap_interval(differences, samples, confidence)
+                p_value = sign_flip_p_value(differences)
                 better = "-"
-                if pairs and (low > 0 or high < 0):
-                    a_higher = low > 0
-                    better = first if a_higher == higher else second
+                if p_value < 1.0 - confidence and mean != 0:
+                    better = first if (mean > 0) == higher else second
                 comparisons.append(
-                    Comparison(first, second, metric, len(pairs), mean, low, high, better)
+                    Comparison(first, second, metric, len(pairs), mean, low, high, better, p_value)
                 )
     return tuple(comparisons)
 
@@ -143,6 +186,13 @@ def values_from_results(record: Mapping[str, Any], rl_episodes: int) -> dict[str
     values: dict[str, dict[str, list]] = {}
     for method, entry in record["methods"].items():
         metrics = entry["metrics"]
+        learnings = len(entry["first_reach"]["episodes"])
+        for key in ("success_rate", "total_reward"):
+            if len(metrics[key]["values"]) != learnings:  # a missing value: seeds unknown
+                raise ValueError(
+                    f"{method}: {len(metrics[key]['values'])} {key} values for {learnings} "
+                    "learnings; the values cannot be paired by seed"
+                )
         values[method] = {
             "success_rate": list(metrics["success_rate"]["values"]),
             "total_reward": list(metrics["total_reward"]["values"]),
@@ -155,13 +205,13 @@ def values_from_results(record: Mapping[str, Any], rl_episodes: int) -> dict[str
 
 
 def paper_ordering(comparisons: Sequence[Comparison]) -> dict[str, Any]:
-    """Whether DTA >= CADRL > NRS holds, per metric, at the intervals' confidence.
+    """Whether DTA >= CADRL > NRS holds, per metric, at the test's level (5 %).
 
     Returns:
         ``{metric: {"dta >= none": bool, "dta > none": bool, "none > nrs": bool, "holds":
         bool}}`` for the metrics where the experiment has the methods ``dta``, ``none`` and
         ``nrs``; empty otherwise. ``dta >= none``: CADRL is not detected better (a difference
-        the interval cannot tell from 0 counts as ``>=``); ``dta > none``: DTA is detected
+        the test cannot tell from 0 counts as ``>=``); ``dta > none``: DTA is detected
         better; ``none > nrs``: CADRL is detected better; ``holds``: the first and the last.
     """
     found = {(c.first, c.second, c.metric): c for c in comparisons}
@@ -194,24 +244,29 @@ def comparisons_markdown(
 ) -> str:
     """The comparisons as a Markdown table, then the paper's ordering per metric."""
     percent = f"{confidence:.0%}"
+    level = f"{1.0 - confidence:.0%}"
     lines = [
-        f"| A | B | metric | seeds | mean of A - B | {percent} interval | favours |",
-        "| --- | --- | --- | --- | --- | --- | --- |",
+        f"| A | B | metric | seeds | mean of A - B | {percent} interval | p | favours |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for c in comparisons:
         interval = "n/a" if not np.isfinite(c.low) else f"[{c.low:.3g}, {c.high:.3g}]"
         difference = "n/a" if not np.isfinite(c.difference) else f"{c.difference:.3g}"
+        p_value = "n/a" if not np.isfinite(c.p_value) else f"{c.p_value:.3g}"
         favours = labels.get(c.better, c.better)
         lines.append(
             f"| {labels.get(c.first, c.first)} | {labels.get(c.second, c.second)} | {c.metric} "
-            f"| {c.pairs} | {difference} | {interval} | {favours} |"
+            f"| {c.pairs} | {difference} | {interval} | {p_value} | {favours} |"
         )
     lines.append("")
     lines.append(
-        f"Paired over seeds (learning i of each method has seed i); percentile bootstrap of the "
-        f"mean difference, {BOOTSTRAP_SAMPLES} resamples, {percent} two-sided. first_reach: "
-        "the first training episode whose running mean of total reward reaches the threshold "
-        "(lower is better; never reached counts as the learning's RL episodes)."
+        "Paired over seeds (learning i of each method has seed i). p: two-sided p-value of the "
+        "paired sign-flip test (exact: every assignment of signs to the differences); a "
+        f"difference is detected, and the method it favours named, when p < {level}. The "
+        f"interval: percentile bootstrap of the mean difference, {BOOTSTRAP_SAMPLES} resamples, "
+        f"{percent} two-sided (its size; with few seeds it is too narrow to decide by). "
+        "first_reach: the first training episode whose running mean of total reward reaches "
+        "the threshold (lower is better; never reached counts as the learning's RL episodes)."
     )
     for metric, verdict in paper_ordering(comparisons).items():
         lines.append(

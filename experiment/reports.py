@@ -22,9 +22,9 @@ atomically (:mod:`crowdnav_pz.files.atomic`), from an
   ``first_reach`` also giving ``reached`` and the per-learning ``episodes`` (``null`` where
   never reached);
 * ``comparisons.md``, ``comparisons.json`` (checksummed JSON): every ordered pair of methods
-  on final success, total reward and first reach, paired by seed, with a bootstrap confidence
-  interval of the mean difference and whether the paper's ordering DTA >= CADRL > NRS holds
-  at that confidence (:mod:`crowdnav_pz.experiment.comparisons`);
+  on final success, total reward and first reach, paired by seed: the mean difference, its
+  bootstrap confidence interval, the p-value of the paired sign-flip test, and whether the
+  paper's ordering DTA >= CADRL > NRS holds at 5 % (:mod:`crowdnav_pz.experiment.comparisons`);
 * ``curves_total_reward.png``, ``curves_navigation_time.png``: one line (mean) and shaded band
   (± standard error) per method, drawn by :func:`crowdnav_pz.viz.plots.plot_curves`; the
   total-reward plot marks the threshold.
@@ -44,6 +44,8 @@ from crowdnav_pz.experiment.comparisons import (
     BOOTSTRAP_SAMPLES,
     BOOTSTRAP_SEED,
     CONFIDENCE,
+    EXACT_SIGN_FLIPS_UP_TO,
+    SIGN_FLIP_SAMPLES,
     comparisons_markdown,
     paper_ordering,
 )
@@ -249,6 +251,15 @@ def comparisons_record(result: Aggregate) -> dict[str, Any]:
             "seed": BOOTSTRAP_SEED,
             "confidence": CONFIDENCE,
             "method": "percentile bootstrap of the mean over seeds of A - B",
+        },
+        "test": {
+            "method": (
+                "paired sign-flip test of A - B, two-sided: exact up to "
+                f"{EXACT_SIGN_FLIPS_UP_TO} seeds, else {SIGN_FLIP_SAMPLES} random sign "
+                "assignments"
+            ),
+            "level": round(1.0 - CONFIDENCE, 12),
+            "better": "the method favoured where p_value < level, else '-'",
         },
         "first_reach": (
             "first training episode whose running mean of total reward reaches the threshold; "

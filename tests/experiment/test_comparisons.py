@@ -1,7 +1,9 @@
-"""Paired comparisons of an experiment's methods: bootstrap intervals, the paper's ordering."""
+"""Paired comparisons of an experiment's methods: the sign-flip test, bootstrap intervals, the
+paper's ordering."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -13,6 +15,7 @@ from crowdnav_pz.experiment.comparisons import (
     compare_methods,
     comparisons_markdown,
     paper_ordering,
+    sign_flip_p_value,
     values_from_results,
 )
 from crowdnav_pz.experiment.reports import comparisons_record, results_record
@@ -31,6 +34,8 @@ def test_bootstrap_interval_of_constant_and_of_spread_differences():
     again = bootstrap_interval(np.array([-1.0, 1.0, -1.0, 1.0, 0.0, 0.0]))
     assert again == (mean, low, high) and low >= -1.0 and high <= 1.0
     assert all(math.isnan(x) for x in bootstrap_interval(np.zeros(0)))
+    mean, low, high = bootstrap_interval(np.array([0.3]))  # one seed: no interval
+    assert mean == 0.3 and math.isnan(low) and math.isnan(high)
 
 
 def test_bootstrap_interval_matches_a_direct_resampling():
@@ -42,19 +47,58 @@ def test_bootstrap_interval_matches_a_direct_resampling():
     assert (low, high) == pytest.approx(tuple(expected))
 
 
+def _brute_force_p_value(differences: list[float]) -> float:
+    observed = abs(sum(differences)) / len(differences)
+    flips = list(itertools.product((1.0, -1.0), repeat=len(differences)))
+    reach = [abs(sum(s * d for s, d in zip(signs, differences, strict=True))) / len(differences)
+             >= observed - 1e-12 for signs in flips]  # fmt: skip
+    return sum(reach) / len(flips)
+
+
+def test_sign_flip_p_value_is_the_exact_randomisation_test():
+    assert sign_flip_p_value(np.ones(10)) == 2 / 1024  # all 10 seeds one way
+    assert sign_flip_p_value(np.ones(5)) == 2 / 32  # 5 seeds can never reach 5 %
+    assert sign_flip_p_value(np.array([1.0] * 4 + [0.0] * 6)) == 2 / 16  # 4 of 10 seeds differ
+    assert sign_flip_p_value(np.zeros(6)) == 1.0 and sign_flip_p_value(np.array([0.3])) == 1.0
+    assert math.isnan(sign_flip_p_value(np.zeros(0)))
+    differences = [0.3, -0.1, 0.2, 0.5, 0.0, 0.25, -0.05, 0.4]
+    assert sign_flip_p_value(np.array(differences)) == _brute_force_p_value(differences)
+    # beyond 16 seeds: random sign assignments, seeded, close to the exact share
+    many = np.linspace(-0.5, 1.0, 18)
+    sampled = sign_flip_p_value(many)
+    assert sampled == sign_flip_p_value(many)
+    assert sampled == pytest.approx(_brute_force_p_value(list(many)), abs=0.005)
+
+
+def test_equal_methods_are_detected_different_at_most_5_percent_of_the_time():
+    rng = np.random.default_rng(7)
+    detected = 0
+    trials = 200
+    for _ in range(trials):
+        draws = {m: _values(*(list(rng.normal(size=6)) for _ in range(3))) for m in ("a", "b")}
+        detected += sum(c.better != "-" for c in compare_methods(draws, samples=100))
+    assert detected / (3 * trials) <= 0.05
+
+
 def test_compare_methods_names_the_favoured_method_per_metric_direction():
     values = {
-        "dta": _values([1.0, 1.0, 1.0, 1.0], [0.4, 0.4, 0.4, 0.4], [20.0, 30.0, 25.0, 19.0]),
-        "none": _values([0.0, 0.0, 0.0, 0.0], [0.4, 0.3, 0.5, 0.4], [120.0, 130.0, 90.0, 99.0]),
+        "dta": _values([1.0] * 6, [0.4] * 6, [20.0, 30.0, 25.0, 19.0, 19.0, 40.0]),
+        "none": _values(
+            [0.0] * 6, [0.4, 0.3, 0.5, 0.4, 0.4, 0.4], [120.0, 130.0, 90.0, 99.0, 1001.0, 41.0]
+        ),
     }
     found = {c.metric: c for c in compare_methods(values)}
     assert set(found) == {"success_rate", "total_reward", "first_reach"}
     assert found["success_rate"].better == "dta" and found["success_rate"].difference == 1.0
-    assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0
+    assert found["success_rate"].p_value == 2 / 64
+    assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0, 0, 0
     # first reach: lower is better, so a negative difference favours the first method
-    assert found["first_reach"].difference == pytest.approx((94.0 - 439.0) / 4)
-    assert found["first_reach"].high < 0 and found["first_reach"].better == "dta"
-    assert all(c.pairs == 4 and (c.first, c.second) == ("dta", "none") for c in found.values())
+    assert found["first_reach"].difference == pytest.approx((153.0 - 1481.0) / 6)
+    assert found["first_reach"].p_value == 2 / 64 and found["first_reach"].better == "dta"
+    assert all(c.pairs == 6 and (c.first, c.second) == ("dta", "none") for c in found.values())
+    # a method with fewer learnings is paired over the seeds both have
+    fewer = {"dta": values["dta"], "none": _values([0.0] * 5, [0.4] * 5, [1.0] * 5)}
+    assert {c.pairs for c in compare_methods(fewer)} == {5}
 
 
 def test_compare_methods_leaves_out_seeds_a_method_lacks():
@@ -70,11 +114,11 @@ def test_compare_methods_leaves_out_seeds_a_method_lacks():
 
 
 def test_paper_ordering_holds_only_when_cadrl_is_detected_better_than_nrs():
-    same = [0.5] * 5
+    same = [0.5] * 6
     values = {
-        "none": _values([1.0] * 5, same, same),
-        "dta": _values([1.0] * 5, same, same),
-        "nrs": _values([0.0] * 5, same, same),
+        "none": _values([1.0] * 6, same, same),
+        "dta": _values([1.0] * 6, same, same),
+        "nrs": _values([0.0] * 6, same, same),
     }
     verdict = paper_ordering(compare_methods(values))
     assert verdict["success_rate"] == {
@@ -84,14 +128,14 @@ def test_paper_ordering_holds_only_when_cadrl_is_detected_better_than_nrs():
     assert verdict["total_reward"] == {
         "dta >= none": True, "dta > none": False, "none > nrs": False, "holds": False
     }  # fmt: skip
-    values["none"]["success_rate"] = [1.0] * 5
-    values["dta"]["success_rate"] = [0.0] * 5
+    values["none"]["success_rate"] = [1.0] * 6
+    values["dta"]["success_rate"] = [0.0] * 6
     assert not paper_ordering(compare_methods(values))["success_rate"]["dta >= none"]
-    values["dta"]["total_reward"] = [0.9] * 5
+    values["dta"]["total_reward"] = [0.9] * 6
     assert paper_ordering(compare_methods(values))["total_reward"]["dta > none"]
     assert paper_ordering(compare_methods({"none": values["none"], "a": values["dta"]})) == {}
     text = comparisons_markdown(compare_methods(values), {"none": "CADRL", "dta": "CADRL+DTA"})
-    assert "| CADRL | CADRL+DTA | success_rate | 5 | 1 | [1, 1] | CADRL |" in text
+    assert "| CADRL | CADRL+DTA | success_rate | 6 | 1 | [1, 1] | 0.0312 | CADRL |" in text
     assert "success_rate: the paper's ordering DTA >= CADRL > NRS does not hold" in text
 
 
@@ -111,7 +155,8 @@ def test_aggregate_pairs_by_seed_and_censors_first_reach_at_the_budget():
     found = {c.metric: c for c in result.comparisons}
     # first reach: dta 1, 1; none never (counts as its 3 RL episodes), 2 -> differences -2, -1
     assert found["first_reach"].difference == pytest.approx(-1.5)
-    assert found["first_reach"].better == "dta"
+    # two seeds cannot detect anything: 2 of the 4 sign assignments are as far from 0
+    assert found["first_reach"].p_value == 0.5 and found["first_reach"].better == "-"
     assert found["success_rate"].difference == 0.5 and found["success_rate"].better == "-"
     record = comparisons_record(result)
     assert record["comparisons"][0]["first"] == "dta" and record["paper_ordering"] == {}
@@ -128,3 +173,7 @@ def test_comparisons_from_results_json_equal_the_aggregates():
     result = aggregate_runs(runs, window=2, threshold=0.08)
     again = compare_methods(values_from_results(results_record(result), rl_episodes=3))
     assert again == result.comparisons
+    record = results_record(result)
+    record["methods"]["dta"]["metrics"]["success_rate"]["values"].pop()  # a missing value
+    with pytest.raises(ValueError, match="dta: 2 success_rate values for 3 learnings"):
+        values_from_results(record, rl_episodes=3)
