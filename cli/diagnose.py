@@ -34,8 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def diagnose_main(namespace: argparse.Namespace) -> int:
     """Run ``diagnose``: write the value maps, the outcomes plot and diagnosis.json."""
+    import torch
+
     from crowdnav_pz.experiment.diagnosis import DIAGNOSIS_FILES, diagnose_run
 
+    torch.set_num_threads(1)  # imitation is replayed as train ran it: single-threaded
     record = diagnose_run(
         namespace.run,
         namespace.out,

@@ -102,7 +102,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         default = SHAPING_OPTIONS[methods[0]][name]
         kind = type(default)
         extra: dict[str, Any] = (
-            {"action": "store_const", "const": True}
+            {"action": argparse.BooleanOptionalAction}  # --no-...: off under a preset that is on
             if kind is bool
             else {"type": kind, "help": f"{SHAPING_OPTION_HELP[name]} (default {default})"}
         )

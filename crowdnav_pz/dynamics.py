@@ -107,6 +107,7 @@ def advance(
     """Positions after moving at constant ``velocity`` (m/s) for ``time_step`` (s).
 
     Shapes ``(..., 2)`` real, or ``(...)`` complex (``x + 1j y``); ``out``, optional, is an array
-    of the broadcast shape that receives the result (m).
+    of the broadcast shape that receives the result (m); it must not be ``position`` itself
+    (the step is written into ``out`` before ``position`` is read).
     """
     return np.add(position, np.multiply(velocity, time_step, out=out), out=out)

@@ -200,8 +200,9 @@ class LocalBackend:
 
         A submit may spawn a worker; SIGINT is blocked in this thread meanwhile, so that the
         worker starts with it blocked (a Ctrl-C during its start-up cannot kill it half-way; it
-        unblocks SIGINT once it ignores it) and a Ctrl-C meant for this process waits until
-        the submit is done instead of being lost.
+        unblocks SIGINT once it ignores it). A Ctrl-C meant for this process is not lost: it
+        waits for the unblock, or another thread takes it and Python runs the handler in this
+        thread, which :func:`execute` holds (``_sigint_held``) until the handle is recorded.
         """
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
@@ -390,8 +391,9 @@ def _sigint_held() -> Iterator[None]:
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-        if held:
+        # a handler not set from Python reads as None: restore the default action then
+        signal.signal(signal.SIGINT, signal.SIG_DFL if previous is None else previous)
+        if held:  # (an error of the block gives way to the Ctrl-C, as it would have)
             signal.raise_signal(signal.SIGINT)
 
 

@@ -8,9 +8,9 @@ For one finished run directory, :func:`diagnose_run` writes into an output folde
   (the run's imitation replayed: it is deterministic, so this is the network the run's RL
   started from), right after RL (``model.pt``). On each: the greedy robot's path in the first
   test episode (solid) and its humans' (dashed), over the scene's square widened to hold the
-  greedy paths, and the robot's paths in the first imitation
-  demonstrations (thin, grey). A greedy robot climbs ``V``; where ``V`` is highest away from
-  the goal, it walks there.
+  robot's greedy paths (a human's path may leave it), and the robot's paths in the first
+  imitation demonstrations (thin, grey). A greedy robot climbs ``V``; where ``V`` is highest
+  away from the goal, it walks there.
 * ``outcomes.png``: over the RL episodes, the running share (window ``window``) of successes,
   collisions and timeouts, and of episodes stored in the replay memory (CrowdNav stores
   successes and collisions only, unless ``store_timeouts``): a learning whose greedy robot

@@ -112,7 +112,7 @@ def parse_method(name: str) -> Method:
     if shaping not in SHAPING_METHODS:
         raise ValueError(
             f"method {name!r} is unknown; accepted: {accepted} (or METHOD+OPTION for another "
-            "boolean shaping option)"
+            "boolean shaping option, METHOD+OPTION=NUMBER for a numeric one)"
         )
     accepted_options = SHAPING_OPTIONS[shaping]
     flags = [key for key, value in accepted_options.items() if isinstance(value, bool)]
@@ -131,7 +131,10 @@ def parse_method(name: str) -> Method:
                 value = float(text)
             except ValueError:
                 raise ValueError(f"method {name!r}: {option!r} needs a number after '='") from None
-            resolve_options(shaping, {key: value})  # its range, named
+            try:
+                resolve_options(shaping, {key: value})  # its range, named
+            except ValueError as error:
+                raise ValueError(f"method {name!r}: {error}") from None
             if key in values:
                 raise ValueError(f"method {name!r} sets {key!r} twice")
             values[key] = value

@@ -148,16 +148,16 @@ class ExperimentConfig:
         )
 
     def method_label(self, method: str) -> str:
-        """``method``'s display name under this experiment's preset (a switched option that the
-        preset turns off reads ``option off``)."""
+        """``method``'s display name under this experiment's preset (an option that the preset
+        turns on and the method switches reads ``option off``)."""
         parsed = parse_method(method)
-        step_discount = TrainConfig.from_preset(self.preset).step_discount
+        step_discount = TrainConfig.from_preset(self.preset, world=self.world).step_discount
         return parsed.label_over(preset_shaping_options(self.preset, parsed.shaping, step_discount))
 
     def train_config(self, method: str, seed: int) -> TrainConfig:
         """The settings of one learning: ``crowdnav-pz train --shaping ... --seed seed``'s."""
         parsed = parse_method(method)
-        base = TrainConfig.from_preset(self.preset)
+        base = TrainConfig.from_preset(self.preset, world=self.world)
         preset_options = preset_shaping_options(self.preset, parsed.shaping, base.step_discount)
         return dataclasses.replace(
             base,
@@ -168,7 +168,6 @@ class ExperimentConfig:
             episodes=self.episodes,
             test_episodes=self.test_episodes,
             store_timeouts=self.store_timeouts,
-            world=self.world,
         )
 
     def to_dict(self) -> dict[str, Any]:

@@ -134,10 +134,23 @@ def table_markdown(result: Aggregate) -> str:
         f"{result.window} episodes of the total reward reaches {result.threshold:g}, as "
         "'reached in k/n' and the mean ± standard error over those k learnings (learnings that "
         "never reach it are left out of the mean)."
-        + (" Paper: Okudo & Yamada, arXiv 2104.06410." if with_paper else ""),
+        + (" Paper: Okudo & Yamada, arXiv 2104.06410." if with_paper else "")
+        + _preset_note(result.preset, with_paper),
         "",
     ]
     return "\n".join(lines)
+
+
+def _preset_note(preset: str, with_paper: bool) -> str:
+    """The table note that names a preset other than ``paper`` (empty for ``paper``)."""
+    if preset == "paper":
+        return ""
+    if with_paper:
+        return (
+            f" Our learnings use the {preset} preset (experiment.json); the paper's numbers are "
+            "those of its own protocol."
+        )
+    return f" Preset: {preset} (experiment.json)."
 
 
 def table_csv(result: Aggregate) -> str:

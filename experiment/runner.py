@@ -18,6 +18,7 @@ A finished experiment run again only aggregates again; the outputs are byte-iden
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -69,5 +70,6 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     experiment = args.experiment
     labels = {method: experiment.method_label(method) for method in experiment.methods}
     result = aggregate(runs, args.window, args.threshold, experiment.is_paper_world, labels)
+    result = dataclasses.replace(result, preset=experiment.preset)
     write_outputs(result, args.out)
     return report, result

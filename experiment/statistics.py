@@ -197,6 +197,9 @@ class Aggregate:
     """Curves, in method order."""
     comparisons: tuple[Comparison, ...] = ()
     """Every ordered pair of methods, paired by seed (:mod:`crowdnav_pz.experiment.comparisons`)."""
+    preset: str = "paper"
+    """The learnings' preset (:mod:`crowdnav_pz.agents.presets`), named in the table's notes
+    unless it is ``paper``."""
 
 
 def aggregate(

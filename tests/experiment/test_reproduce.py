@@ -6,6 +6,7 @@ Tiny budgets throughout (5 imitation, 6 RL, 2 test episodes; running mean over 3
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -332,12 +333,27 @@ def test_a_methods_label_says_what_its_switched_option_ends_up_as(tmp_path):
         "CADRL+DTA (learn_from_demonstrations off)",
         "CADRL+DTA (alpha_v=0.001, update_on_failure)",
     ]
+
+    # train's --no-... form makes the same learning as the experiment's switched method
+    def train(*options: str):
+        argv = ["train", "--preset", "robust", "--shaping", "dta", *options, "--out", "x"]
+        return dataclasses.replace(config_from_arguments(build_parser().parse_args(argv)), seed=0)
+
+    assert train("--no-dta-learn-from-demonstrations") == robust.train_config(robust.methods[0], 0)
+    numbers = train("--dta-alpha-v", "0.001", "--dta-update-on-failure")
+    assert numbers == robust.train_config(robust.methods[1], 0)
+    assert train("--no-dta-update-on-failure").shaping_options["update_on_failure"] is False
     paper = ExperimentConfig(methods=("dta+learn_from_demonstrations",))
     assert paper.method_label(paper.methods[0]) == "CADRL+DTA (learn_from_demonstrations)"
     run = _hand_made_run(tmp_path / "r", [0.0, 0.1], [25.0, 20.0], _evaluation(1.0, 10.0, 0.0, 0.3))
     labels = {robust.methods[0]: robust.method_label(robust.methods[0])}
     result = aggregate({robust.methods[0]: [run]}, window=1, labels=labels)
     assert "| CADRL+DTA (learn_from_demonstrations off) | 1 |" in table_markdown(result)
+    assert "preset" not in table_markdown(result)  # the paper's preset goes unnamed
+    assert "Preset: robust (experiment.json)." in table_markdown(
+        dataclasses.replace(result, preset="robust"))  # fmt: skip
+    beside_the_paper = dataclasses.replace(aggregate({"dta": [run]}, window=1), preset="robust")
+    assert "Our learnings use the robust preset" in table_markdown(beside_the_paper)
 
 
 @pytest.mark.parametrize(
