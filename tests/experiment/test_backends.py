@@ -21,6 +21,15 @@ from crowdnav_pz.experiment.backends import (
 from crowdnav_pz.experiment.plan import ExperimentConfig, ReproduceArgs
 
 
+@pytest.fixture(autouse=True)
+def _ctrl_c_raises():
+    """Python's own SIGINT handler for each test: a process started in the background by a
+    non-interactive shell inherits SIGINT ignored, and a Ctrl-C would then do nothing."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def _learnings(tmp_path: Path, count: int) -> list[Learning]:
     experiment = ExperimentConfig(
         methods=("none",), learnings=count, il_episodes=2, episodes=2, test_episodes=1
@@ -37,6 +46,7 @@ class _SignalledBackend:
     def __init__(self) -> None:
         self.submitted: list[str] = []
         self.interrupted = False
+        self.waits = 0
 
     def submit(self, learning: Learning) -> str:
         self.submitted.append(learning.name)
@@ -45,6 +55,9 @@ class _SignalledBackend:
         return learning.name
 
     def wait(self, handles: list[Any], timeout: float) -> list[Any]:
+        self.waits += 1
+        if self.waits > 1000:  # fail rather than spin: the Ctrl-C was lost
+            raise AssertionError("the Ctrl-C during the submit never stopped the experiment")
         return list(handles) if self.interrupted else []
 
     def result(self, handle: Any) -> LearningResult:
