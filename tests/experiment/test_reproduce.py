@@ -52,6 +52,11 @@ TINY = ["--il-episodes", "5", "--episodes", "6", "--test-episodes", "2"]
 RUN_FILES = ("config.json", "episodes.csv", "evaluation.json", "model.pt", "checkpoint.pt")
 
 
+def _default_sigint() -> None:
+    """In a child before exec: SIGINT's default action (Python then raises KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _reproduce(out: Path, *options: str) -> int:
     return main(["reproduce", "--out", str(out), *options, "--no-progress"])
 
@@ -428,7 +433,10 @@ def test_ctrl_c_stops_at_a_checkpoint_exit_130_and_says_resume(tmp_path):
         "--methods", "none", "--learnings", "1", "--il-episodes", "5", "--episodes", "2000",
         "--test-episodes", "2", "--workers", "1", "--no-progress",
     ]  # fmt: skip
-    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    # SIGINT at its default in the child: a suite started in the background by a
+    # non-interactive shell runs with SIGINT ignored, and the child would inherit that
+    process = subprocess.Popen(command, stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                               preexec_fn=_default_sigint)  # fmt: skip
     checkpoint = out / "runs" / "none_seed0" / "checkpoint.pt"
     deadline = time.monotonic() + 60
     while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
