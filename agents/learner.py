@@ -42,6 +42,12 @@ CUT_OUTCOMES: tuple[str, ...] = ("timeout", "truncated")
 """Outcomes of an episode cut before the agent's end: its last target is bootstrapped."""
 
 
+def stores(outcome: str, store_timeouts: bool) -> bool:
+    """Whether an episode ended with ``outcome`` goes to the replay memory: a success or a
+    collision, and with ``store_timeouts`` every other outcome too."""
+    return outcome in STORED_OUTCOMES or store_timeouts
+
+
 class Learner:
     """The CADRL learner of one agent (see the module docstring).
 
@@ -142,7 +148,7 @@ class Learner:
 
     def stores(self, outcome: str) -> bool:
         """Whether an episode it ends with ``outcome`` goes to its memory."""
-        return outcome in STORED_OUTCOMES or self.config.store_timeouts
+        return stores(outcome, self.config.store_timeouts)
 
     def push_returns(self, observations: np.ndarray, rewards: np.ndarray) -> None:
         """Imitation: its states ``(T, D)`` with their discounted returns as targets."""

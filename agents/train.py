@@ -353,7 +353,7 @@ class Trainer:
         env = self.env if config.il_scenario == "same" else parallel_env(config.il_world)
         demonstrations = EpisodeCache()  # ORCA demonstrations are deterministic
         track = config.learned_humans  # the humans are ORCA here: their own demonstrations
-        shaper_learns = bool(getattr(self.shaper, "learns_from_demonstrations", False))
+        shaper_learns = bool(config.shaping_options.get("learn_from_demonstrations"))
         for episode in progress_bar(range(config.il_episodes), self.progress, "imitation episodes"):
             self._stop_if_requested("during imitation; --resume restarts imitation")
             seed = episode_seed(config.seed, PHASE_IL, episode)

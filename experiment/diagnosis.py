@@ -44,11 +44,13 @@ from crowdnav_pz.agents.config import (
 )
 from crowdnav_pz.agents.episodes import Episode, play_episode
 from crowdnav_pz.agents.evaluation import greedy_actors
+from crowdnav_pz.agents.learner import stores
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.rundir import read_episodes
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.experiment.runs import TrainedRun, load_trained_run
 from crowdnav_pz.experiment.shapers import build_shaper
+from crowdnav_pz.experiment.statistics import running_mean
 from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.numbers import check_int
@@ -198,14 +200,10 @@ def training_outcomes(
     """
     check_int("window", window, 1)
     outcomes = [row["outcome"] for row in rows]
-    stored = np.array([o != "timeout" or store_timeouts for o in outcomes], dtype=float)
+    stored = np.array([stores(o, store_timeouts) for o in outcomes], dtype=float)
     successes = [k for k, o in enumerate(outcomes) if o == "success"]
-    shares: dict[str, np.ndarray] = {}
-    kernel = np.ones(window) / window
-    for name in OUTCOMES:
-        series = np.array([o == name for o in outcomes], dtype=float)
-        shares[name] = np.convolve(series, kernel, "valid") if len(series) >= window else series[:0]
-    shares["stored"] = np.convolve(stored, kernel, "valid") if len(stored) >= window else stored[:0]
+    shares = {name: running_mean([o == name for o in outcomes], window) for name in OUTCOMES}
+    shares["stored"] = running_mean(stored, window)
     last = outcomes[-window:]
     return {
         "episodes": len(outcomes),
