@@ -126,11 +126,10 @@ from pettingzoo.utils import parallel_to_aec, wrappers
 
 from crowdnav_pz import render as rendering
 from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
-from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
-from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
+from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, build_observations
-from crowdnav_pz.rewards import reward_terms
+from crowdnav_pz.transition import pair_separation, world_step
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 """The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
@@ -273,10 +272,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if self.render_mode is not None:
             self._trail = [state[:, _PX : _PY + 1].copy()]
 
-        separation = closest_separation(
-            np.subtract.outer(self._position, self._position), 0j, self._radius_sum, 0.0
-        )
-        d_min = separation.min(axis=1)
+        d_min = pair_separation(self._position, 0j, self._radius_sum, 0.0).min(axis=1)
         observations = build_observations(state)
         zero = {"goal": 0.0, "collision": 0.0, "discomfort": 0.0}
         infos = {
@@ -308,32 +304,28 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         live = self.agents
         command = self._commands(actions, live)
         config = self.config
-        dt = config.time_step
         state = self._state
-
-        # velocity during the step: humans holonomic, the robot per its kinematics
-        velocity, theta = holonomic_velocity(command, state[:, _THETA], self._v_pref)
-        if config.robot_kinematics != "holonomic":
-            velocity[0], theta[0] = step_velocity(
-                command[0], state[0, _THETA], config.robot_v_pref, config.robot_kinematics
-            )
-
-        # exact closest separation of every pair during the step (the diagonal gives +inf)
-        position = self._position  # complex views into the state
-        moving = as_complex(velocity)
-        separation = closest_separation(
-            np.subtract.outer(position, position),
-            np.subtract.outer(moving, moving),
-            self._radius_sum,
-            dt,
+        step = world_step(
+            self._position,
+            self._goal,
+            state[:, _THETA],
+            command,
+            radius=self._radius,
+            radius_sum=self._radius_sum,
+            v_pref=self._v_pref,
+            robot_kinematics=config.robot_kinematics,
+            time_step=config.time_step,
+            reward=config.reward,
         )
-        d_min = separation.min(axis=1)
-        position[:] = advance(position, moving, dt)
-        arrived = reached_goal(position, self._goal, self._radius)
-        speed = np.abs(moving) if config.reward.preset == "scr" else None
-        terms = reward_terms(d_min, arrived, speed, self._v_pref, dt, config.reward)
-        self._velocity[:] = moving
-        state[:, _THETA] = theta
+        separation, d_min, arrived, terms = (
+            step.separation,
+            step.d_min,
+            step.reached_goal,
+            step.terms,
+        )
+        self._position[:] = step.position
+        self._velocity[:] = step.velocity
+        state[:, _THETA] = step.theta
         self._steps += 1
         if self.render_mode is not None:
             self._trail.append(state[:, _PX : _PY + 1].copy())

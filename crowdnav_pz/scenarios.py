@@ -81,6 +81,13 @@ class Scenario(ABC):
             ValueError: when the humans cannot be placed apart.
         """
 
+    def fixed_sample(
+        self, num_humans: int, robot_radius: float, human_radius: float, discomfort_dist: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The starts and goals of a scenario that draws no random number (the same
+        ``(starts, goals)`` as :meth:`sample`, read-only), or None for a random one."""
+        return None
+
 
 @dataclass(frozen=True)
 class PaperScenario(Scenario):
@@ -116,6 +123,17 @@ class PaperScenario(Scenario):
         human = np.array(PAPER_HUMAN_START)
         starts = np.stack([np.array(PAPER_ROBOT_START), human])
         return starts, np.stack([np.array(PAPER_ROBOT_GOAL), -human])
+
+    def fixed_sample(
+        self, num_humans: int, robot_radius: float, human_radius: float, discomfort_dist: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """:meth:`sample`'s fixed starts and goals, read-only (no generator needed)."""
+        starts, goals = self.sample(
+            np.random.default_rng(0), num_humans, robot_radius, human_radius, discomfort_dist
+        )
+        starts.flags.writeable = False
+        goals.flags.writeable = False
+        return starts, goals
 
 
 class _Crossing(Scenario):

@@ -1,8 +1,10 @@
-"""One agent's step outcome for many hypothetical actions at once: what a planner looks ahead with.
+"""A world's step, and one agent's step outcome for many hypothetical actions at once.
 
-The env's ``step()`` evaluates every pair of agents; a planner such as CADRL evaluates one
-agent's candidate actions against the others' predicted motion. Both compose the same pure
-functions (:func:`~crowdnav_pz.dynamics.step_velocity`,
+:func:`world_step` is the step of every agent of one world (the single env's ``step()``) or of
+``N`` worlds at once (:class:`crowdnav_pz.vector.CrowdNavVectorEnv`): every pair of agents.
+:func:`step_outcome` is what a planner such as CADRL looks ahead with: one agent's candidate
+actions against the others' predicted motion. Both compose the same pure functions
+(:func:`~crowdnav_pz.dynamics.step_velocity`,
 :func:`~crowdnav_pz.geometry.closest_separation`, :func:`~crowdnav_pz.geometry.reached_goal`,
 :func:`~crowdnav_pz.rewards.reward_terms`), so the lookahead sees exactly the env's physics and
 reward. A planner that scores a batch of one shape every decision passes a :class:`StepWork`
@@ -15,9 +17,104 @@ from typing import NamedTuple
 
 import numpy as np
 
-from crowdnav_pz.dynamics import advance
+from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.rewards import RewardConfig, RewardTerms, quiet_terms, reward_terms
+
+
+class WorldStep(NamedTuple):
+    """What one step does to every agent of a world (or of a batch of worlds, leading ``W``);
+    ``A`` agents, robot first."""
+
+    velocity: np.ndarray
+    """Velocity held during the step (m/s), complex ``W + (A,)``."""
+    theta: np.ndarray
+    """Heading after the step (rad), ``W + (A,)``."""
+    separation: np.ndarray
+    """Closest separation of every pair during the step (m), ``W + (A, A)``; ``+inf`` on the
+    diagonal (an agent is not its own neighbour)."""
+    d_min: np.ndarray
+    """Each agent's closest separation to any other (m), ``W + (A,)``."""
+    position: np.ndarray
+    """Position after the step (m), complex ``W + (A,)``."""
+    reached_goal: np.ndarray
+    """Whether each agent ends the step at its goal, bool ``W + (A,)``."""
+    terms: RewardTerms
+    """Each agent's unshaped reward terms, ``W + (A,)``."""
+
+
+def pair_separation(
+    position: np.ndarray, velocity: np.ndarray | complex, radius_sum: np.ndarray, time_step: float
+) -> np.ndarray:
+    """Closest separation of every pair of agents of a world during a step (m).
+
+    Args:
+        position: positions at the step's start (m), complex ``W + (A,)``.
+        velocity: velocities during the step (m/s), complex ``W + (A,)``, or ``0j`` (at rest).
+        radius_sum: ``r_i + r_j`` (m), ``(A, A)`` with ``-inf`` on the diagonal.
+        time_step: ``dt`` (s); 0 gives the separation at the start.
+
+    Returns:
+        float64 ``W + (A, A)``: ``[..., i, j]`` is the separation of agents ``i`` and ``j``.
+    """
+    relative = position[..., :, None] - position[..., None, :]
+    if isinstance(velocity, np.ndarray):
+        moving = velocity[..., :, None] - velocity[..., None, :]
+    else:
+        moving = velocity
+    return closest_separation(relative, moving, radius_sum, time_step)
+
+
+def world_step(
+    position: np.ndarray,
+    goal: np.ndarray,
+    theta: np.ndarray,
+    command: np.ndarray,
+    *,
+    radius: np.ndarray,
+    radius_sum: np.ndarray,
+    v_pref: np.ndarray,
+    robot_kinematics: str,
+    time_step: float,
+    reward: RewardConfig,
+) -> WorldStep:
+    """One step of every agent of a world, or of a batch ``W`` of worlds of one configuration.
+
+    Humans move holonomically; agent 0, the robot, per ``robot_kinematics``. Every command is
+    held for the whole step; separations are exact over it
+    (:func:`~crowdnav_pz.geometry.closest_separation`). Nothing is written in place.
+
+    Args:
+        position: positions at the step's start (m), complex ``W + (A,)``.
+        goal: goals (m), complex ``W + (A,)``.
+        theta: headings before the step (rad), ``W + (A,)``.
+        command: actions, float64 ``W + (A, 2)``: ``(vx, vy)`` (m/s), or the robot's
+            ``(v, rotation)`` (m/s, rad) when it is a unicycle; finite.
+        radius: radii (m), ``(A,)``.
+        radius_sum: ``r_i + r_j`` (m), ``(A, A)``, ``-inf`` on the diagonal.
+        v_pref: speed limits (m/s), ``(A,)``.
+        robot_kinematics: ``holonomic`` or ``unicycle``.
+        time_step: ``dt`` (s).
+        reward: the reward parameters.
+
+    Returns:
+        :class:`WorldStep` with arrays of batch shape ``W``.
+    """
+    velocity, new_theta = holonomic_velocity(command, theta, v_pref)
+    if robot_kinematics != "holonomic":
+        robot_velocity, robot_theta = step_velocity(
+            command[..., 0, :], theta[..., 0], v_pref[0], robot_kinematics
+        )
+        velocity[..., 0, :] = robot_velocity
+        new_theta[..., 0] = robot_theta
+    moving = as_complex(velocity)
+    separation = pair_separation(position, moving, radius_sum, time_step)
+    d_min = separation.min(axis=-1)
+    new_position = advance(position, moving, time_step)
+    arrived = reached_goal(new_position, goal, radius)
+    speed = np.abs(moving) if reward.preset == "scr" else None
+    terms = reward_terms(d_min, arrived, speed, v_pref, time_step, reward)
+    return WorldStep(moving, new_theta, separation, d_min, new_position, arrived, terms)
 
 
 class StepOutcome(NamedTuple):

@@ -1,0 +1,456 @@
+"""Many CrowdNav worlds stepped in one call: the native batched form of the parallel env.
+
+``CrowdNavVectorEnv(num_envs, **world)`` holds ``N`` independent worlds of one configuration
+(any scenario, 1 .. 1000 humans, holonomic or unicycle robot, any reward preset) as arrays,
+and steps all of their agents with one call of the same pure functions the single env
+composes (:func:`crowdnav_pz.transition.world_step`): no second copy of the physics. Every
+agent acts, robot first; the robot's Gymnasium vector env with ORCA humans is
+``gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=N)``
+(:class:`crowdnav_pz.agents.vector.RobotNavVectorEnv`), built on this one.
+
+Arrays (``N`` worlds, ``A = 1 + num_humans`` agents, ``D = 9 + 5 num_humans``)
+-----------------------------------------------------------------------------
+* ``reset(seed=s)`` -> ``(observations (N, A, D) float32, infos)``; world ``i`` is seeded
+  with ``s + i`` (as Gymnasium's ``SyncVectorEnv``), or with ``seed[i]`` for a list.
+* ``step(actions)``: ``actions`` ``(N, A, 2)``, any real dtype, every agent's action as the
+  single env takes it (``(vx, vy)`` m/s, or the unicycle robot's ``(v, rotation)``).
+  Returns ``(observations (N, A, D) float32, rewards (N, A) float64, terminations (N, A)
+  bool, truncations (N, A) bool, infos)``.
+* Entries of agents that did not act in the step (finished earlier, or their world was
+  reset by this call) are reward 0, not terminated, not truncated; ``infos["acted"]`` tells
+  which did. The actions of agents that are not live (``infos["live"]`` of the previous
+  call) are ignored, NaN included; the others must be finite (``ValueError`` naming the
+  world and agent otherwise).
+
+World ``i``'s observations, rewards, flags and infos equal, bit for bit, those of
+``crowdnav_pz.parallel_env(**world)`` reset with seed ``s + i`` and given the same actions,
+across its episodes (tested): a human that reaches its goal is terminated on that step,
+stops and stays as a standing disc (``acted`` false from then on); the episode ends for every
+agent when the robot's does.
+
+Autoreset (Gymnasium 1.x's modes, ``gymnasium.vector.AutoresetMode``)
+----------------------------------------------------------------------
+* ``NEXT_STEP`` (default, Gymnasium's default): the step that ends world ``i``'s episode
+  returns its final observations; the next ``step()`` ignores world ``i``'s actions, resets
+  it (its generator goes on: the next layout is the single env's next ``reset()``) and
+  returns its first observations with reward 0 and no flag set (``infos["autoreset"][i]``).
+* ``SAME_STEP``: world ``i`` is reset within the step that ends it; the returned
+  observations are the new episode's first, the final ones are in
+  ``infos["final_obs"][i]`` (``infos["_final_obs"][i]`` true).
+
+Infos (arrays over worlds and agents)
+-------------------------------------
+``outcome`` int8 ``(N,)``: index of the robot's outcome in ``crowdnav_pz.OUTCOMES``
+(``success``, ``collision``, ``timeout``) on the step that ends the episode, else -1;
+``d_min`` ``(N, A)`` (m, closest separation during the step, ``inf`` without neighbours);
+``reached_goal`` ``(N, A)``; ``collisions`` ``(N, A, A)`` bool (``[i, a, b]``: agent ``a``
+overlapped agent ``b``); ``reward_terms``: ``goal``, ``collision``, ``discomfort``, each
+``(N, A)``; ``acted`` ``(N, A)``; ``live`` ``(N, A)``: the agents whose actions the next
+``step()`` uses; ``episode_steps`` int ``(N,)``: steps of each world's current episode;
+``autoreset`` ``(N,)`` (``NEXT_STEP``). The arrays are new on every call.
+
+numpy and gymnasium only, like the rest of :mod:`crowdnav_pz`; no rendering (record single
+episodes with the single env).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
+
+from crowdnav_pz.config import CrowdNavConfig
+from crowdnav_pz.crowdnav_v0 import OUTCOMES, CrowdNavEnv, _build_config
+from crowdnav_pz.geometry import as_complex
+from crowdnav_pz.numbers import check_int
+from crowdnav_pz.observation import SELF_SIZE, observation_index
+from crowdnav_pz.transition import pair_separation, world_step
+
+MAX_WORLDS = 1_000_000
+"""Largest ``num_envs`` accepted."""
+AUTORESET_MODES: tuple[AutoresetMode, ...] = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+"""Autoreset modes the vector envs implement."""
+
+_SUCCESS, _COLLISION, _TIMEOUT = (OUTCOMES.index(name) for name in OUTCOMES)
+_PX, _PY, _VX, _VY, _R, _GX, _GY, _VPREF, _THETA = range(SELF_SIZE)
+_HUGE = 1e6
+"""Commands beyond this (m/s) are tamed before clipping, as the single env does."""
+
+
+def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
+    """``mode`` as an :class:`~gymnasium.vector.AutoresetMode` of :data:`AUTORESET_MODES`
+    (the enum or its value, ``"NextStep"``/``"SameStep"``).
+
+    Raises:
+        ValueError: naming the mode and the accepted ones.
+    """
+    try:
+        value = AutoresetMode(mode)
+    except ValueError:
+        value = None
+    if value not in AUTORESET_MODES:
+        accepted = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in AUTORESET_MODES)
+        raise ValueError(f"autoreset_mode={mode!r} is not supported; accepted: {accepted}")
+    return value
+
+
+def world_seeds(seed: int | Sequence[int | None] | None, num_envs: int) -> list[int | None]:
+    """One seed per world: ``seed + i`` for an int (Gymnasium's rule), the list itself, or
+    ``None`` for all (fresh entropy).
+
+    Raises:
+        ValueError: a negative or non-integer seed, or a list of another length.
+    """
+    if seed is None:
+        return [None] * num_envs
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        if seed < 0:
+            raise ValueError(f"seed={seed!r} must be an integer >= 0 (or a list, or None)")
+        return [int(seed) + i for i in range(num_envs)]
+    if isinstance(seed, Sequence) and not isinstance(seed, str | bytes):
+        if len(seed) != num_envs:
+            raise ValueError(
+                f"seed is a list of {len(seed)} seeds; expected one per world ({num_envs})"
+            )
+        for value in seed:
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0
+            ):
+                raise ValueError(f"seed list holds {value!r}; accepted: integers >= 0 or None")
+        return [None if value is None else int(value) for value in seed]
+    raise ValueError(f"seed={seed!r} must be an integer >= 0, a list of them, or None")
+
+
+class CrowdNavVectorEnv:
+    """``N`` CrowdNav worlds, every agent acting, stepped in one call (see the module docstring).
+
+    Args:
+        num_envs: ``N``, 1 .. 1e6.
+        config: a :class:`~crowdnav_pz.CrowdNavConfig`; the defaults are the paper's world.
+        max_cycles: steps before truncation, as for ``crowdnav_pz.parallel_env``.
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP``.
+        **overrides: any ``CrowdNavConfig`` field by name (``num_humans=5``, ...).
+
+    Raises:
+        ValueError: naming the bad argument and its accepted range.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        config: CrowdNavConfig | None = None,
+        *,
+        max_cycles: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **overrides: Any,
+    ) -> None:
+        check_int("num_envs", num_envs, 1, MAX_WORLDS, unit="worlds")
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self.config = config = _build_config(config, max_cycles, overrides)
+        template = CrowdNavEnv(config)  # the single env's spaces and per-agent constants
+        self.possible_agents: list[str] = list(template.possible_agents)
+        self.num_agents = len(self.possible_agents)
+        self._observation_space = template.observation_space(self.possible_agents[0])
+        self._action_spaces = {name: template.action_space(name) for name in self.possible_agents}
+        self.state_space = template.state_space
+        self._radius = template._radius
+        self._v_pref = template._v_pref
+        self._radius_sum = template._radius_sum
+        self._index = observation_index(self.num_agents)
+        shape = (self.num_envs, self.num_agents)
+        self._state = np.zeros((*shape, SELF_SIZE))
+        self._position = as_complex(self._state[..., _PX : _PY + 1])
+        self._velocity = as_complex(self._state[..., _VX : _VY + 1])
+        self._goal = as_complex(self._state[..., _GX : _GY + 1])
+        self._finished = np.ones(shape, dtype=bool)
+        self._ended = np.zeros(self.num_envs, dtype=bool)  # NEXT_STEP: reset on the next step
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._rngs: list[np.random.Generator] = []
+        self._has_reset = False
+        self._fixed_layout = config.layout.fixed_sample(
+            config.num_humans,
+            config.robot_radius,
+            config.human_radius,
+            config.reward.discomfort_dist,
+        )
+
+    # ------------------------------------------------------------------ spaces
+    @property
+    def single_observation_space(self) -> gymnasium.spaces.Box:
+        """Every agent's observation space in one world, ``Box((D,), float32)``."""
+        return self._observation_space
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation space of ``agent`` in one world (the single env's)."""
+        self._agent_index(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The action space of ``agent`` in one world (the single env's)."""
+        return self._action_spaces[self.possible_agents[self._agent_index(agent)]]
+
+    @property
+    def np_random(self) -> list[np.random.Generator]:
+        """The worlds' generators, one per world (the only randomness: the scenario's draws)."""
+        return list(self._rngs)
+
+    @property
+    def world_state(self) -> np.ndarray:
+        """A copy of every world's full state, float64 ``(N, A, 9)``, robot first."""
+        return self._state.copy()
+
+    @property
+    def episode_steps(self) -> np.ndarray:
+        """Steps of each world's current episode, int ``(N,)`` (a copy)."""
+        return self._steps.copy()
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode in every world; world ``i`` is seeded with ``seed + i``.
+
+        Returns:
+            ``(observations (N, A, D) float32, infos)``; ``infos`` as after a step (``d_min``
+            at rest, ``live`` all true, ``outcome`` -1).
+
+        Raises:
+            ValueError: on a bad seed, or any ``options`` (custom layouts are the single
+                env's: ``reset(options={"starts": ..., "goals": ...})``).
+        """
+        if options:
+            raise ValueError(
+                f"reset(options={options!r}) is not supported by the vector env; custom "
+                "starts and goals are the single env's (crowdnav_pz.parallel_env)"
+            )
+        seeds = world_seeds(seed, self.num_envs)
+        if seed is not None or not self._rngs:
+            self._rngs = [seeding.np_random(value)[0] for value in seeds]
+        everyone = np.arange(self.num_envs)
+        self._reset_worlds(everyone)
+        self._has_reset = True
+        separation = pair_separation(self._position, 0j, self._radius_sum, 0.0)
+        shape = (self.num_envs, self.num_agents)
+        zero = np.zeros(shape)
+        infos = {
+            "outcome": np.full(self.num_envs, -1, dtype=np.int8),
+            "d_min": separation.min(axis=-1),
+            "reached_goal": np.zeros(shape, dtype=bool),
+            "collisions": np.zeros((*shape, self.num_agents), dtype=bool),
+            "reward_terms": {"goal": zero, "collision": zero.copy(), "discomfort": zero.copy()},
+            "acted": np.zeros(shape, dtype=bool),
+            "live": np.ones(shape, dtype=bool),
+            "episode_steps": self._steps.copy(),
+        }
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            infos["autoreset"] = np.zeros(self.num_envs, dtype=bool)
+        return self._observations(), infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Advance every world by one step of ``dt`` (see the module docstring).
+
+        Raises:
+            ValueError: before ``reset()``, or for actions of another shape, a non-real
+                dtype, or a non-finite value for a live agent (naming world and agent).
+        """
+        if not self._has_reset:
+            raise ValueError("step() was called before reset(); call reset() first")
+        config = self.config
+        restarting = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        live = ~self._finished
+        command = self._commands(actions, live)
+        state = self._state
+        step = world_step(
+            self._position,
+            self._goal,
+            state[..., _THETA],
+            command,
+            radius=self._radius,
+            radius_sum=self._radius_sum,
+            v_pref=self._v_pref,
+            robot_kinematics=config.robot_kinematics,
+            time_step=config.time_step,
+            reward=config.reward,
+        )
+        self._position[...] = step.position
+        self._velocity[...] = step.velocity
+        state[..., _THETA] = step.theta
+        self._steps += 1
+
+        d_min, arrived, terms = step.d_min, step.reached_goal, step.terms
+        robot_collided = d_min[:, 0] < 0.0
+        robot_arrived = arrived[:, 0]
+        timed_out = self._steps >= config.max_steps
+        outcome = np.where(
+            robot_collided,
+            _COLLISION,
+            np.where(robot_arrived, _SUCCESS, np.where(timed_out, _TIMEOUT, -1)),
+        ).astype(np.int8)
+        episode_over = outcome >= 0
+        terminated_all = episode_over & (outcome != _TIMEOUT)
+        at_goal = live & arrived & (d_min >= 0.0)
+        terminations = live & (terminated_all[:, None] | at_goal)
+        truncations = live & episode_over[:, None] & ~terminations
+        total = terms.goal + terms.collision + terms.discomfort + 0.0
+        rewards = np.where(live, total, 0.0)
+        reward_terms = {
+            name: np.where(live, value + 0.0, 0.0)  # + 0.0: report 0, never -0.0
+            for name, value in zip(("goal", "collision", "discomfort"), terms, strict=True)
+        }
+        self._finished |= at_goal
+        self._finished[episode_over] = True
+        observations = self._observations()
+        infos: dict[str, Any] = {
+            "outcome": outcome,
+            "d_min": d_min,
+            "reached_goal": arrived,
+            "collisions": step.separation < 0.0,
+            "reward_terms": reward_terms,
+            "acted": live,
+        }
+
+        if restarting is not None:  # NEXT_STEP: the worlds that ended last call start over
+            self._ended = episode_over
+            if restarting.any():
+                self._restart(restarting, observations, rewards, terminations, truncations, infos)
+                self._ended = episode_over & ~restarting
+            infos["autoreset"] = restarting
+        elif episode_over.any():  # SAME_STEP
+            infos["final_obs"] = observations.copy()
+            infos["_final_obs"] = episode_over
+            self._restart(episode_over, observations, None, None, None, None)
+        infos["live"] = ~self._finished
+        infos["episode_steps"] = self._steps.copy()
+        return observations, rewards, terminations, truncations, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    # ------------------------------------------------------------------ helpers
+    def _restart(
+        self,
+        worlds: np.ndarray,
+        observations: np.ndarray,
+        rewards: np.ndarray | None,
+        terminations: np.ndarray | None,
+        truncations: np.ndarray | None,
+        infos: dict[str, Any] | None,
+    ) -> None:
+        """Reset ``worlds`` (bool ``(N,)``) and write their first observations into
+        ``observations``; the step's other outputs of those worlds become a reset's."""
+        which = np.flatnonzero(worlds)
+        self._reset_worlds(which)
+        observations[which] = self._observations(which)
+        if rewards is None or terminations is None or truncations is None or infos is None:
+            return
+        rewards[which] = 0.0
+        terminations[which] = False
+        truncations[which] = False
+        separation = pair_separation(self._position[which], 0j, self._radius_sum, 0.0)
+        infos["d_min"][which] = separation.min(axis=-1)
+        infos["reached_goal"][which] = False
+        infos["collisions"][which] = False
+        infos["outcome"][which] = -1
+        infos["acted"][which] = False
+        for value in infos["reward_terms"].values():
+            value[which] = 0.0
+
+    def _reset_worlds(self, which: np.ndarray) -> None:
+        """Draw new starts and goals for the worlds ``which`` (indices), as the single env's
+        ``reset()`` (each from its own generator, in index order)."""
+        config = self.config
+        if self._fixed_layout is not None:
+            starts, goals = self._fixed_layout
+            starts = np.broadcast_to(starts, (len(which), *starts.shape))
+            goals = np.broadcast_to(goals, (len(which), *goals.shape))
+        else:
+            layout = config.layout
+            drawn = [
+                layout.sample(
+                    self._rngs[i],
+                    config.num_humans,
+                    config.robot_radius,
+                    config.human_radius,
+                    config.reward.discomfort_dist,
+                )
+                for i in which.tolist()
+            ]
+            starts = np.stack([pair[0] for pair in drawn])
+            goals = np.stack([pair[1] for pair in drawn])
+        block = np.empty((len(which), self.num_agents, SELF_SIZE))
+        block[..., _PX : _PY + 1] = starts
+        block[..., _VX : _VY + 1] = 0.0
+        block[..., _R] = self._radius
+        block[..., _GX : _GY + 1] = goals
+        block[..., _VPREF] = self._v_pref
+        heading = goals - starts
+        block[..., _THETA] = np.arctan2(heading[..., 1], heading[..., 0])
+        self._state[which] = block
+        self._finished[which] = False
+        self._steps[which] = 0
+
+    def _observations(self, which: np.ndarray | None = None) -> np.ndarray:
+        """Every agent's observation, float32 ``(N, A, D)`` (or of the worlds ``which``)."""
+        state = self._state if which is None else self._state[which]
+        flat = state.reshape(state.shape[0], -1)
+        return flat.take(self._index, axis=1).astype(np.float32)
+
+    def _commands(self, actions: Any, live: np.ndarray) -> np.ndarray:
+        """The ``(N, A, 2)`` float64 commands; agents that are not live get 0."""
+        shape = (self.num_envs, self.num_agents, 2)
+        try:
+            array = np.asarray(actions)
+        except (TypeError, ValueError):
+            array = None
+        if array is None or array.dtype.kind not in "fiu":
+            kind = "unknown" if array is None else str(array.dtype)
+            raise ValueError(
+                f"actions must be a real array of shape {shape} (worlds, agents, 2), got dtype "
+                f"{kind}"
+            )
+        if array.shape != shape:
+            raise ValueError(
+                f"actions have shape {array.shape}; expected {shape} (worlds, agents, 2): "
+                "every agent's (vx, vy) in m/s, or the unicycle robot's (v, rotation)"
+            )
+        command = np.where(live[..., None], array.astype(np.float64), 0.0)
+        largest = np.abs(command).max(axis=-1)
+        if not np.isfinite(largest).all():
+            world, agent = np.argwhere(~np.isfinite(largest))[0]
+            raise ValueError(
+                f"action of {self.possible_agents[agent]!r} in world {world} is "
+                f"{array[world, agent].tolist()}; expected finite values for every live agent"
+            )
+        huge = largest > _HUGE
+        if huge.any():  # as the single env: scale a velocity down, clip a unicycle command
+            scale = np.where(huge, _HUGE / np.where(huge, largest, 1.0), 1.0)
+            if self.config.robot_kinematics == "unicycle":
+                scale[:, 0] = 1.0
+                command[:, 0] = np.clip(command[:, 0], -_HUGE, _HUGE)
+            command = np.where(huge[..., None], command * scale[..., None], command)
+        return command
+
+    def _agent_index(self, agent: str) -> int:
+        try:
+            return self.possible_agents.index(agent)
+        except ValueError:
+            raise ValueError(
+                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
+            ) from None
+
+    def __repr__(self) -> str:
+        config = self.config
+        return (
+            f"CrowdNavVectorEnv(num_envs={self.num_envs}, num_humans={config.num_humans}, "
+            f"scenario={config.scenario!r}, autoreset_mode={self.autoreset_mode.name})"
+        )
