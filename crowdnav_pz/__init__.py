@@ -11,6 +11,12 @@ and two single-agent views with Gymnasium's (``crowdnav_pz.agents.views``; impor
     import crowdnav_pz, gymnasium
     env = gymnasium.make("crowdnav_pz/RobotNav-v0")   # the robot acts, ORCA humans
     env = gymnasium.make("crowdnav_pz/HumanNav-v0")   # human 0 acts, ORCA robot and humans
+    envs = gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=1024)   # 1024 worlds at once
+
+and the batched worlds themselves, every agent acting (:mod:`crowdnav_pz.vector`)::
+
+    from crowdnav_pz.vector import CrowdNavVectorEnv
+    worlds = CrowdNavVectorEnv(1024, num_humans=5, scenario="circle_crossing")
 
 The mechanics live in pure modules: :mod:`crowdnav_pz.dynamics` (kinematics),
 :mod:`crowdnav_pz.geometry` (closest approach, goal arrival), :mod:`crowdnav_pz.rewards`
@@ -42,6 +48,11 @@ GYMNASIUM_IDS: dict[str, str] = {
 }
 """Gymnasium ids of the single-agent views and their entry points (strings: registering them
 imports nothing from ``agents``)."""
+VECTOR_ENTRY_POINTS: dict[str, str] = {
+    ROBOT_NAV_ID: "crowdnav_pz.agents.vector:RobotNavVectorEnv",
+}
+"""Native vector envs: ``gymnasium.make_vec(id, num_envs=N)`` builds these (N worlds in one
+call) instead of a ``SyncVectorEnv`` of single envs."""
 
 try:
     __version__ = version("crowdnav-pz")
@@ -54,7 +65,11 @@ if ENV_ID not in aec_registry:
     register("aec", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:env")
 for _gym_id, _entry_point in GYMNASIUM_IDS.items():
     if _gym_id not in gymnasium.registry:
-        gymnasium.register(_gym_id, entry_point=_entry_point)
+        gymnasium.register(
+            _gym_id,
+            entry_point=_entry_point,
+            vector_entry_point=VECTOR_ENTRY_POINTS.get(_gym_id),
+        )
 
 __all__ = [
     "ENV_ID",
@@ -65,6 +80,7 @@ __all__ = [
     "ROBOT",
     "ROBOT_NAV_ID",
     "SCENARIOS",
+    "VECTOR_ENTRY_POINTS",
     "CrowdNavConfig",
     "CrowdNavEnv",
     "RewardConfig",

@@ -129,7 +129,7 @@ from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, build_observations
-from crowdnav_pz.transition import pair_separation, world_step
+from crowdnav_pz.transition import pair_separation, row_min, world_step
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 """The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
@@ -272,7 +272,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if self.render_mode is not None:
             self._trail = [state[:, _PX : _PY + 1].copy()]
 
-        d_min = pair_separation(self._position, 0j, self._radius_sum, 0.0).min(axis=1)
+        d_min = row_min(pair_separation(self._position, 0j, self._radius_sum, 0.0))
         observations = build_observations(state)
         zero = {"goal": 0.0, "collision": 0.0, "discomfort": 0.0}
         infos = {

@@ -65,6 +65,23 @@ def pair_separation(
     return closest_separation(relative, moving, radius_sum, time_step)
 
 
+def row_min(values: np.ndarray) -> np.ndarray:
+    """``values.min(axis=-1)`` for a last axis of at least one element: the same numbers, by
+    elementwise ``np.minimum`` over a short axis (a reduction over a few elements per row
+    costs more than the elementwise calls)."""
+    count = values.shape[-1]
+    if count > _SHORT_AXIS:
+        return values.min(axis=-1)
+    result = values[..., 0]
+    for k in range(1, count):
+        result = np.minimum(result, values[..., k])
+    return result if count > 1 else result.copy()
+
+
+_SHORT_AXIS = 8
+"""Longest last axis that :func:`row_min` walks element by element."""
+
+
 def world_step(
     position: np.ndarray,
     goal: np.ndarray,
@@ -109,7 +126,7 @@ def world_step(
         new_theta[..., 0] = robot_theta
     moving = as_complex(velocity)
     separation = pair_separation(position, moving, radius_sum, time_step)
-    d_min = separation.min(axis=-1)
+    d_min = row_min(separation)
     new_position = advance(position, moving, time_step)
     arrived = reached_goal(new_position, goal, radius)
     speed = np.abs(moving) if reward.preset == "scr" else None

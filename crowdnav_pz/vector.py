@@ -68,7 +68,7 @@ from crowdnav_pz.crowdnav_v0 import OUTCOMES, CrowdNavEnv, _build_config
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, observation_index
-from crowdnav_pz.transition import pair_separation, world_step
+from crowdnav_pz.transition import pair_separation, row_min, world_step
 
 MAX_WORLDS = 1_000_000
 """Largest ``num_envs`` accepted."""
@@ -242,7 +242,7 @@ class CrowdNavVectorEnv:
         zero = np.zeros(shape)
         infos = {
             "outcome": np.full(self.num_envs, -1, dtype=np.int8),
-            "d_min": separation.min(axis=-1),
+            "d_min": row_min(separation),
             "reached_goal": np.zeros(shape, dtype=bool),
             "collisions": np.zeros((*shape, self.num_agents), dtype=bool),
             "reward_terms": {"goal": zero, "collision": zero.copy(), "discomfort": zero.copy()},
@@ -357,7 +357,7 @@ class CrowdNavVectorEnv:
         terminations[which] = False
         truncations[which] = False
         separation = pair_separation(self._position[which], 0j, self._radius_sum, 0.0)
-        infos["d_min"][which] = separation.min(axis=-1)
+        infos["d_min"][which] = row_min(separation)
         infos["reached_goal"][which] = False
         infos["collisions"][which] = False
         infos["outcome"][which] = -1
@@ -424,6 +424,8 @@ class CrowdNavVectorEnv:
                 "every agent's (vx, vy) in m/s, or the unicycle robot's (v, rotation)"
             )
         command = np.where(live[..., None], array.astype(np.float64), 0.0)
+        if np.less(np.abs(command), _HUGE).all():  # finite and not huge (NaN fails it too)
+            return command
         largest = np.abs(command).max(axis=-1)
         if not np.isfinite(largest).all():
             world, agent = np.argwhere(~np.isfinite(largest))[0]
@@ -431,14 +433,13 @@ class CrowdNavVectorEnv:
                 f"action of {self.possible_agents[agent]!r} in world {world} is "
                 f"{array[world, agent].tolist()}; expected finite values for every live agent"
             )
+        # as the single env: scale a huge velocity down, clip a huge unicycle command
         huge = largest > _HUGE
-        if huge.any():  # as the single env: scale a velocity down, clip a unicycle command
-            scale = np.where(huge, _HUGE / np.where(huge, largest, 1.0), 1.0)
-            if self.config.robot_kinematics == "unicycle":
-                scale[:, 0] = 1.0
-                command[:, 0] = np.clip(command[:, 0], -_HUGE, _HUGE)
-            command = np.where(huge[..., None], command * scale[..., None], command)
-        return command
+        scale = np.where(huge, _HUGE / np.where(huge, largest, 1.0), 1.0)
+        if self.config.robot_kinematics == "unicycle":
+            scale[:, 0] = 1.0
+            command[:, 0] = np.clip(command[:, 0], -_HUGE, _HUGE)
+        return np.where(huge[..., None], command * scale[..., None], command)
 
     def _agent_index(self, agent: str) -> int:
         try:
