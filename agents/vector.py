@@ -56,8 +56,8 @@ class RobotNavVectorEnv(VectorEnv):
 
     Infos (arrays over worlds): the robot's entries of the world's infos (``outcome`` int8 index
     into ``crowdnav_pz.OUTCOMES`` or -1, ``d_min``, ``reached_goal``, ``reward_terms``),
-    ``episode_steps``, and ``autoreset`` (``NEXT_STEP``) or ``final_obs``/``_final_obs``
-    (``SAME_STEP``; the step's other infos are then those of the final step).
+    ``episode_steps``, and ``autoreset`` (``NEXT_STEP``) or ``final_obs``, ``final_info`` and
+    their masks ``_final_obs``, ``_final_info`` (``SAME_STEP``, as Gymnasium's).
 
     Raises:
         ValueError: naming the bad argument and its accepted range.
@@ -167,6 +167,8 @@ class RobotNavVectorEnv(VectorEnv):
         if "final_obs" in infos:
             robot["final_obs"] = infos["final_obs"][:, 0]
             robot["_final_obs"] = infos["_final_obs"]
+            robot["final_info"] = self._robot_infos(infos["final_info"])
+            robot["_final_info"] = infos["_final_info"]
         return observations[:, 0], rewards[:, 0], terminations[:, 0], truncations[:, 0], robot
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -35,8 +35,9 @@ Autoreset (Gymnasium 1.x's modes, ``gymnasium.vector.AutoresetMode``)
   it (its generator goes on: the next layout is the single env's next ``reset()``) and
   returns its first observations with reward 0 and no flag set (``infos["autoreset"][i]``).
 * ``SAME_STEP``: world ``i`` is reset within the step that ends it; the returned
-  observations are the new episode's first, the final ones are in
-  ``infos["final_obs"][i]`` (``infos["_final_obs"][i]`` true).
+  observations and infos are the new episode's first, the final ones are in
+  ``infos["final_obs"][i]`` and ``infos["final_info"]`` (arrays of the step's infos; masks
+  ``infos["_final_obs"]``, ``infos["_final_info"]``); rewards and flags are the final step's.
 
 Infos (arrays over worlds and agents)
 -------------------------------------
@@ -96,6 +97,13 @@ def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
         accepted = ", ".join(f"AutoresetMode.{m.name} ({m.value!r})" for m in AUTORESET_MODES)
         raise ValueError(f"autoreset_mode={mode!r} is not supported; accepted: {accepted}")
     return value
+
+
+def _copy(infos: dict[str, Any]) -> dict[str, Any]:
+    """A copy of a step's infos (arrays and the nested ``reward_terms``)."""
+    copied = {key: value.copy() for key, value in infos.items() if key != "reward_terms"}
+    copied["reward_terms"] = {name: value.copy() for name, value in infos["reward_terms"].items()}
+    return copied
 
 
 def world_seeds(seed: int | Sequence[int | None] | None, num_envs: int) -> list[int | None]:
@@ -317,18 +325,24 @@ class CrowdNavVectorEnv:
             "collisions": step.separation < 0.0,
             "reward_terms": reward_terms,
             "acted": live,
+            "episode_steps": self._steps.copy(),
         }
 
         if restarting is not None:  # NEXT_STEP: the worlds that ended last call start over
             self._ended = episode_over
             if restarting.any():
-                self._restart(restarting, observations, rewards, terminations, truncations, infos)
+                self._restart(restarting, observations, infos)
+                rewards[restarting] = 0.0
+                terminations[restarting] = False
+                truncations[restarting] = False
                 self._ended = episode_over & ~restarting
             infos["autoreset"] = restarting
-        elif episode_over.any():  # SAME_STEP
+        elif episode_over.any():  # SAME_STEP: the ended worlds start over now
             infos["final_obs"] = observations.copy()
             infos["_final_obs"] = episode_over
-            self._restart(episode_over, observations, None, None, None, None)
+            infos["final_info"] = _copy(infos)
+            infos["_final_info"] = episode_over
+            self._restart(episode_over, observations, infos)
         infos["live"] = ~self._finished
         infos["episode_steps"] = self._steps.copy()
         return observations, rewards, terminations, truncations, infos
@@ -337,33 +351,24 @@ class CrowdNavVectorEnv:
         """Nothing to release."""
 
     # ------------------------------------------------------------------ helpers
-    def _restart(
-        self,
-        worlds: np.ndarray,
-        observations: np.ndarray,
-        rewards: np.ndarray | None,
-        terminations: np.ndarray | None,
-        truncations: np.ndarray | None,
-        infos: dict[str, Any] | None,
-    ) -> None:
-        """Reset ``worlds`` (bool ``(N,)``) and write their first observations into
-        ``observations``; the step's other outputs of those worlds become a reset's."""
+    def _restart(self, worlds: np.ndarray, observations: np.ndarray, infos: dict[str, Any]) -> None:
+        """Reset ``worlds`` (bool ``(N,)``); their entries of ``observations`` and ``infos``
+        become a reset's (first observations, ``d_min`` at rest, nothing acted)."""
         which = np.flatnonzero(worlds)
         self._reset_worlds(which)
         observations[which] = self._observations(which)
-        if rewards is None or terminations is None or truncations is None or infos is None:
-            return
-        rewards[which] = 0.0
-        terminations[which] = False
-        truncations[which] = False
         separation = pair_separation(self._position[which], 0j, self._radius_sum, 0.0)
+        infos["d_min"] = infos["d_min"].copy()  # the step's arrays may be final_info's
         infos["d_min"][which] = row_min(separation)
-        infos["reached_goal"][which] = False
-        infos["collisions"][which] = False
+        for key in ("reached_goal", "collisions", "acted"):
+            infos[key] = infos[key].copy()
+            infos[key][which] = False
+        infos["outcome"] = infos["outcome"].copy()
         infos["outcome"][which] = -1
-        infos["acted"][which] = False
-        for value in infos["reward_terms"].values():
-            value[which] = 0.0
+        infos["reward_terms"] = {
+            name: np.where(worlds[:, None], 0.0, value)
+            for name, value in infos["reward_terms"].items()
+        }
 
     def _reset_worlds(self, which: np.ndarray) -> None:
         """Draw new starts and goals for the worlds ``which`` (indices), as the single env's

@@ -115,19 +115,22 @@ def test_world_i_is_the_single_env_seeded_s_plus_i_across_autoresets(world, mode
                 if mode == AutoresetMode.SAME_STEP and over
                 else observations[i]
             )
+            step_infos = infos["final_info"] if mode == AutoresetMode.SAME_STEP and over else infos
             for k, name in enumerate(env.possible_agents):
                 if name not in live:
-                    assert not infos["acted"][i, k] and rewards[i, k] == 0.0
+                    assert not step_infos["acted"][i, k] and rewards[i, k] == 0.0
                     assert not terminations[i, k] and not truncations[i, k]
                     continue
-                assert infos["acted"][i, k]
+                assert step_infos["acted"][i, k]
                 np.testing.assert_array_equal(final[k], single_obs[name])
                 assert rewards[i, k] == single_rewards[name]
                 assert terminations[i, k] == single_terms[name]
                 assert truncations[i, k] == single_truncs[name]
                 parked += bool(single_terms[name] and not over)
-                if mode == AutoresetMode.NEXT_STEP or not over:
-                    _same_info(infos, i, k, name, single_infos[name], env)
+                step_infos = (
+                    infos["final_info"] if mode == AutoresetMode.SAME_STEP and over else infos
+                )
+                _same_info(step_infos, i, k, name, single_infos[name], env)
             if over:
                 ends += 1
                 if mode == AutoresetMode.NEXT_STEP:

@@ -84,6 +84,9 @@ def test_native_vector_env_equals_sync_vector_env_of_single_envs(world, mode):
             np.testing.assert_array_equal(infos["_final_obs"], want_infos["_final_obs"])
             for i in np.flatnonzero(over):
                 np.testing.assert_array_equal(infos["final_obs"][i], want_infos["final_obs"][i])
+                final, want_final = infos["final_info"], want_infos["final_info"]
+                assert final["d_min"][i] == want_final["d_min"][i]
+                assert final["outcome"][i] == crowdnav_pz.OUTCOMES.index(want_final["outcome"][i])
         ends += int((terminated | truncated).sum())
     assert ends >= num_envs
 
@@ -111,7 +114,7 @@ def test_make_vec_builds_the_native_env_by_default_with_world_keywords():
 def test_vector_env_refuses_bad_arguments_by_name():
     with pytest.raises(ValueError, match="render_mode"):
         RobotNavVectorEnv(2, render_mode="rgb_array")
-    with pytest.raises(ValueError, match="humans"):
+    with pytest.raises(ValueError, match="'nobody' for 'human_0' is unknown"):
         RobotNavVectorEnv(2, humans="nobody")
     envs = RobotNavVectorEnv(2)
     with pytest.raises(ValueError, match="before reset"):
