@@ -139,6 +139,22 @@ class DTAShaper(SeriesShaper):
         """``k``: steps since entering the current ``z``."""
         return self._k
 
+    def share_table(self, owner: DTAShaper) -> None:
+        """Use ``owner``'s table ``V`` from now on (the same array): an update by either shaper
+        is seen by both. Several worlds then learn one table, each with its own episode (``z``,
+        ``r_h``, ``k``), as :class:`crowdnav_pz.integrations.shaping.ShapedRewardVector` does.
+        ``load_state_dict`` gives a shaper its own table again.
+
+        Raises:
+            ValueError: unless ``owner`` is a DTA shaper with a table of the same size.
+        """
+        if not isinstance(owner, DTAShaper) or owner._values.shape != self._values.shape:
+            raise ValueError(
+                f"share_table needs a DTAShaper with {len(self._values)} abstract states, got "
+                f"{owner!r}"
+            )
+        self._values = owner._values
+
     # ------------------------------------------------------------------ potentials
     def potential(self, observation: np.ndarray) -> float:
         """``Phi(s) = V(z)`` of the current abstract state (the observation is only checked:

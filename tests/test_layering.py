@@ -12,6 +12,7 @@ crowdnav_pz.agents         the env, files; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
 crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
+crowdnav_pz.integrations   the env, agents, shaping; gymnasium, stable-baselines3 (optional)
 crowdnav_pz.cli            everything but the benchmarks
 crowdnav_pz.benchmarks     everything but the CLI
 =========================  ===================================================================
@@ -33,6 +34,7 @@ FOLDERS = {
     "crowdnav_pz.shaping": "shaping",
     "crowdnav_pz.viz": "viz",
     "crowdnav_pz.experiment": "experiment",
+    "crowdnav_pz.integrations": "integrations",
     "crowdnav_pz.cli": "cli",
     "crowdnav_pz.benchmarks": "benchmarks",
 }
@@ -45,6 +47,7 @@ THIRD_PARTY = {
     "crowdnav_pz.shaping": {"numpy"},
     "crowdnav_pz.viz": {"numpy", "rerun", "matplotlib", "pyarrow", "pettingzoo", "gymnasium"},
     "crowdnav_pz.experiment": {"numpy", "torch", "ray", "tqdm"},
+    "crowdnav_pz.integrations": {"numpy", "gymnasium", "stable_baselines3"},
     "crowdnav_pz.cli": None,  # anything
     "crowdnav_pz.benchmarks": None,
 }
@@ -57,6 +60,8 @@ ALLOWED = {
                         "crowdnav_pz.viz"},
     "crowdnav_pz.experiment": {"crowdnav_pz", "crowdnav_pz.agents", "crowdnav_pz.shaping",
                                "crowdnav_pz.viz", "crowdnav_pz.files", "crowdnav_pz.experiment"},
+    "crowdnav_pz.integrations": {"crowdnav_pz", "crowdnav_pz.agents", "crowdnav_pz.shaping",
+                                 "crowdnav_pz.integrations"},
     "crowdnav_pz.cli": set(OURS) - {"crowdnav_pz.benchmarks"},
     "crowdnav_pz.benchmarks": set(OURS) - {"crowdnav_pz.cli"},
 }  # fmt: skip

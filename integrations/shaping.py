@@ -1,0 +1,213 @@
+"""Shaping for any learner: reward wrappers that add a shaper's ``F`` to the env's reward.
+
+::
+
+    import gymnasium, crowdnav_pz
+    from crowdnav_pz.integrations.shaping import ShapedReward, ShapedRewardVector
+
+    env = ShapedReward(gymnasium.make("crowdnav_pz/RobotNav-v0"), "dta", gamma=0.99)
+    envs = ShapedRewardVector(gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=64),
+                              "dta", gamma=0.99)
+
+The learner trains on ``reward + F``; ``info["env_reward"]`` holds the env's reward and
+``info["shaping"]`` ``F`` (arrays over worlds for the vector wrapper). ``gamma`` is the
+learner's discount (PPO's ``gamma``), the one for which potential-based shaping keeps the
+optimal policies. Methods: ``dta`` and ``nrs`` (the paper's,
+:func:`crowdnav_pz.shaping.make_shaper`, with their options), ``distance``
+(:class:`crowdnav_pz.shaping.distance.GoalDistanceShaper`, option ``scale``) and ``none``
+(``F = 0``, the bookkeeping kept), or a shaper object.
+
+Each episode is played through its shaper as the CADRL trainer does (``reset`` on the first
+observation, ``step`` with the env's outcome on the final step, ``end_episode``), so DTA
+updates its table ``V`` by Algorithm 1. The vector wrapper gives each world its own shaper
+(its own ``z``, ``r_h``, ``k``); DTA's shapers share one table (``share_table``), and within
+a step the worlds are processed in index order, each seeing the updates of the worlds before
+it: the same seed gives the same table and rewards. In ``NEXT_STEP`` mode the step that
+resets a world starts its shaper's new episode and adds nothing (its reward is 0); in
+``SAME_STEP`` mode the final step is shaped with ``infos["final_obs"]`` and the new episode
+starts at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorWrapper
+
+from crowdnav_pz.shaping import SHAPING_METHODS, DTAShaper, SeriesShaper, make_shaper
+from crowdnav_pz.shaping.distance import GoalDistanceShaper
+
+__all__ = ["WRAPPER_METHODS", "ShapedReward", "ShapedRewardVector", "shaper_factory"]
+
+WRAPPER_METHODS: tuple[str, ...] = (*SHAPING_METHODS, "distance")
+"""Shaping methods the wrappers accept by name."""
+
+
+def shaper_factory(
+    method: str, *, gamma: float, num_humans: int, **options: object
+) -> Callable[[], SeriesShaper]:
+    """A function that makes a new shaper for ``method`` (checked now, once).
+
+    Raises:
+        ValueError: an unknown method (listing :data:`WRAPPER_METHODS`) or a bad option.
+    """
+    if method == "distance":
+        GoalDistanceShaper(gamma=gamma, **options)  # type: ignore[arg-type]  # checks
+        return lambda: GoalDistanceShaper(gamma=gamma, **options)  # type: ignore[arg-type]
+    if method not in SHAPING_METHODS:
+        raise ValueError(
+            f"shaping method {method!r} is unknown; accepted: {', '.join(WRAPPER_METHODS)}"
+        )
+    make_shaper(method, gamma=gamma, num_humans=num_humans, **options)  # checks
+    return lambda: make_shaper(method, gamma=gamma, num_humans=num_humans, **options)
+
+
+def _outcome(value: Any) -> str | None:
+    from crowdnav_pz import OUTCOMES
+
+    if value is None or isinstance(value, str):
+        return value
+    code = int(value)
+    return None if code < 0 else OUTCOMES[code]
+
+
+def _num_humans(space: gymnasium.spaces.Box) -> int:
+    return (space.shape[-1] - 9) // 5
+
+
+class ShapedReward(gymnasium.Wrapper):
+    """The robot's single env with ``F`` added to its reward (see the module docstring).
+
+    Args:
+        env: ``gymnasium.make("crowdnav_pz/RobotNav-v0", ...)`` (or another env with the
+            robot's observation layout and ``info["outcome"]`` on the final step).
+        shaping: a method of :data:`WRAPPER_METHODS`, or a shaper object.
+        gamma: the learner's discount, in ``(0, 1]`` (ignored for a shaper object).
+        **options: the method's options (``alpha_v=0.1``, ``scale=0.2``, ...).
+    """
+
+    def __init__(
+        self,
+        env: gymnasium.Env,
+        shaping: str | SeriesShaper = "dta",
+        *,
+        gamma: float = 0.99,
+        **options: object,
+    ) -> None:
+        super().__init__(env)
+        if isinstance(shaping, SeriesShaper):
+            self.shaper = shaping
+        else:
+            num_humans = _num_humans(env.observation_space)
+            self.shaper = shaper_factory(shaping, gamma=gamma, num_humans=num_humans, **options)()
+        self._observation: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env and start the shaper's episode."""
+        observation, info = self.env.reset(**kwargs)
+        self.shaper.reset(observation)
+        self._observation = observation
+        return observation, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step the env; the reward is the env's plus ``F``."""
+        if self._observation is None:
+            raise ValueError("step() was called before reset(); call reset() first")
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        done = bool(terminated or truncated)
+        outcome = _outcome(info.get("outcome")) if done else None
+        shaping = self.shaper.step(self._observation, reward, observation, done, outcome=outcome)
+        if done:
+            self.shaper.end_episode(outcome or ("timeout" if truncated else "collision"))
+            self._observation = None
+        else:
+            self._observation = observation
+        info = {**info, "env_reward": reward, "shaping": shaping}
+        return observation, reward + shaping, terminated, truncated, info
+
+
+class ShapedRewardVector(VectorWrapper):
+    """The robot's vector env with ``F`` added to every world's reward (module docstring).
+
+    Args:
+        envs: a Gymnasium vector env of the robot (``gymnasium.make_vec(
+            "crowdnav_pz/RobotNav-v0", ...)``), ``NEXT_STEP`` or ``SAME_STEP`` autoreset.
+        shaping: a method of :data:`WRAPPER_METHODS`.
+        gamma: the learner's discount, in ``(0, 1]``.
+        share_table: DTA only: one table ``V`` for every world (default), or one per world.
+        **options: the method's options.
+
+    Raises:
+        ValueError: a bad method or option, or an unsupported autoreset mode.
+    """
+
+    def __init__(
+        self,
+        envs: gymnasium.vector.VectorEnv,
+        shaping: str = "dta",
+        *,
+        gamma: float = 0.99,
+        share_table: bool = True,
+        **options: object,
+    ) -> None:
+        super().__init__(envs)
+        mode = envs.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode={mode!r}; accepted: NEXT_STEP, SAME_STEP")
+        self._same_step = mode == AutoresetMode.SAME_STEP
+        factory = shaper_factory(
+            shaping, gamma=gamma, num_humans=_num_humans(envs.single_observation_space), **options
+        )
+        self.shapers: list[SeriesShaper] = [factory() for _ in range(envs.num_envs)]
+        owner = self.shapers[0]
+        if share_table and isinstance(owner, DTAShaper):
+            for shaper in self.shapers[1:]:
+                shaper.share_table(owner)  # type: ignore[attr-defined]
+        self._observations: np.ndarray | None = None
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every world and start every shaper's episode."""
+        observations, infos = self.env.reset(seed=seed, options=options)
+        for shaper, observation in zip(self.shapers, observations, strict=True):
+            shaper.reset(observation)
+        self._observations = observations
+        return observations, infos
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every world; rewards are the env's plus ``F`` (float64 ``(N,)``)."""
+        if self._observations is None:
+            raise ValueError("step() was called before reset(); call reset() first")
+        observations, rewards, terminated, truncated, infos = self.env.step(actions)
+        shaping = np.zeros(len(rewards))
+        before = self._observations
+        restarted = infos.get("autoreset") if not self._same_step else None
+        final_infos = infos.get("final_info", {})
+        outcomes = infos.get("outcome")
+        for i, shaper in enumerate(self.shapers):  # the fixed order: world index
+            if restarted is not None and restarted[i]:
+                shaper.reset(observations[i])
+                continue
+            done = bool(terminated[i] or truncated[i])
+            outcome = None
+            following = observations[i]
+            if done:
+                if self._same_step:
+                    following = infos["final_obs"][i]
+                    outcome = _outcome(final_infos["outcome"][i])
+                else:
+                    outcome = _outcome(outcomes[i])
+            shaping[i] = shaper.step(before[i], float(rewards[i]), following, done, outcome=outcome)
+            if done:
+                shaper.end_episode(outcome or ("timeout" if truncated[i] else "collision"))
+                if self._same_step:
+                    shaper.reset(observations[i])
+        self._observations = observations
+        infos = {**infos, "env_reward": rewards, "shaping": shaping}
+        return observations, rewards + shaping, terminated, truncated, infos

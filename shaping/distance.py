@@ -1,0 +1,95 @@
+"""A goal-distance potential: ``Phi(s) = -scale * |goal - position|``, the classic dense shaping.
+
+Not one of the paper's methods (so not in :data:`~crowdnav_pz.shaping.SHAPING_METHODS`); it is
+the baseline potential that general-purpose learners (PPO over the vector env) are compared
+with. ``F = gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` when ``s'`` is terminal (a collision
+or the goal, never a timeout: a truncated episode's last state is not absorbing), which keeps
+the optimal policies of the discounted episodic task (Ng, Harada and Russell 1999): the
+shaping of a whole episode sums to ``-Phi(s_0)`` plus discounting, whatever the robot does.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from crowdnav_pz.numbers import REALS, finite_float
+from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
+from crowdnav_pz.shaping.potential import check_outcome, shaping_term
+
+TERMINAL_OUTCOMES = ("success", "collision")
+"""Outcomes whose final state is absorbing (potential 0); a timeout is a truncation."""
+
+
+class GoalDistanceShaper(SeriesShaper):
+    """``Phi(s) = -scale * distance to the goal`` (m), 0 at a terminal ``s'``.
+
+    Args:
+        gamma: the learner's per-step discount, in ``(0, 1]``.
+        scale: 1/m, in ``(0, 100]``; the default 0.1 makes the potential of the paper's start
+            (8 m from the goal) -0.8, the size of the goal reward.
+
+    Raises:
+        ValueError: naming the bad argument and its range.
+    """
+
+    method: ClassVar[str] = "distance"
+
+    def __init__(self, *, gamma: float, scale: float = 0.1) -> None:
+        super().__init__(None, gamma=gamma)
+        number = finite_float(scale, REALS)
+        if number is None or not 0.0 < number <= 100.0:
+            raise ValueError(f"scale={scale!r} must be a number in (0, 100] (1/m)")
+        self._scale = number
+        self._pending: str | None = None
+
+    @property
+    def options(self) -> dict[str, object]:
+        """``{"scale": ...}``."""
+        return {"scale": self._scale}
+
+    def potential(self, observation: np.ndarray) -> float:
+        """``-scale * |goal - position|`` of an observation ``(D,)``."""
+        _check_observation("observation", observation)
+        return -self._scale * math.hypot(
+            float(observation[5]) - float(observation[0]),
+            float(observation[6]) - float(observation[1]),
+        )
+
+    def potential_batch(
+        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The potentials of ``(B, D)`` observations, 0 where ``terminal`` (bool ``(B,)``)."""
+        observations = np.asarray(next_observations, dtype=np.float64)
+        potentials = -self._scale * np.hypot(
+            observations[:, 5] - observations[:, 0], observations[:, 6] - observations[:, 1]
+        )
+        return potentials if terminal is None else np.where(terminal, 0.0, potentials)
+
+    def step(
+        self,
+        observation: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        done: bool,
+        *,
+        outcome: str | None = None,
+    ) -> float:
+        """As :meth:`SeriesShaper.step`; ``Phi(s') = 0`` when ``outcome`` is a collision or
+        success (a final step without an outcome counts as terminal)."""
+        self._pending = check_outcome(outcome, optional=True)
+        return super().step(observation, reward, next_observation, done, outcome=outcome)
+
+    def _transition(
+        self,
+        observation: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        done: bool,
+        z_next: int,
+    ) -> float:
+        absorbing = done and (self._pending is None or self._pending in TERMINAL_OUTCOMES)
+        next_potential = 0.0 if absorbing else self.potential(next_observation)
+        return float(shaping_term(self._gamma, self.potential(observation), next_potential))
