@@ -29,7 +29,7 @@ from gymnasium.vector.utils import batch_space
 from crowdnav_pz.agents.policies import Policy, _needs_world_state, make_policy
 from crowdnav_pz.agents.views import PolicySpec
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
-from crowdnav_pz.vector import CrowdNavVectorEnv
+from crowdnav_pz.vector import REWARD_TERMS, CrowdNavVectorEnv
 
 __all__ = ["RobotNavVectorEnv"]
 
@@ -55,7 +55,8 @@ class RobotNavVectorEnv(VectorEnv):
     ``observation_space`` ``(N, 9 + 5 num_humans)`` and ``action_space`` ``(N, 2)`` batch them.
 
     Infos (arrays over worlds): the robot's entries of the world's infos (``outcome`` int8 index
-    into ``crowdnav_pz.OUTCOMES`` or -1, ``d_min``, ``reached_goal``, ``reward_terms``),
+    into ``crowdnav_pz.OUTCOMES`` or -1, ``d_min``, ``reached_goal``, ``reward_goal``,
+    ``reward_collision``, ``reward_discomfort``; every value an array, so TorchRL reads them),
     ``episode_steps``, and ``autoreset`` (``NEXT_STEP``) or ``final_obs``, ``final_info`` and
     their masks ``_final_obs``, ``_final_info`` (``SAME_STEP``, as Gymnasium's).
 
@@ -86,6 +87,7 @@ class RobotNavVectorEnv(VectorEnv):
             num_envs, config, max_cycles=max_cycles, autoreset_mode=autoreset_mode, **overrides
         )
         self.num_envs = world.num_envs
+        self.autoreset_mode = world.autoreset_mode  # as SyncVectorEnv (TorchRL reads it)
         self.render_mode = None
         self.metadata = {
             **type(self).metadata,
@@ -180,7 +182,7 @@ class RobotNavVectorEnv(VectorEnv):
             "outcome": infos["outcome"],
             "d_min": infos["d_min"][:, 0],
             "reached_goal": infos["reached_goal"][:, 0],
-            "reward_terms": {name: value[:, 0] for name, value in infos["reward_terms"].items()},
+            **{f"reward_{term}": infos[f"reward_{term}"][:, 0] for term in REWARD_TERMS},
             "episode_steps": infos["episode_steps"],
         }
         if "autoreset" in infos:

@@ -41,14 +41,19 @@ Autoreset (Gymnasium 1.x's modes, ``gymnasium.vector.AutoresetMode``)
 
 Infos (arrays over worlds and agents)
 -------------------------------------
-``outcome`` int8 ``(N,)``: index of the robot's outcome in ``crowdnav_pz.OUTCOMES``
-(``success``, ``collision``, ``timeout``) on the step that ends the episode, else -1;
-``d_min`` ``(N, A)`` (m, closest separation during the step, ``inf`` without neighbours);
-``reached_goal`` ``(N, A)``; ``collisions`` ``(N, A, A)`` bool (``[i, a, b]``: agent ``a``
-overlapped agent ``b``); ``reward_terms``: ``goal``, ``collision``, ``discomfort``, each
-``(N, A)``; ``acted`` ``(N, A)``; ``live`` ``(N, A)``: the agents whose actions the next
-``step()`` uses; ``episode_steps`` int ``(N,)``: steps of each world's current episode;
-``autoreset`` ``(N,)`` (``NEXT_STEP``). The arrays are new on every call.
+* ``outcome`` int8 ``(N,)``: index of the robot's outcome in ``crowdnav_pz.OUTCOMES``
+  (``success``, ``collision``, ``timeout``) on the step that ends the episode, else -1;
+* ``d_min`` ``(N, A)``: closest separation during the step (m, ``inf`` without neighbours);
+* ``reached_goal`` ``(N, A)``; ``collisions`` ``(N, A, A)`` bool (``[i, a, b]``: agent ``a``
+  overlapped agent ``b``);
+* ``reward_goal``, ``reward_collision``, ``reward_discomfort`` ``(N, A)``: the reward's terms
+  (flat keys, as :class:`crowdnav_pz.wrappers.NumericInfos` names them: consumers such as
+  TorchRL turn infos into tensors);
+* ``acted`` ``(N, A)``; ``live`` ``(N, A)``: the agents whose actions the next ``step()`` uses;
+* ``episode_steps`` int ``(N,)``: steps of each world's current episode;
+* ``autoreset`` ``(N,)`` (``NEXT_STEP``).
+
+The arrays are new on every call.
 
 numpy and gymnasium only, like the rest of :mod:`crowdnav_pz`; no rendering (record single
 episodes with the single env).
@@ -78,6 +83,8 @@ AUTORESET_MODES: tuple[AutoresetMode, ...] = (AutoresetMode.NEXT_STEP, Autoreset
 
 _SUCCESS, _COLLISION, _TIMEOUT = (OUTCOMES.index(name) for name in OUTCOMES)
 _PX, _PY, _VX, _VY, _R, _GX, _GY, _VPREF, _THETA = range(SELF_SIZE)
+REWARD_TERMS: tuple[str, ...] = ("goal", "collision", "discomfort")
+"""The reward's terms, reported as ``infos["reward_<term>"]``."""
 _HUGE = 1e6
 """Commands beyond this (m/s) are tamed before clipping, as the single env does."""
 
@@ -100,10 +107,8 @@ def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
 
 
 def _copy(infos: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a step's infos (arrays and the nested ``reward_terms``)."""
-    copied = {key: value.copy() for key, value in infos.items() if key != "reward_terms"}
-    copied["reward_terms"] = {name: value.copy() for name, value in infos["reward_terms"].items()}
-    return copied
+    """A copy of a step's infos (every value an array)."""
+    return {key: value.copy() for key, value in infos.items()}
 
 
 def world_seeds(seed: int | Sequence[int | None] | None, num_envs: int) -> list[int | None]:
@@ -253,7 +258,7 @@ class CrowdNavVectorEnv:
             "d_min": row_min(separation),
             "reached_goal": np.zeros(shape, dtype=bool),
             "collisions": np.zeros((*shape, self.num_agents), dtype=bool),
-            "reward_terms": {"goal": zero, "collision": zero.copy(), "discomfort": zero.copy()},
+            **{f"reward_{term}": zero.copy() for term in REWARD_TERMS},
             "acted": np.zeros(shape, dtype=bool),
             "live": np.ones(shape, dtype=bool),
             "episode_steps": self._steps.copy(),
@@ -312,8 +317,8 @@ class CrowdNavVectorEnv:
         total = terms.goal + terms.collision + terms.discomfort + 0.0
         rewards = np.where(live, total, 0.0)
         reward_terms = {
-            name: np.where(live, value + 0.0, 0.0)  # + 0.0: report 0, never -0.0
-            for name, value in zip(("goal", "collision", "discomfort"), terms, strict=True)
+            f"reward_{name}": np.where(live, value + 0.0, 0.0)  # + 0.0: report 0, never -0.0
+            for name, value in zip(REWARD_TERMS, terms, strict=True)
         }
         self._finished |= at_goal
         self._finished[episode_over] = True
@@ -323,7 +328,7 @@ class CrowdNavVectorEnv:
             "d_min": d_min,
             "reached_goal": arrived,
             "collisions": step.separation < 0.0,
-            "reward_terms": reward_terms,
+            **reward_terms,
             "acted": live,
             "episode_steps": self._steps.copy(),
         }
@@ -365,10 +370,9 @@ class CrowdNavVectorEnv:
             infos[key][which] = False
         infos["outcome"] = infos["outcome"].copy()
         infos["outcome"][which] = -1
-        infos["reward_terms"] = {
-            name: np.where(worlds[:, None], 0.0, value)
-            for name, value in infos["reward_terms"].items()
-        }
+        for term in REWARD_TERMS:
+            key = f"reward_{term}"
+            infos[key] = np.where(worlds[:, None], 0.0, infos[key])
 
     def _reset_worlds(self, which: np.ndarray) -> None:
         """Draw new starts and goals for the worlds ``which`` (indices), as the single env's

@@ -105,7 +105,7 @@ def test_make_vec_builds_the_native_env_by_default_with_world_keywords():
         "outcome",
         "d_min",
         "reached_goal",
-        "reward_terms",
+        "reward_goal",
         "autoreset",
         "episode_steps",
     }

@@ -58,7 +58,7 @@ def _same_info(vector_infos: dict, i: int, agent: int, name: str, info: dict, en
     )
     assert names == info["collisions"]
     for term, value in info["reward_terms"].items():
-        got = vector_infos["reward_terms"][term][i, agent]
+        got = vector_infos[f"reward_{term}"][i, agent]
         assert got == value and np.signbit(got) == np.signbit(value), (term, got, value)
     expected = -1 if info["outcome"] is None else OUTCOMES.index(info["outcome"])
     assert vector_infos["outcome"][i] == expected

@@ -1,0 +1,224 @@
+"""Learners over the vector env: SB3's VecEnv adapter, TorchRL, and the shaping wrappers."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import crowdnav_pz
+from crowdnav_pz import ROBOT_NAV_ID
+from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.vector import RobotNavVectorEnv
+from crowdnav_pz.integrations.shaping import ShapedReward, ShapedRewardVector, shaper_factory
+from crowdnav_pz.shaping import make_shaper
+from crowdnav_pz.shaping.distance import GoalDistanceShaper
+
+torch = pytest.importorskip("torch")
+sb3 = pytest.importorskip("stable_baselines3")
+
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+
+from crowdnav_pz.integrations.sb3 import SB3VecEnv  # noqa: E402
+
+WORLD = {"scenario": "circle_crossing", "num_humans": 2}
+
+
+def _towards_goal(rng: np.random.Generator, observations: np.ndarray) -> np.ndarray:
+    to_goal = observations[:, 5:7] - observations[:, 0:2]
+    return (0.6 * to_goal + rng.normal(0.0, 0.5, to_goal.shape)).clip(-1, 1).astype(np.float32)
+
+
+# ---------------------------------------------------------------------------------- SB3
+def test_sb3_vecenv_equals_dummy_vec_env_of_single_envs():
+    num_envs = 4
+    native = SB3VecEnv(RobotNavVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **WORLD))
+    dummy = DummyVecEnv([lambda: gymnasium.make(ROBOT_NAV_ID, **WORLD) for _ in range(num_envs)])
+    native.seed(5)
+    dummy.seed(5)
+    got, want = native.reset(), dummy.reset()
+    np.testing.assert_array_equal(got, want)
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(80):
+        actions = _towards_goal(rng, got)
+        got, rewards, dones, infos = native.step(actions)
+        want, want_rewards, want_dones, want_infos = dummy.step(actions)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(rewards, want_rewards)
+        np.testing.assert_array_equal(dones, want_dones)
+        for i in np.flatnonzero(dones):
+            np.testing.assert_array_equal(
+                infos[i]["terminal_observation"], want_infos[i]["terminal_observation"]
+            )
+            assert infos[i]["TimeLimit.truncated"] == want_infos[i]["TimeLimit.truncated"]
+            assert infos[i]["outcome"] == want_infos[i]["outcome"]
+            assert infos[i]["is_success"] == (want_infos[i]["outcome"] == "success")
+            ends += 1
+    assert ends >= num_envs
+
+
+def test_sb3_vecenv_refuses_next_step_autoreset_and_other_objects():
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        SB3VecEnv(RobotNavVectorEnv(2))
+    with pytest.raises(ValueError, match=r"gymnasium\.vector\.VectorEnv"):
+        SB3VecEnv(gymnasium.make(ROBOT_NAV_ID))
+
+
+def _ppo_parameters(seed: int) -> list:
+    from stable_baselines3 import PPO
+
+    torch.set_num_threads(1)
+    envs = RobotNavVectorEnv(8, autoreset_mode=AutoresetMode.SAME_STEP)
+    venv = SB3VecEnv(ShapedRewardVector(envs, "distance", gamma=0.99))
+    venv.seed(seed)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=2, seed=seed, device="cpu")
+    model.learn(512)
+    return [p.detach().clone() for p in model.policy.parameters()]
+
+
+def test_ppo_trains_on_the_vector_env_and_a_seed_repeats_it():
+    first, again, other = _ppo_parameters(1), _ppo_parameters(1), _ppo_parameters(2)
+    assert all(torch.equal(a, b) for a, b in zip(first, again, strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+# ---------------------------------------------------------------------------------- TorchRL
+def test_torchrl_wraps_the_native_vector_env_with_its_batch_size():
+    torchrl_gym = pytest.importorskip("torchrl.envs.libs.gym")
+    envs = gymnasium.make_vec(ROBOT_NAV_ID, num_envs=3, autoreset_mode=AutoresetMode.SAME_STEP)
+    env = torchrl_gym.GymWrapper(envs)
+    assert tuple(env.batch_size) == (3,)
+    env.set_seed(0)
+    rollout = env.rollout(150, break_when_any_done=False)
+    assert rollout.batch_size == torch.Size([3, 150])
+    assert rollout["observation"].shape == (3, 150, 14)
+    done = rollout["next", "done"][..., 0]
+    assert done.sum() >= 3  # every world ended at least once (100-step limit)
+    # after a world's final step its next observation is the final one, and it starts over
+    world, step = (int(x) for x in done.nonzero()[0])
+    start = rollout["observation"][world, step + 1]
+    assert torch.equal(start[:2], torch.tensor([0.0, -4.0]))  # the paper's robot start
+
+
+# ---------------------------------------------------------------------------------- shaping
+@pytest.mark.parametrize("method", ["dta", "nrs", "distance"])
+def test_single_wrapper_adds_the_shapers_f_and_keeps_the_env_reward(method):
+    env = ShapedReward(gymnasium.make(ROBOT_NAV_ID, **WORLD), method, gamma=0.95)
+    plain = gymnasium.make(ROBOT_NAV_ID, **WORLD)
+    manual = shaper_factory(method, gamma=0.95, num_humans=2)()
+    rng = np.random.default_rng(3)
+    nonzero = 0
+    for episode in range(3):
+        observation, _ = env.reset(seed=episode)
+        same, _ = plain.reset(seed=episode)
+        manual.reset(same)
+        done = False
+        while not done:
+            action = _towards_goal(rng, observation[None])[0]
+            observation, reward, terminated, truncated, info = env.step(action)
+            nxt, env_reward, _, _, plain_info = plain.step(action)
+            done = terminated or truncated
+            outcome = plain_info["outcome"] if done else None
+            f = manual.step(same, env_reward, nxt, done, outcome=outcome)
+            if done:
+                manual.end_episode(outcome)
+            same = nxt
+            assert info["env_reward"] == env_reward
+            assert info["shaping"] == f
+            assert reward == env_reward + f
+            nonzero += f != 0.0
+    assert nonzero > 0
+    assert env.shaper.summary() == manual.summary()
+
+
+@pytest.mark.parametrize(
+    "mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next", "same"]
+)
+def test_vector_wrapper_equals_single_wrappers_sharing_one_dta_table_in_world_order(mode):
+    num_envs, gamma = 4, 0.97
+    options = {"alpha_v": 0.5, "gamma_v": 0.97}  # fast table updates: they show within 2 episodes
+    vector = ShapedRewardVector(
+        RobotNavVectorEnv(num_envs, autoreset_mode=mode, **WORLD), "dta", gamma=gamma, **options
+    )
+    singles = [
+        ShapedReward(gymnasium.make(ROBOT_NAV_ID, **WORLD), "dta", gamma=gamma, **options)
+        for _ in range(num_envs)
+    ]
+    for single in singles[1:]:
+        single.shaper.share_table(singles[0].shaper)
+    observations, _ = vector.reset(seed=20)
+    single_obs = [single.reset(seed=20 + i)[0] for i, single in enumerate(singles)]
+    np.testing.assert_array_equal(observations, np.stack(single_obs))
+    rng = np.random.default_rng(4)
+    pending = [False] * num_envs
+    for _ in range(120):
+        actions = _towards_goal(rng, observations)
+        observations, rewards, _, _, infos = vector.step(actions)
+        for i, single in enumerate(singles):  # the documented order: world index
+            if pending[i]:  # NEXT_STEP: this step reset world i
+                np.testing.assert_array_equal(observations[i], single.reset()[0])
+                assert rewards[i] == 0.0 and infos["shaping"][i] == 0.0
+                pending[i] = False
+                continue
+            _, reward, done_term, done_trunc, info = single.step(actions[i])
+            assert rewards[i] == reward
+            assert infos["shaping"][i] == info["shaping"]
+            if done_term or done_trunc:
+                if mode == AutoresetMode.NEXT_STEP:
+                    pending[i] = True
+                else:
+                    np.testing.assert_array_equal(observations[i], single.reset()[0])
+    np.testing.assert_array_equal(vector.shapers[0].values, singles[0].shaper.values)
+    assert np.any(vector.shapers[0].values != 0.0)  # the shared table learned
+    assert all(np.shares_memory(s._values, vector.shapers[0]._values) for s in vector.shapers)
+
+
+def test_wrappers_refuse_an_unknown_method_by_name():
+    with pytest.raises(ValueError, match="accepted: none, dta, nrs, distance"):
+        ShapedRewardVector(RobotNavVectorEnv(2), "potential")
+    with pytest.raises(ValueError, match="alpha_v"):
+        ShapedReward(gymnasium.make(ROBOT_NAV_ID), "dta", alpha_v=2.0)
+
+
+def test_share_table_needs_a_dta_shaper_of_the_same_size():
+    one = make_shaper("dta", gamma=0.9, num_humans=1)
+    with pytest.raises(ValueError, match="share_table"):
+        one.share_table(make_shaper("nrs", gamma=0.9, num_humans=1))
+
+
+# ---------------------------------------------------------------------------------- distance
+def test_goal_distance_shaping_sums_to_minus_the_start_potential_when_undiscounted():
+    shaper = GoalDistanceShaper(gamma=1.0, scale=0.2)
+    env = crowdnav_pz.parallel_env()
+    orca = ORCAPolicy()
+    for robot, outcome in ((orca.act, "success"), (lambda o: np.zeros(2), "timeout")):
+        observations, _ = env.reset(seed=0)
+        start = observations["robot_0"]
+        shaper.reset(start)
+        total, last = 0.0, start
+        while env.agents:
+            actions = {name: orca.act(observations[name]) for name in env.agents}
+            actions["robot_0"] = robot(observations["robot_0"])
+            observations, rewards, _, _, infos = env.step(actions)
+            done = not env.agents
+            now = observations["robot_0"]
+            total += shaper.step(
+                last,
+                rewards["robot_0"],
+                now,
+                done,
+                outcome=infos["robot_0"]["outcome"] if done else None,
+            )
+            last = now
+        assert infos["robot_0"]["outcome"] == outcome
+        shaper.end_episode(outcome)
+        expected = -shaper.potential(start) + (
+            shaper.potential(last) if outcome == "timeout" else 0.0
+        )
+        assert math.isclose(total, expected, abs_tol=1e-9)
+    with pytest.raises(ValueError, match="scale"):
+        GoalDistanceShaper(gamma=0.9, scale=0.0)
