@@ -33,6 +33,7 @@ MODULES = {
     "cadrl": "crowdnav_pz.benchmarks.bench_cadrl",
     "record": "crowdnav_pz.benchmarks.bench_record",
     "learned_humans": "crowdnav_pz.benchmarks.bench_learned_humans",
+    "vector": "crowdnav_pz.benchmarks.bench_vector",
 }
 DEFAULT_OUT = Path(__file__).with_name("results.json")
 

@@ -8,6 +8,12 @@ The robot learns on ``--worlds`` worlds of ``crowdnav_pz/RobotNav-v0`` (ORCA hum
 worlds stepped in one call: ``gymnasium.make_vec``), with ``--shaping`` ``none``, ``distance``
 (a goal-distance potential) or ``dta``/``nrs`` (the paper's shapers through
 :class:`crowdnav_pz.integrations.shaping.ShapedRewardVector`, one DTA table for every world).
+``--shaping-gamma`` is the discount in ``F = gamma Phi(s') - Phi(s)``: 1 by default (plain
+potential differences; for the goal distance the progress reward ``scale (d_t - d_{t+1})``).
+With PPO's own 0.99 the term ``(gamma - 1) Phi(s')`` pays the robot for standing far from the
+goal, and SB3 bootstraps at the time limit with a critic that does not see the time: PPO
+then learned to walk away (measured: 0 of 500 greedy successes after 1M steps, and 0 of
+200 after 300k with timeouts made terminal, against 200 of 200 after 300k with 1).
 Then its greedy (deterministic) policy plays ``--test-episodes`` episodes on worlds seeded
 from 1,000,000 (the training worlds are seeded ``seed .. seed + worlds - 1``).
 
@@ -60,6 +66,7 @@ class PPOArgs:
     num_humans: int = 1
     reward: str = "paper"
     gamma: float = 0.99
+    shaping_gamma: float = 1.0
     n_steps: int = 256
     batch_size: int = 2048
     n_epochs: int = 10
@@ -77,8 +84,9 @@ class PPOArgs:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name}={value!r} must be an integer >= {low}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma={self.gamma!r} must be in (0, 1]")
+        for name in ("gamma", "shaping_gamma"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name}={getattr(self, name)!r} must be in (0, 1]")
 
     @property
     def world(self) -> dict[str, Any]:
@@ -122,7 +130,7 @@ def make_envs(args: PPOArgs) -> SB3VecEnv:
     """The training worlds, shaped as asked, as an SB3 ``VecEnv``."""
     envs = RobotNavVectorEnv(args.worlds, autoreset_mode=AutoresetMode.SAME_STEP, **args.world)
     if args.shaping != "none":
-        envs = ShapedRewardVector(envs, args.shaping, gamma=args.gamma)
+        envs = ShapedRewardVector(envs, args.shaping, gamma=args.shaping_gamma)
     venv = SB3VecEnv(envs)
     venv.seed(args.seed)
     return venv
