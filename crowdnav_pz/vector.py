@@ -164,6 +164,8 @@ class CrowdNavVectorEnv:
         check_int("num_envs", num_envs, 1, MAX_WORLDS, unit="worlds")
         self.num_envs = int(num_envs)
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
+        self.render_mode = None  # no rendering: record single episodes with the single env
+        self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
         self.config = config = _build_config(config, max_cycles, overrides)
         template = CrowdNavEnv(config)  # the single env's spaces and per-agent constants
         self.possible_agents: list[str] = list(template.possible_agents)

@@ -33,7 +33,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from crowdnav_pz import OUTCOMES
 
-__all__ = ["SB3VecEnv", "outcome_name"]
+__all__ = ["SB3AgentsVecEnv", "SB3VecEnv", "outcome_name"]
 
 
 def outcome_name(value: Any) -> str | None:
@@ -140,3 +140,132 @@ class SB3VecEnv(VecEnv):
 
     def _indices(self, indices: VecEnvIndices) -> Sequence[int]:
         return list(self._get_indices(indices))
+
+
+class SB3AgentsVecEnv(VecEnv):
+    """Every agent of ``N`` worlds as one SB3 env slot: one policy shared by robot and humans.
+
+    Slot ``w * A + a`` is agent ``a`` (robot first) of world ``w`` of a
+    :class:`crowdnav_pz.vector.CrowdNavVectorEnv` in ``SAME_STEP`` autoreset: SB3 sees
+    ``N x A`` envs with the world's per-agent observation and action space (which must be the
+    same for every agent: a holonomic robot with ``robot_v_pref == human_v_pref``, the
+    defaults). An agent that finishes before its world's episode ends (a human at its goal)
+    stays in as a "black death" slot until then: zero observation, reward 0, its actions
+    ignored (as :class:`crowdnav_pz.wrappers.BlackDeath` for one world). When a world's
+    episode ends, all its slots are done; an agent that finished earlier counts as
+    terminated, the others as the world says (``TimeLimit.truncated`` on a timeout), and
+    ``terminal_observation`` is the agent's last real observation (zeros after black death).
+
+    Args:
+        worlds: the batched worlds, ``autoreset_mode=AutoresetMode.SAME_STEP``.
+
+    Raises:
+        ValueError: for another autoreset mode or agents with different spaces.
+    """
+
+    def __init__(self, worlds: Any) -> None:
+        from crowdnav_pz.vector import CrowdNavVectorEnv
+
+        if not isinstance(worlds, CrowdNavVectorEnv):
+            raise ValueError(f"worlds must be a CrowdNavVectorEnv, got {type(worlds).__name__}")
+        if worlds.autoreset_mode != AutoresetMode.SAME_STEP:
+            raise ValueError(
+                f"worlds have autoreset_mode={worlds.autoreset_mode!r}; SB3 needs "
+                "AutoresetMode.SAME_STEP"
+            )
+        spaces = [worlds.action_space(name) for name in worlds.possible_agents]
+        if any(space != spaces[0] for space in spaces):
+            raise ValueError(
+                "every agent needs the same action space for one shared policy (a holonomic "
+                f"robot with robot_v_pref == human_v_pref); got {sorted(set(map(str, spaces)))}"
+            )
+        self.worlds = worlds
+        self.agents_per_world = worlds.num_agents
+        self._actions: np.ndarray | None = None
+        self._live = np.ones((worlds.num_envs, worlds.num_agents), dtype=bool)
+        self._observation_size = worlds.single_observation_space.shape[0]
+        self.render_mode = None
+        super().__init__(
+            worlds.num_envs * worlds.num_agents,
+            worlds.single_observation_space,
+            worlds.action_space(worlds.possible_agents[0]),
+        )
+
+    def reset(self) -> np.ndarray:
+        """Reset every world; observations ``(N A, D)``. After ``seed(s)`` world ``w`` is
+        seeded with ``s + w``, as a world of the single env would be (not with its first
+        slot's ``s + w A``)."""
+        first = self._seeds[0]
+        observations, infos = self.worlds.reset(seed=None if first is None else int(first))
+        self._live = infos["live"]
+        self._reset_seeds()
+        self._reset_options()
+        return observations.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Keep ``actions`` ``(N A, 2)`` for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self) -> VecEnvStepReturn:
+        """Step every world; per-slot observations, rewards, dones and infos."""
+        if self._actions is None:
+            raise ValueError("step_wait() without step_async(actions)")
+        worlds = self.worlds
+        shape = (worlds.num_envs, worlds.num_agents)
+        actions = np.asarray(self._actions, dtype=np.float64).reshape(*shape, -1)
+        self._actions = None
+        observations, rewards, terminated, truncated, infos = worlds.step(actions)
+        acted = infos["final_info"]["acted"] if "final_info" in infos else infos["acted"]
+        over = infos.get("_final_obs", np.zeros(worlds.num_envs, dtype=bool))
+        black = ~self._live  # finished before this step: zero observation, reward 0
+        shown = np.where(black[..., None] & ~over[:, None, None], 0.0, observations)
+        dones = np.repeat(over, worlds.num_agents)
+        per_slot: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if over.any():
+            final = np.where((~acted)[..., None], 0.0, infos["final_obs"])
+            outcomes = infos["final_info"]["outcome"]
+            for w in np.flatnonzero(over).tolist():
+                outcome = outcome_name(outcomes[w])
+                for a in range(worlds.num_agents):
+                    per_slot[w * worlds.num_agents + a] = {
+                        "TimeLimit.truncated": bool(truncated[w, a] and not terminated[w, a]),
+                        "terminal_observation": final[w, a].astype(np.float32),
+                        "outcome": outcome,
+                        "agent": worlds.possible_agents[a],
+                    }
+        self._live = infos["live"]
+        return (
+            shown.reshape(self.num_envs, -1).astype(np.float32),
+            rewards.reshape(-1).astype(np.float32),
+            dones,
+            per_slot,
+        )
+
+    def close(self) -> None:
+        """Close the worlds."""
+        self.worlds.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The worlds' attribute, once per index."""
+        return [getattr(self.worlds, attr_name)] * len(list(self._get_indices(indices)))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set the worlds' attribute."""
+        setattr(self.worlds, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """Call the worlds' method once, reported for every index asked."""
+        result = getattr(self.worlds, method_name)(*method_args, **method_kwargs)
+        return [result] * len(list(self._get_indices(indices)))
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        """False for every slot."""
+        return [False] * len(list(self._get_indices(indices)))

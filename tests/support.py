@@ -3,12 +3,14 @@ subprocess (importable as ``support``: ``tests/`` is on the path through its ``c
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import signal
 import subprocess
 import sys
 from collections.abc import Iterable
 from pathlib import Path
+from types import ModuleType
 
 from crowdnav_pz.files.faults import ENV_VAR
 
@@ -45,3 +47,18 @@ def run_cli(
 def file_bytes(run: Path, names: Iterable[str]) -> dict[str, bytes]:
     """The bytes of the files ``names`` of directory ``run``."""
     return {name: (Path(run) / name).read_bytes() for name in names}
+
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def load_example(name: str) -> ModuleType:
+    """``examples/<name>.py`` as a module (the examples are scripts, not a package)."""
+    module_name = f"crowdnav_examples_{name}"
+    if module_name in sys.modules:
+        return sys.modules[module_name]
+    spec = importlib.util.spec_from_file_location(module_name, EXAMPLES / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module  # dataclasses look their module up while being built
+    spec.loader.exec_module(module)
+    return module

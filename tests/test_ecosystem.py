@@ -8,16 +8,13 @@ PettingZoo loop. Needs the ``ecosystem`` extra (part of ``dev``); skipped withou
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 import warnings
-from pathlib import Path
-from types import ModuleType
 
 import gymnasium
 import numpy as np
 import pytest
+from support import load_example
 
 import crowdnav_pz
 from crowdnav_pz.agents.orca import ORCAPolicy
@@ -28,20 +25,6 @@ pytest.importorskip("supersuit")
 pytest.importorskip("torchrl")
 
 from stable_baselines3.common.env_checker import check_env  # noqa: E402
-
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
-
-
-def load_example(name: str) -> ModuleType:
-    """``examples/<name>.py`` as a module (the examples are scripts, not a package)."""
-    module_name = f"crowdnav_examples_{name}"
-    if module_name in sys.modules:
-        return sys.modules[module_name]
-    spec = importlib.util.spec_from_file_location(module_name, EXAMPLES / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module  # dataclasses look their module up while being built
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(autouse=True)

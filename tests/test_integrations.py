@@ -8,6 +8,7 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from support import load_example
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT_NAV_ID
@@ -222,3 +223,98 @@ def test_goal_distance_shaping_sums_to_minus_the_start_potential_when_undiscount
         assert math.isclose(total, expected, abs_tol=1e-9)
     with pytest.raises(ValueError, match="scale"):
         GoalDistanceShaper(gamma=0.9, scale=0.0)
+
+
+# ---------------------------------------------------------------------------------- all agents
+def test_agents_vecenv_slots_are_the_worlds_agents_with_black_death():
+    from crowdnav_pz.integrations.sb3 import SB3AgentsVecEnv
+    from crowdnav_pz.vector import CrowdNavVectorEnv
+
+    world = {"scenario": "circle_crossing", "num_humans": 3}
+    worlds = CrowdNavVectorEnv(3, autoreset_mode=AutoresetMode.SAME_STEP, **world)
+    venv = SB3AgentsVecEnv(worlds)
+    assert venv.num_envs == 3 * 4
+    reference = CrowdNavVectorEnv(3, autoreset_mode=AutoresetMode.SAME_STEP, **world)
+    venv.seed(7)
+    observations = venv.reset()
+    expected, infos = reference.reset(seed=7)
+    np.testing.assert_array_equal(observations, expected.reshape(12, -1))
+    orca = ORCAPolicy()
+    black_seen = ends = 0
+    for _ in range(120):
+        actions = orca.act_batch(observations)  # ORCA for every slot (zeros give zeros: ignored)
+        observations, rewards, dones, slot_infos = venv.step(actions)
+        live_before = infos["live"]
+        expected, want_rewards, terminated, truncated, infos = reference.step(
+            actions.reshape(3, 4, 2)
+        )
+        over = infos.get("_final_obs", np.zeros(3, bool))
+        np.testing.assert_array_equal(dones, np.repeat(over, 4))
+        np.testing.assert_array_equal(rewards, want_rewards.reshape(-1).astype(np.float32))
+        for w in range(3):
+            for a in range(4):
+                slot = w * 4 + a
+                if not over[w] and not live_before[w, a]:  # finished earlier: black death
+                    assert not observations[slot].any() and rewards[slot] == 0.0
+                    black_seen += 1
+                else:
+                    np.testing.assert_array_equal(observations[slot], expected[w, a])
+                if over[w]:
+                    info = slot_infos[slot]
+                    assert info["agent"] == reference.possible_agents[a]
+                    assert info["TimeLimit.truncated"] == bool(
+                        truncated[w, a] and not terminated[w, a]
+                    )
+                    if live_before[w, a]:
+                        np.testing.assert_array_equal(
+                            info["terminal_observation"], infos["final_obs"][w, a]
+                        )
+                    else:
+                        assert not info["terminal_observation"].any()
+            ends += bool(over[w])
+    assert black_seen > 0 and ends >= 3
+
+
+def test_agents_vecenv_refuses_next_step_and_a_unicycle_robot():
+    from crowdnav_pz.integrations.sb3 import SB3AgentsVecEnv
+    from crowdnav_pz.vector import CrowdNavVectorEnv
+
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        SB3AgentsVecEnv(CrowdNavVectorEnv(2))
+    with pytest.raises(ValueError, match="same action space"):
+        SB3AgentsVecEnv(
+            CrowdNavVectorEnv(
+                2, autoreset_mode=AutoresetMode.SAME_STEP, robot_kinematics="unicycle"
+            )
+        )
+
+
+def test_all_agents_example_trains_and_tests_every_agent(capsys):
+    example = load_example("ppo_vector_all_agents")
+    example.main(["--steps", "1536", "--worlds", "4", "--n-steps", "64", "--batch-size", "256",
+                  "--test-episodes", "4", "--num-humans", "2"])  # fmt: skip
+    line = capsys.readouterr().out
+    assert line.startswith("ppo_vector_all_agents: 1536 steps (4 worlds x 3 agents)")
+    assert "humans at their goal" in line
+
+
+def test_ppo_vector_example_writes_its_files_and_refuses_a_used_out(tmp_path, capsys):
+    import json
+
+    example = load_example("ppo_vector")
+    out = tmp_path / "run"
+    example.main(["--steps", "1024", "--worlds", "4", "--n-steps", "64", "--batch-size", "128",
+                  "--test-episodes", "6", "--shaping", "dta", "--out", str(out)])  # fmt: skip
+    assert capsys.readouterr().out.startswith("ppo_vector: dta on paper (1 humans), 1024 steps")
+    result = json.loads((out / "result.json").read_text())
+    assert result["steps"] == 1024 and result["test_episodes"] == 6
+    rates = [result[f"test_{name}"] for name in crowdnav_pz.OUTCOMES]
+    assert math.isclose(sum(rates), 1.0)
+    assert (out / "model.zip").stat().st_size > 0
+    assert (out / "curve.csv").read_text().startswith("steps,seconds,episodes,success")
+    with pytest.raises(SystemExit):
+        example.main(["--steps", "64", "--out", str(out)])
+    assert "is not empty" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        example.main(["--shaping", "magic"])
+    assert "accepted: none, dta, nrs, distance" in capsys.readouterr().err
