@@ -31,6 +31,9 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--viewer", choices=VIEWERS, default="none", help="also stream to a live viewer"
     )
+    parser.add_argument(
+        "--force", action="store_true", help="replace --out if it exists (default: refuse)"
+    )
 
 
 def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,7 +44,13 @@ def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
 def record_main(namespace: argparse.Namespace) -> int:
     """Run ``record``: replay the run's greedy policy into an ``.rrd`` file."""
     try:
-        done = record_run(namespace.run, namespace.episodes, namespace.out, namespace.viewer)
+        done = record_run(
+            namespace.run,
+            namespace.episodes,
+            namespace.out,
+            namespace.viewer,
+            overwrite=namespace.force,
+        )
     except RecordingInterrupted as stop:
         print(
             f"crowdnav-pz record: {namespace.out} keeps the {stop.done} finished episode(s) "

@@ -35,7 +35,9 @@ class RecordingInterrupted(KeyboardInterrupt):
         self.done = done
 
 
-def record_run(run_dir: Path, episodes: int, out: Path, viewer: str = "none") -> int:
+def record_run(
+    run_dir: Path, episodes: int, out: Path, viewer: str = "none", *, overwrite: bool = False
+) -> int:
     """Replay ``episodes`` greedy test episodes of the trained run in ``run_dir`` into ``out``.
 
     Args:
@@ -43,6 +45,8 @@ def record_run(run_dir: Path, episodes: int, out: Path, viewer: str = "none") ->
         episodes: test episodes to record (>= 1), the first ones ``evaluate`` plays.
         out: the ``.rrd`` file (written when the recording ends).
         viewer: also stream to a live viewer (:data:`crowdnav_pz.viz.rrd.VIEWERS`).
+        overwrite: replace an existing ``out`` (``record --force``); without it an existing
+            file is refused, as ``train`` and ``reproduce`` refuse a used ``--out``.
 
     Returns:
         the episodes recorded.
@@ -53,6 +57,9 @@ def record_run(run_dir: Path, episodes: int, out: Path, viewer: str = "none") ->
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes {episodes} must be >= 1")
+    out = Path(out)
+    if out.is_file() and not overwrite:
+        raise ValueError(f"--out {out} exists; pass --force to replace it")
     from crowdnav_pz.viz.rrd import recorded_env
 
     run = load_trained_run(run_dir, shaper=True)

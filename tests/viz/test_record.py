@@ -310,6 +310,12 @@ def test_record_cli(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     values = [v[0] for v in column(read_columns(out), "metrics/value", "Scalars:scalars")]
     assert len(values) == sum(s.steps for s in summaries) and all(map(math.isfinite, values))
     assert "recorded 2 episode(s)" in capsys.readouterr().out
+    before = out.read_bytes()
+    assert main(["record", str(trained), "--episodes", "1", "--out", str(out)]) == 2
+    assert f"--out {out} exists; pass --force to replace it" in capsys.readouterr().err
+    assert out.read_bytes() == before  # nothing lost
+    assert main(["record", str(trained), "--episodes", "1", "--out", str(out), "--force"]) == 0
+    assert len(inspect_recording(out)) == 1
 
 
 @pytest.mark.parametrize(
