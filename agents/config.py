@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crowdnav_pz import SCENARIOS, CrowdNavConfig, RewardConfig
-from crowdnav_pz.agents.cadrl import ROTATED_SIZE, CADRLPolicy, ValueNetwork
 from crowdnav_pz.agents.linear import LinearPolicy
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.presets import check_preset
+from crowdnav_pz.agents.rotation import ROTATED_SIZE
 from crowdnav_pz.config import human_name
+
+if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
+    from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 """Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
@@ -287,6 +290,8 @@ def make_human_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy
 def _cadrl_policy(
     config: TrainConfig, network: ValueNetwork, kinematics: str, constrained: bool
 ) -> CADRLPolicy:
+    from crowdnav_pz.agents.cadrl import CADRLPolicy
+
     world = config.world
     return CADRLPolicy(
         network=network,

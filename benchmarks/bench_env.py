@@ -13,6 +13,7 @@ import argparse
 import platform
 import subprocess
 import sys
+import time
 import timeit
 
 import numpy as np
@@ -84,10 +85,26 @@ def bench_import(repeat: int) -> float:
     return min(runs) * 1e6
 
 
+def bench_cli_help(repeat: int) -> float:
+    """Microseconds of a whole ``crowdnav-pz --help`` process (interpreter start included;
+    best of ``repeat``): what a user waits for on ``--help``, ``--version`` or a bad argument."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "-m", "crowdnav_pz.cli.main", "--help"],
+            capture_output=True,
+            check=True,
+        )
+        best = min(best, time.perf_counter() - start)
+    return best * 1e6
+
+
 def run(number: int = 3000, repeat: int = 7) -> list[tuple[str, float, str, float]]:
     """``(figure, value, unit, target or nan)`` rows."""
     return [
         ("import crowdnav_pz (fresh process)", bench_import(repeat) / 1e3, "ms", 1000.0),
+        ("crowdnav-pz --help (whole process)", bench_cli_help(repeat) / 1e3, "ms", 1000.0),
         ("parallel step, 2 agents", bench_parallel_step(1, number, repeat), "us", 30.0),
         ("parallel step, robot + 10 humans", bench_parallel_step(10, number, repeat), "us", np.nan),
         ("81-action lookahead, 1 human", bench_lookahead(1, number, repeat), "us", 30.0),

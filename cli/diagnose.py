@@ -11,7 +11,7 @@ from pathlib import Path
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``diagnose``'s options."""
-    from crowdnav_pz.experiment.diagnosis import DIAGNOSIS_FILES, RESOLUTION, WINDOW
+    from crowdnav_pz.experiment.diagnosis_defaults import DIAGNOSIS_FILES, RESOLUTION, WINDOW
 
     parser.add_argument("run", type=Path, help="a trained run directory (with model.pt)")
     parser.add_argument(

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from crowdnav_pz.experiment.recording import RecordingInterrupted, record_run
 from crowdnav_pz.viz.viewers import VIEWERS
 
 
@@ -43,6 +42,8 @@ def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
 
 def record_main(namespace: argparse.Namespace) -> int:
     """Run ``record``: replay the run's greedy policy into an ``.rrd`` file."""
+    from crowdnav_pz.experiment.recording import RecordingInterrupted, record_run
+
     try:
         done = record_run(
             namespace.run,

@@ -26,7 +26,6 @@ from typing import Any
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS
 from crowdnav_pz.agents.presets import PRESET_NAMES
 from crowdnav_pz.cli.options import field_docs
-from crowdnav_pz.experiment.backends import ExecutionReport, ExperimentInterrupted, learnings
 from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS, parse_method
 from crowdnav_pz.experiment.plan import (
     BACKENDS,
@@ -38,8 +37,6 @@ from crowdnav_pz.experiment.plan import (
     read_aggregation,
     resolve_experiment,
 )
-from crowdnav_pz.experiment.reports import OUTPUT_FILES, comparisons_text, table_markdown
-from crowdnav_pz.experiment.runner import run_experiment
 from crowdnav_pz.files.atomic import check_output_directory
 
 
@@ -221,6 +218,10 @@ def reproduce_main(namespace: argparse.Namespace) -> int:
     """Run ``reproduce``: 0 when every learning finished and the tables are written, 1 when a
     learning failed, 130 after Ctrl-C (continue with ``--resume``)."""
     args = args_from_namespace(namespace)
+    from crowdnav_pz.experiment.backends import ExecutionReport, ExperimentInterrupted, learnings
+    from crowdnav_pz.experiment.reports import OUTPUT_FILES, comparisons_text, table_markdown
+    from crowdnav_pz.experiment.runner import run_experiment
+
     resume_hint = f"crowdnav-pz reproduce --out {args.out} --resume"
     try:
         report, result = run_experiment(args)

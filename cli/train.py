@@ -1,4 +1,8 @@
-"""``crowdnav-pz train`` and ``crowdnav-pz evaluate``: a CADRL learning in a run directory."""
+"""``crowdnav-pz train`` and ``crowdnav-pz evaluate``: a CADRL learning in a run directory.
+
+The options are built from the settings' dataclasses without importing torch (``--help`` and
+bad arguments answer at once); the learning's modules are imported when a command runs.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
-from crowdnav_pz.agents.cadrl import HUMAN_MODELS
 from crowdnav_pz.agents.config import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
@@ -19,19 +20,14 @@ from crowdnav_pz.agents.config import (
     VALUE_TARGETS,
     TrainConfig,
 )
-from crowdnav_pz.agents.evaluation import evaluate_policy
 from crowdnav_pz.agents.presets import (
     PRESET_NAMES,
     PRESETS,
     check_preset,
     preset_shaping_options,
 )
-from crowdnav_pz.agents.rundir import CONFIG_FILE
-from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.agents.rotation import HUMAN_MODELS
 from crowdnav_pz.cli.options import add_field_option, field_help
-from crowdnav_pz.experiment.recording import training_recorder
-from crowdnav_pz.experiment.runs import load_trained_run
-from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper
 from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.shaping import (
@@ -138,7 +134,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
     """The run's settings: stored ones on ``--resume``, defaults otherwise; given options win."""
     base = TrainConfig()
-    stored_path = namespace.out / CONFIG_FILE
+    stored_path = namespace.out / "config.json"  # crowdnav_pz.agents.rundir.CONFIG_FILE
     if namespace.resume and stored_path.exists():
         record = read_json(stored_path)
         if not isinstance(record, dict) or "train" not in record:
@@ -205,6 +201,12 @@ def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
     check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
+    import torch
+
+    from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+    from crowdnav_pz.experiment.recording import training_recorder
+    from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper
+
     torch.set_num_threads(1)  # a learning is single-threaded, as each of the runner's
     record = None
     if namespace.record_every is not None:
@@ -234,6 +236,9 @@ def train_main(namespace: argparse.Namespace) -> int:
 
 def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
+    from crowdnav_pz.agents.evaluation import evaluate_policy
+    from crowdnav_pz.experiment.runs import load_trained_run
+
     run = load_trained_run(namespace.run)  # with its shaped lookahead when it trained with one
     config = run.config
     episodes = config.test_episodes if namespace.episodes is None else namespace.episodes

@@ -48,6 +48,7 @@ from crowdnav_pz.agents.learner import stores
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.rundir import read_episodes
 from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.experiment.diagnosis_defaults import DIAGNOSIS_FILES, RESOLUTION, WINDOW
 from crowdnav_pz.experiment.runs import TrainedRun, load_trained_run
 from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.experiment.statistics import running_mean
@@ -55,12 +56,6 @@ from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.numbers import check_int
 
-DIAGNOSIS_FILES: tuple[str, ...] = ("value_maps.png", "outcomes.png", "diagnosis.json")
-"""What :func:`diagnose_run` writes."""
-RESOLUTION = 81
-"""Default grid points per axis of the value maps."""
-WINDOW = 50
-"""Default running-share window of ``outcomes.png`` (RL episodes)."""
 DEMONSTRATIONS_DRAWN = 20
 """At most this many imitation demonstrations are drawn on the value maps."""
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")

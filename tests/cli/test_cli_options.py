@@ -82,3 +82,29 @@ def test_the_whole_parser_builds_with_generated_options() -> None:
     namespace = parser.parse_args(["train", "--out", "x", "--il-episodes", "3", "--store-timeouts"])
     assert namespace.il_episodes == 3 and namespace.store_timeouts is True
     assert namespace.episodes is None
+
+
+def test_help_version_and_argument_errors_import_no_learning_library():
+    """``--help``, ``--version`` and a bad value answer without torch, rerun or matplotlib
+    (each costs seconds at start-up); the benchmarks time the whole ``--help``."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, contextlib, io\n"
+        "from crowdnav_pz.cli.main import main\n"
+        "for argv in (['--help'], ['--version'], ['train', '--help'], ['reproduce', '--help'],\n"
+        "             ['diagnose', '--help'], ['record', '--help'],\n"
+        "             ['train', '--out', 'x', '--episodes', '-3']):\n"
+        "    out, err = io.StringIO(), io.StringIO()\n"
+        "    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):\n"
+        "        try:\n"
+        "            main(argv)\n"
+        "        except SystemExit:\n"
+        "            pass\n"
+        "print(sorted(m for m in ('torch', 'rerun', 'matplotlib', 'ray') if m in sys.modules))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    )
+    assert result.stdout.strip() == "[]"
