@@ -310,6 +310,11 @@ def load_run_config(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
     if not run_dir.is_dir():
         raise ValueError(f"{run_dir}: no such run directory")
     path = run_dir / CONFIG_FILE
+    if not path.exists():
+        raise ValueError(
+            f"{run_dir} is not a run directory (it has no {CONFIG_FILE}); give the --out "
+            "directory of a crowdnav-pz train"
+        )
     record = read_json(path)
     if "train" not in record:
         raise ValueError(f"{path}: not a crowdnav-pz run configuration")

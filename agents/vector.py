@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from crowdnav_pz.agents.policies import Policy, _needs_world_state, make_policy
-from crowdnav_pz.agents.views import PolicySpec
+from crowdnav_pz.agents.views import PolicySpec, check_keywords
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.vector import REWARD_TERMS, CrowdNavVectorEnv
 
@@ -83,6 +83,11 @@ class RobotNavVectorEnv(VectorEnv):
                 "None (render episodes with gymnasium.make('crowdnav_pz/RobotNav-v0', "
                 "render_mode='rgb_array'))"
             )
+        check_keywords(
+            "RobotNav-v0 (vector)",
+            overrides,
+            ("num_envs", "config", "humans", "max_cycles", "autoreset_mode", "render_mode"),
+        )
         self._world = world = CrowdNavVectorEnv(
             num_envs, config, max_cycles=max_cycles, autoreset_mode=autoreset_mode, **overrides
         )

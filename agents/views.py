@@ -39,6 +39,20 @@ object with ``act``/``act_batch``/``reset`` (see
 :func:`crowdnav_pz.agents.policies.make_policy`)."""
 
 
+def check_keywords(name: str, overrides: dict[str, Any], own: tuple[str, ...]) -> None:
+    """A ``ValueError`` for keywords that are neither ``own`` nor a world field, listing both.
+
+    Raises:
+        ValueError: naming the unknown keywords, the view's own and the world's.
+    """
+    unknown = sorted(set(overrides) - set(CrowdNavConfig.field_names()))
+    if unknown:
+        raise ValueError(
+            f"{name}: unknown argument(s) {', '.join(unknown)}; accepted: {', '.join(own)}, and "
+            f"the world's fields {', '.join(CrowdNavConfig.field_names())}"
+        )
+
+
 class _AgentView(gymnasium.Env[np.ndarray, np.ndarray], EzPickle):
     """One agent of a :class:`~crowdnav_pz.CrowdNavEnv` as a Gymnasium env (shared machinery)."""
 
@@ -251,6 +265,7 @@ class RobotNavEnv(_AgentView):
             max_cycles=max_cycles,
             **overrides,
         )
+        check_keywords("RobotNav-v0", overrides, ("config", "humans", "render_mode", "max_cycles"))
         env = CrowdNavEnv(config, render_mode=render_mode, max_cycles=max_cycles, **overrides)
         world = env.config
         policy = make_policy(humans, world, agent=human_name(0))
@@ -362,14 +377,20 @@ class HumanNavEnv(_AgentView):
             max_cycles=max_cycles,
             **overrides,
         )
+        check_keywords(
+            "HumanNav-v0",
+            overrides,
+            ("config", "human", "robot", "humans", "render_mode", "max_cycles"),
+        )
         env = CrowdNavEnv(config, render_mode=render_mode, max_cycles=max_cycles, **overrides)
         world = env.config
         count = world.num_humans
-        if (
-            isinstance(human, bool)
-            or not isinstance(human, int | np.integer)
-            or not 0 <= human < count
-        ):
+        if isinstance(human, bool) or not isinstance(human, int | np.integer):
+            raise ValueError(
+                f"human={human!r} is a {type(human).__name__}, not the acting human's index; "
+                f"accepted: an integer in 0 .. {count - 1} (num_humans={count})"
+            )
+        if not 0 <= human < count:
             raise ValueError(
                 f"human={human!r} is out of range; accepted: an integer in 0 .. {count - 1} "
                 f"(num_humans={count})"

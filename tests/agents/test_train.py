@@ -152,6 +152,8 @@ def test_evaluate_a_run_directory(reference, capsys):
 def test_evaluate_bad_directories(tmp_path, capsys):
     assert main(["evaluate", str(tmp_path / "missing")]) == 2
     assert "no such run directory" in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path)]) == 2  # a folder, but no run in it
+    assert f"{tmp_path} is not a run directory (it has no config.json)" in capsys.readouterr().err
     (tmp_path / "config.json").write_text("{not json")
     assert main(["evaluate", str(tmp_path)]) == 2
     assert "not a readable JSON file" in capsys.readouterr().err

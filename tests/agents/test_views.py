@@ -343,10 +343,16 @@ def test_human_index_out_of_range_is_refused(human: Any) -> None:
     assert f"human={human!r}" in str(caught.value)
     with pytest.raises(ValueError, match=r"human=1 .*0 \.\. 0 \(num_humans=1\)"):
         gymnasium.make(HUMAN_NAV_ID, human=1)
+    with pytest.raises(ValueError, match=r"human='human_0' is a str, not the acting human's index"):
+        gymnasium.make(HUMAN_NAV_ID, human="human_0")
 
 
 def test_unknown_world_arguments_and_render_modes_are_refused() -> None:
     with pytest.raises(ValueError, match=r"unknown argument.*num_human"):
         RobotNavEnv(num_human=2)
+    with pytest.raises(ValueError, match=r"unknown argument\(s\) robot; accepted: config, humans"):
+        RobotNavEnv(robot="orca")  # the robot is the one acting here: humans= drives the rest
+    with pytest.raises(ValueError, match=r"accepted: config, human, robot, humans"):
+        HumanNavEnv(robots="orca")
     with pytest.raises(ValueError, match="render_mode='human'"):
         HumanNavEnv(render_mode="human")
