@@ -146,7 +146,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--quick",
         action="store_true",
         help=f"reduced budget: {QUICK.learnings} learnings, {QUICK.il_episodes} imitation, "
-        f"{QUICK.episodes} RL, {QUICK.test_episodes} test episodes (explicit options win)",
+        f"{QUICK.episodes} RL, {QUICK.test_episodes} test episodes, --preset {QUICK.preset} "
+        "(explicit options win)",
     )
     _add_mirrored(parser, "--il-episodes", "--episodes", "--test-episodes", "--store-timeouts")
     _add_mirrored(parser, "--scenario", "--num-humans", "--reward")
@@ -168,6 +169,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
             il_episodes=QUICK.il_episodes,
             episodes=QUICK.episodes,
             test_episodes=QUICK.test_episodes,
+            preset=QUICK.preset,
         )
     for name in (
         "learnings",

@@ -196,9 +196,11 @@ class ExperimentConfig:
         return cls(**values)
 
 
-QUICK = ExperimentConfig(learnings=2, il_episodes=50, episodes=100, test_episodes=20)
-"""``--quick``: 2 learnings per method on a small budget (every output; about a minute on two
-cores); explicit options win."""
+QUICK = ExperimentConfig(
+    learnings=2, il_episodes=50, episodes=100, test_episodes=20, preset="robust"
+)
+"""``--quick``: 2 learnings per method on a small budget, under the robust preset so that the
+methods visibly learn (every output; about a minute on two cores); explicit options win."""
 
 
 @dataclass(frozen=True)

@@ -34,10 +34,13 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import dataclasses
 import io
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from crowdnav_pz import __version__
 from crowdnav_pz.experiment.comparisons import (
@@ -53,6 +56,9 @@ from crowdnav_pz.experiment.methods import method_label
 from crowdnav_pz.experiment.statistics import TABLE_METRICS, Aggregate, MethodSummary, Statistic
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import write_json
+
+if TYPE_CHECKING:
+    from crowdnav_pz.viz.plots import CurveBand
 
 OUTPUT_FILES: tuple[str, ...] = (
     "curves_total_reward.png",
@@ -294,6 +300,34 @@ def comparisons_text(result: Aggregate) -> str:
     )
 
 
+def _learnings(curve: Any) -> int:
+    return int(curve.learnings.max()) if len(curve.learnings) else 0
+
+
+def distinguishable(bands: list[CurveBand]) -> list[CurveBand]:
+    """``bands`` with every curve identical to an earlier one (same episodes and means) drawn
+    dashed and labelled ``identical to <earlier label>``, so that it does not hide it."""
+    out: list[CurveBand] = []
+    for band in bands:
+        twin = next(
+            (
+                earlier
+                for earlier in out
+                if np.array_equal(earlier.episodes, band.episodes)
+                and np.array_equal(earlier.mean, band.mean, equal_nan=True)
+                and len(band.episodes)
+            ),
+            None,
+        )
+        if twin is not None:
+            earlier = twin.label.split(", identical to ")[0]
+            band = dataclasses.replace(
+                band, label=f"{band.label}, identical to {earlier}", linestyle="--"
+            )
+        out.append(band)
+    return out
+
+
 def write_outputs(result: Aggregate, out: Path) -> list[Path]:
     """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
     from crowdnav_pz.viz.plots import CurveBand, plot_curves
@@ -321,21 +355,26 @@ def write_outputs(result: Aggregate, out: Path) -> list[Path]:
         ("curves_total_reward.png", "total_reward", "total reward", result.threshold),
         ("curves_navigation_time.png", "navigation_time", "navigation time (s)", None),
     ):
-        bands = [
-            CurveBand(
-                f"{curve.label} (n={int(curve.learnings.max()) if len(curve.learnings) else 0})",
-                curve.episodes,
-                getattr(curve, attribute)[0],
-                getattr(curve, attribute)[1],
-            )
-            for curve in result.curves
-        ]
+        bands = distinguishable(
+            [
+                CurveBand(
+                    f"{curve.label} (n={_learnings(curve)})",
+                    curve.episodes,
+                    getattr(curve, attribute)[0],
+                    getattr(curve, attribute)[1],
+                )
+                for curve in result.curves
+            ]
+        )
         plot_curves(
             out / name,
             bands,
             ylabel=ylabel,
             title=f"{ylabel.split(' (')[0].capitalize()} per training episode",
             reference=reference,
+            reference_label=(
+                "" if reference is None else f"threshold {reference:g} (first-reach episode)"
+            ),
             note=note,
         )
         written.append(out / name)

@@ -61,6 +61,7 @@ def plot_curves(
     title: str = "",
     xlabel: str = "episode",
     reference: float | None = None,
+    reference_label: str = "",
     note: str = "",
     size: tuple[float, float] = (6.4, 4.0),
     dpi: int = 120,
@@ -74,6 +75,7 @@ def plot_curves(
         title: figure title.
         xlabel: x-axis label.
         reference: a horizontal dotted line at this y value (e.g. a threshold), or None.
+        reference_label: the dotted line's legend entry (default ``"reference y"``).
         note: small text under the plot (e.g. how the band is computed), or empty.
         size: figure size (inches).
         dpi: resolution (dots per inch).
@@ -109,7 +111,8 @@ def plot_curves(
             )
         drawn += 1
     if reference is not None:
-        axes.axhline(reference, color="0.4", linestyle=":", linewidth=1)
+        label = reference_label or f"reference {reference:g}"
+        axes.axhline(reference, color="0.4", linestyle=":", linewidth=1, label=label)
     if drawn == 0:
         axes.text(0.5, 0.5, "no data", transform=axes.transAxes, ha="center", va="center")
     axes.set_xlabel(xlabel)
@@ -118,7 +121,7 @@ def plot_curves(
         axes.set_title(title)
     if note:
         figure.supxlabel(note, fontsize="small")
-    if bands:
+    if bands or reference is not None:
         axes.legend(loc="best", fontsize="small")
     axes.grid(True, alpha=0.3)
     return _save_atomically(figure, Path(path))

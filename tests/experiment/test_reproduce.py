@@ -461,3 +461,29 @@ def test_a_failing_learning_is_reported_with_exit_1_and_no_tables(tmp_path, caps
     assert "learning none_seed0 failed: ValueError:" in error and "holds another run" in error
     assert "--resume" in error.splitlines()[-1]
     assert not (out / "table.md").exists()
+
+
+def test_identical_curves_are_drawn_dashed_and_named_identical():
+    import numpy as np
+
+    from crowdnav_pz.experiment.reports import distinguishable
+    from crowdnav_pz.viz.plots import CurveBand
+
+    episodes = np.arange(4)
+    same = np.array([0.0, 0.1, 0.2, 0.3])
+    bands = distinguishable(
+        [
+            CurveBand("CADRL (n=2)", episodes, same, np.zeros(4)),
+            CurveBand("CADRL+DTA (n=2)", episodes, same.copy(), np.zeros(4)),
+            CurveBand("CADRL+NRS (n=2)", episodes, same + 0.01, np.zeros(4)),
+        ]
+    )
+    assert [b.linestyle for b in bands] == ["-", "--", "-"]
+    assert bands[1].label == "CADRL+DTA (n=2), identical to CADRL (n=2)"
+    assert bands[2].label == "CADRL+NRS (n=2)"
+
+
+def test_quick_runs_under_the_robust_preset_unless_another_is_given(tmp_path):
+    out = str(tmp_path / "q")
+    assert _parse("--out", out, "--quick").experiment.preset == "robust"
+    assert _parse("--out", out, "--quick", "--preset", "paper").experiment.preset == "paper"
