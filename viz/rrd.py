@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import uuid
 import warnings
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -87,6 +88,15 @@ def recording_file(
         raise ValueError(f"viewer={viewer!r} is unknown; accepted: {', '.join(VIEWERS)}")
     if stream is not None and viewer != "none":
         raise ValueError("a reused stream writes files only: viewer must be 'none'")
+    if viewer == "spawn" and not has_display():
+        warnings.warn(
+            f"{path}: no display for a viewer (DISPLAY and WAYLAND_DISPLAY are unset), so "
+            "none is started; the file is still written (watch it where there is a display: "
+            f"rerun {path})",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        viewer = "none"
     partial = path.with_name(path.name + ".partial")
     stream = stream if stream is not None else new_stream(recording_id)
     sinks: list[Any] = [rr.FileSink(str(partial))]
@@ -115,6 +125,15 @@ def recording_file(
     _close(stream)
     fault_point(f"write:{path.name}")
     os.replace(partial, path)
+
+
+def has_display(environ: Mapping[str, str] | None = None) -> bool:
+    """Whether a desktop viewer can open a window here: on Linux and the BSDs, ``DISPLAY`` or
+    ``WAYLAND_DISPLAY`` is set; other systems are assumed to have a display."""
+    environ = os.environ if environ is None else environ
+    if not sys.platform.startswith(("linux", "freebsd", "openbsd", "netbsd")):
+        return True
+    return bool(environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY"))
 
 
 def _close(stream: rr.RecordingStream) -> None:

@@ -449,3 +449,22 @@ def test_training_recorder_reuses_one_stream(tmp_path: Path) -> None:
     steps = [column(read_columns(tmp_path / "run" / "recordings" / f), "world/robot_0", "step")[0]
              for f in files]  # fmt: skip
     assert steps == [e * 101 for e in range(6)]  # a block of max_steps + 1 steps per episode
+
+
+def test_spawn_without_a_display_warns_once_and_still_writes_the_file(
+    trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    out = tmp_path / "headless.rrd"
+    with pytest.warns(RuntimeWarning, match="no display for a viewer") as caught:
+        code = main(
+            ["record", str(trained), "--episodes", "1", "--out", str(out), "--viewer", "spawn"]
+        )
+    assert code == 0
+    assert len(inspect_recording(out)) == 1
+    from crowdnav_pz.cli.main import _one_line_warning
+
+    shown = _one_line_warning(caught[0].message, RuntimeWarning, "x.py", 1)
+    assert shown.startswith("crowdnav-pz: warning: ") and shown.count("\n") == 1
