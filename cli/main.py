@@ -62,6 +62,15 @@ def build_parser() -> argparse.ArgumentParser:
             "inspect", help="print the episodes of a .rrd recording (steps, outcome, ...)"
         )
     )
+    record.add_view_arguments(
+        commands.add_parser(
+            "view",
+            help="watch a .rrd recording in a browser: serves rerun's web viewer over HTTP "
+            "(no display needed)",
+            description="Serve a recording and rerun's web viewer over HTTP until Ctrl-C; "
+            "open the printed address here or through an ssh tunnel.",
+        )
+    )
     return parser
 
 
@@ -94,6 +103,7 @@ def _run(argv: Sequence[str] | None) -> int:
         "evaluate": train.evaluate_main,
         "record": record.record_main,
         "inspect": record.inspect_main,
+        "view": record.view_main,
         "diagnose": diagnose.diagnose_main,
         "reproduce": reproduce.reproduce_main,
     }

@@ -40,6 +40,45 @@ def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", type=Path, help="a .rrd file written by crowdnav-pz")
 
 
+def add_view_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register ``view``'s options."""
+    from crowdnav_pz.viz.serve import DEFAULT_WEB_PORT
+
+    parser.add_argument("recording", type=Path, help="a .rrd file written by crowdnav-pz")
+    parser.add_argument(
+        "--port",
+        type=int,
+        default=DEFAULT_WEB_PORT,
+        help=f"the web viewer's port; the file is served on the next one (default "
+        f"{DEFAULT_WEB_PORT})",
+    )
+    parser.add_argument(
+        "--host",
+        default="localhost",
+        help="the host name printed in the address (default localhost; the servers listen on "
+        "every interface)",
+    )
+
+
+def view_main(namespace: argparse.Namespace) -> int:
+    """Run ``view``: serve the recording in rerun's web viewer until Ctrl-C."""
+    import threading
+
+    from crowdnav_pz.viz.serve import serve_recording
+
+    served = serve_recording(namespace.recording, web_port=namespace.port, host=namespace.host)
+    print(f"serving {served.recording} in rerun's web viewer; open this address in a browser:")
+    print(f"  {served.viewer_url}")
+    print(f"from another machine, forward both ports first: {served.ssh_hint()}")
+    print("Ctrl-C stops", flush=True)
+    try:
+        threading.Event().wait()
+    except KeyboardInterrupt:
+        served.stop()
+        print("crowdnav-pz view: stopped")
+    return 0
+
+
 def record_main(namespace: argparse.Namespace) -> int:
     """Run ``record``: replay the run's greedy policy into an ``.rrd`` file."""
     from crowdnav_pz.experiment.recording import RecordingInterrupted, record_run
