@@ -251,6 +251,7 @@ class CrowdNavVectorEnv:
             self._rngs = [seeding.np_random(value)[0] for value in seeds]
         everyone = np.arange(self.num_envs)
         self._reset_worlds(everyone)
+        self._ended[:] = False  # a pending NEXT_STEP autoreset is done by this reset
         self._has_reset = True
         separation = pair_separation(self._position, 0j, self._radius_sum, 0.0)
         shape = (self.num_envs, self.num_agents)

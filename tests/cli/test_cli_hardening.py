@@ -43,6 +43,7 @@ import crowdnav_pz.agents.train
 import crowdnav_pz.cli.record
 import crowdnav_pz.cli.reproduce
 import crowdnav_pz.experiment.recording
+import crowdnav_pz.experiment.runner
 from crowdnav_pz import __version__, parallel_env
 from crowdnav_pz.agents.cadrl import ValueNetwork
 from crowdnav_pz.agents.config import TrainConfig
@@ -184,7 +185,8 @@ def guards() -> Iterator[None]:
         patch.setattr(crowdnav_pz.agents.train.EpisodeCache, "play", refuse)
         patch.setattr(crowdnav_pz.agents.train, "play_episode", refuse)
         patch.setattr(crowdnav_pz.experiment.recording, "play_episode", refuse)
-        patch.setattr(crowdnav_pz.cli.reproduce, "run_experiment", refuse)
+        # the command imports it when it runs (lazily: --help must not load torch)
+        patch.setattr(crowdnav_pz.experiment.runner, "run_experiment", refuse)
         yield
 
 

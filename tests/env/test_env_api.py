@@ -66,6 +66,15 @@ def test_registered_with_pettingzoo():
     assert parallel.possible_agents == ["robot_0", "human_0"]
     five = pettingzoo.make("parallel", crowdnav_pz.ENV_ID, scenario="circle_crossing", num_humans=5)
     assert five.possible_agents == ["robot_0"] + [f"human_{i}" for i in range(5)]
+    assert crowdnav_pz.ENV_ID == "crowdnav_pz/CrowdNav-v0"  # the Gymnasium ids' namespace
+
+
+@pytest.mark.parametrize("kind", ["parallel", "aec"])
+def test_the_old_pettingzoo_id_still_works_and_warns(kind):
+    with pytest.warns(DeprecationWarning, match="'crowdnav/CrowdNav-v0' is deprecated"):
+        old = pettingzoo.make(kind, "crowdnav/CrowdNav-v0", num_humans=1)
+    new = pettingzoo.make(kind, crowdnav_pz.ENV_ID, num_humans=1)
+    assert type(old) is type(new) and old.possible_agents == new.possible_agents
 
 
 def _play(env, seed, steps=40):

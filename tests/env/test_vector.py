@@ -147,6 +147,18 @@ def test_world_i_is_the_single_env_seeded_s_plus_i_across_autoresets(world, mode
         assert parked > 0  # and humans that finished before the episode's end
 
 
+def test_a_reset_after_an_end_cancels_the_pending_autoreset():
+    vector = CrowdNavVectorEnv(2, max_cycles=2)
+    vector.reset(seed=0)
+    vector.step(np.zeros((2, 2, 2)))
+    _, _, _, truncations, _ = vector.step(np.zeros((2, 2, 2)))
+    assert truncations.all()
+    vector.reset(seed=0)
+    _, _, _, _, infos = vector.step(np.ones((2, 2, 2)) * 0.5)
+    assert not infos["autoreset"].any() and infos["acted"].all()
+    np.testing.assert_array_equal(vector.episode_steps, [1, 1])
+
+
 def test_actions_of_finished_agents_and_reset_worlds_are_ignored_even_nan():
     vector = CrowdNavVectorEnv(2, max_cycles=1)
     vector.reset(seed=0)
