@@ -167,6 +167,7 @@ class ShapedRewardVector(VectorWrapper):
             for shaper in self.shapers[1:]:
                 shaper.share_table(owner)  # type: ignore[attr-defined]
         self._observations: np.ndarray | None = None
+        self._ended = np.zeros(envs.num_envs, dtype=bool)
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -176,6 +177,7 @@ class ShapedRewardVector(VectorWrapper):
         for shaper, observation in zip(self.shapers, observations, strict=True):
             shaper.reset(observation)
         self._observations = observations
+        self._ended = np.zeros(len(self.shapers), dtype=bool)
         return observations, infos
 
     def step(
@@ -187,7 +189,9 @@ class ShapedRewardVector(VectorWrapper):
         observations, rewards, terminated, truncated, infos = self.env.step(actions)
         shaping = np.zeros(len(rewards))
         before = self._observations
-        restarted = infos.get("autoreset") if not self._same_step else None
+        # NEXT_STEP: the worlds that ended on the last call were reset by this one (Gymnasium's
+        # rule, so any vector env in that mode works, not only the native one)
+        restarted = None if self._same_step else self._ended
         final_infos = infos.get("final_info", {})
         outcomes = infos.get("outcome")
         for i, shaper in enumerate(self.shapers):  # the fixed order: world index
@@ -209,5 +213,7 @@ class ShapedRewardVector(VectorWrapper):
                 if self._same_step:
                     shaper.reset(observations[i])
         self._observations = observations
+        ended = np.logical_or(terminated, truncated)
+        self._ended = ended if restarted is None else ended & ~restarted
         infos = {**infos, "env_reward": rewards, "shaping": shaping}
         return observations, rewards + shaping, terminated, truncated, infos

@@ -178,6 +178,23 @@ def test_vector_wrapper_equals_single_wrappers_sharing_one_dta_table_in_world_or
     assert all(np.shares_memory(s._values, vector.shapers[0]._values) for s in vector.shapers)
 
 
+def test_vector_wrapper_over_a_sync_vector_env_equals_it_over_the_native_env():
+    from gymnasium.vector import SyncVectorEnv
+
+    sync = gymnasium.make_vec(ROBOT_NAV_ID, num_envs=3, vectorization_mode="sync", max_cycles=6)
+    assert isinstance(sync, SyncVectorEnv)
+    native = RobotNavVectorEnv(3, max_cycles=6)
+    shaped = [ShapedRewardVector(envs, "distance", gamma=1.0) for envs in (sync, native)]
+    first = [env.reset(seed=1)[0] for env in shaped]
+    np.testing.assert_array_equal(first[0], first[1])
+    for _ in range(15):  # two autoresets per world
+        actions = np.tile(np.array([[0.0, 1.0]], dtype=np.float32), (3, 1))
+        steps = [env.step(actions) for env in shaped]
+        np.testing.assert_array_equal(steps[0][0], steps[1][0])
+        np.testing.assert_array_equal(steps[0][1], steps[1][1])  # shaped rewards
+        np.testing.assert_array_equal(steps[0][4]["shaping"], steps[1][4]["shaping"])
+
+
 def test_wrappers_refuse_an_unknown_method_by_name():
     with pytest.raises(ValueError, match="accepted: none, dta, nrs, distance"):
         ShapedRewardVector(RobotNavVectorEnv(2), "potential")
