@@ -93,7 +93,7 @@ def test_command_line_on_env_with_tiny_loops(tmp_path, capsys, monkeypatch):
     saved = json.loads(out.read_text())
     assert saved == json.loads(json.dumps(payload))
     check_payload(saved, ["env"])
-    assert len(saved["figures"]) == 5
+    assert len(saved["figures"]) == 6  # import, --help, two steps, two lookaheads
     lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("|")]
     assert cells(lines[0]) == COLUMNS
     assert len(lines) == 2 + len(saved["figures"])
