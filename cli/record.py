@@ -31,7 +31,17 @@ def add_record_arguments(parser: argparse.ArgumentParser) -> None:
         "--viewer", choices=VIEWERS, default="none", help="also stream to a live viewer"
     )
     parser.add_argument(
-        "--force", action="store_true", help="replace --out if it exists (default: refuse)"
+        "--force",
+        action="store_true",
+        help="replace --out (and --pictures files) if they exist (default: refuse)",
+    )
+    parser.add_argument(
+        "--pictures",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also write DIR/episode_<k>.gif (the episode, frames labelled with step, time, "
+        "outcome and subgoals) and DIR/episode_<k>.png (the whole trajectory); default: none",
     )
 
 
@@ -90,6 +100,7 @@ def record_main(namespace: argparse.Namespace) -> int:
             namespace.out,
             namespace.viewer,
             overwrite=namespace.force,
+            pictures=namespace.pictures,
         )
     except RecordingInterrupted as stop:
         print(

@@ -21,6 +21,7 @@ from crowdnav_pz.agents.config import PHASE_TEST, episode_seed, human_policy
 from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.evaluation import greedy_actors
 from crowdnav_pz.experiment.runs import load_trained_run
+from crowdnav_pz.files.atomic import check_output_directory
 
 RECORDINGS = "recordings"
 """Subdirectory of a run directory that ``train --record-every`` writes to."""
@@ -36,7 +37,13 @@ class RecordingInterrupted(KeyboardInterrupt):
 
 
 def record_run(
-    run_dir: Path, episodes: int, out: Path, viewer: str = "none", *, overwrite: bool = False
+    run_dir: Path,
+    episodes: int,
+    out: Path,
+    viewer: str = "none",
+    *,
+    overwrite: bool = False,
+    pictures: Path | None = None,
 ) -> int:
     """Replay ``episodes`` greedy test episodes of the trained run in ``run_dir`` into ``out``.
 
@@ -47,6 +54,10 @@ def record_run(
         viewer: also stream to a live viewer (:data:`crowdnav_pz.viz.rrd.VIEWERS`).
         overwrite: replace an existing ``out`` (``record --force``); without it an existing
             file is refused, as ``train`` and ``reproduce`` refuse a used ``--out``.
+        pictures: also write, per episode ``k``, ``pictures/episode_<k>.gif`` (the env's own
+            frames, labelled with step, time, outcome and the subgoals achieved) and
+            ``pictures/episode_<k>.png`` (the last frame: the whole trajectory); the folder is
+            made if needed, and existing pictures are refused unless ``overwrite``.
 
     Returns:
         the episodes recorded.
@@ -60,15 +71,37 @@ def record_run(
     out = Path(out)
     if out.is_file() and not overwrite:
         raise ValueError(f"--out {out} exists; pass --force to replace it")
+    if pictures is not None:
+        pictures = Path(pictures)
+        check_output_directory(pictures, "--pictures")
+        taken = [
+            pictures / f"episode_{k}.{kind}"
+            for k in range(episodes)
+            for kind in ("gif", "png")
+            if (pictures / f"episode_{k}.{kind}").exists()
+        ]
+        if taken and not overwrite:
+            raise ValueError(f"--pictures: {taken[0]} exists; pass --force to replace it")
     from crowdnav_pz.viz.rrd import recorded_env
 
     run = load_trained_run(run_dir, shaper=True)
     config, policy = run.config, run.policy
     learned = greedy_actors(run.learned)
-    env = parallel_env(config.world)
+    env = parallel_env(config.world, render_mode=None if pictures is None else "rgb_array")
     humans = human_policy(config)
+    frames: list[np.ndarray] = []
+
+    def picture() -> np.ndarray:
+        from crowdnav_pz.viz.animation import caption, label
+
+        shaper = run.shaper
+        achieved = None if shaper is None else ", ".join(sorted(shaper.achieved)) or "none"
+        text = caption(env.num_steps, config.world.time_step, env.outcome, achieved)
+        return label(env.render(), text)
 
     def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
+        if pictures is not None:
+            frames.append(picture())
         return policy.act(observation, world_state=world_state)
 
     done = 0
@@ -82,10 +115,21 @@ def record_run(
                 seed = episode_seed(config.seed, PHASE_TEST, k)
                 run.restore_shaper()  # every replay starts from the trained state
                 play_episode(recording, robot, humans, seed, run.shaper, annotate, learned=learned)
+                if pictures is not None:
+                    _write_pictures(pictures, k, [*frames, picture()], config.world.time_step)
+                    frames.clear()
                 done += 1
         except KeyboardInterrupt:
             raise RecordingInterrupted(done) from None
     return done
+
+
+def _write_pictures(folder: Path, episode: int, frames: list[np.ndarray], time_step: float) -> None:
+    from crowdnav_pz.viz.animation import write_gif, write_png
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_gif(folder / f"episode_{episode}.gif", frames, fps=1.0 / time_step)
+    write_png(folder / f"episode_{episode}.png", frames[-1])
 
 
 def training_recorder(

@@ -10,7 +10,7 @@ crowdnav_pz (crowdnav_pz)  numpy, gymnasium, pettingzoo: the environment, never 
 crowdnav_pz.files (files)  nothing else: the standard library only
 crowdnav_pz.agents         the env, files; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
-crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pyarrow
+crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
 crowdnav_pz.integrations   the env, agents, shaping; gymnasium, stable-baselines3 (optional)
 crowdnav_pz.cli            everything but the benchmarks
@@ -45,7 +45,15 @@ THIRD_PARTY = {
     "crowdnav_pz.files": set(),
     "crowdnav_pz.agents": {"numpy", "torch", "tqdm", "gymnasium", "pettingzoo"},
     "crowdnav_pz.shaping": {"numpy"},
-    "crowdnav_pz.viz": {"numpy", "rerun", "matplotlib", "pyarrow", "pettingzoo", "gymnasium"},
+    "crowdnav_pz.viz": {
+        "numpy",
+        "rerun",
+        "matplotlib",
+        "PIL",
+        "pyarrow",
+        "pettingzoo",
+        "gymnasium",
+    },
     "crowdnav_pz.experiment": {"numpy", "torch", "ray", "tqdm"},
     "crowdnav_pz.integrations": {"numpy", "gymnasium", "stable_baselines3"},
     "crowdnav_pz.cli": None,  # anything

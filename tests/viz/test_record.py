@@ -468,3 +468,40 @@ def test_spawn_without_a_display_warns_once_and_still_writes_the_file(
 
     shown = _one_line_warning(caught[0].message, RuntimeWarning, "x.py", 1)
     assert shown.startswith("crowdnav-pz: warning: ") and shown.count("\n") == 1
+
+
+def test_record_pictures_write_a_labelled_gif_and_a_trajectory_png_per_episode(
+    trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from PIL import Image
+
+    out, pictures = tmp_path / "replay.rrd", tmp_path / "pictures"
+    argv = [
+        "record",
+        str(trained),
+        "--episodes",
+        "2",
+        "--out",
+        str(out),
+        "--pictures",
+        str(pictures),
+    ]
+    assert main(argv) == 0
+    summaries = inspect_recording(out)
+    for k, summary in enumerate(summaries):
+        with Image.open(pictures / f"episode_{k}.gif") as gif:
+            assert gif.size == (480, 480)
+            assert gif.n_frames == summary.steps + 1  # the start, then every step
+            gif.seek(0)
+            first = np.asarray(gif.convert("RGB"))
+            gif.seek(gif.n_frames - 1)
+            last = np.asarray(gif.convert("RGB"))
+        strip = first[:34]
+        assert (strip > 240).mean() > 0.8 and (strip < 80).any()  # white strip, dark text
+        assert not np.array_equal(first[34:], last[34:])  # the agents moved
+        png = np.asarray(Image.open(pictures / f"episode_{k}.png").convert("RGB"))
+        assert png.shape == (480, 480, 3)
+        assert not np.array_equal(png[:34], first[:34])  # the caption says the outcome
+    assert main(argv) == 2  # the recording and the pictures exist
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main([*argv, "--force"]) == 0
