@@ -9,6 +9,7 @@ exit status 1; Ctrl-C 130.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import warnings
 from collections.abc import Sequence
@@ -74,6 +75,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def as_typed(message: str, options: set[str]) -> str:
+    """``message`` with a leading ``name=value`` (a setting's own wording) written as the
+    option the user typed, ``--name value``, when ``--name`` is one of ``options``; other
+    messages (a file's settings, say) are returned as they are."""
+    match = re.match(r"([a-z][a-z0-9_]*)=(\S+)(.*)", message, re.DOTALL)
+    if match is None:
+        return message
+    flag = "--" + match.group(1).replace("_", "-")
+    if flag not in options:
+        return message
+    return f"{flag} {match.group(2)}{match.group(3)}"
+
+
+def _long_options(parser: argparse.ArgumentParser, command: str) -> set[str]:
+    """The ``--long`` options of ``command``'s parser."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            sub = action.choices[command]
+            return {name for item in sub._actions for name in item.option_strings}
+    return set()
+
+
 def _one_line_warning(
     message: Warning | str,
     category: type[Warning],
@@ -110,7 +133,8 @@ def _run(argv: Sequence[str] | None) -> int:
     try:
         return handlers[namespace.command](namespace)
     except ValueError as error:
-        print(f"crowdnav-pz {namespace.command}: error: {error}", file=sys.stderr)
+        message = as_typed(str(error), _long_options(parser, namespace.command))
+        print(f"crowdnav-pz {namespace.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"crowdnav-pz {namespace.command}: interrupted", file=sys.stderr)

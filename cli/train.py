@@ -167,6 +167,12 @@ def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
         given["world"] = CrowdNavConfig(**{**fields, **world})
     config = dataclasses.replace(base, **given) if given else base
     method = config.shaping
+    for flag, (_, methods) in SHAPING_FLAGS.items():
+        if getattr(namespace, flag[2:].replace("-", "_")) is not None and method not in methods:
+            raise ValueError(
+                f"{flag} applies to --shaping {' or '.join(methods)}; this run's shaping is "
+                f"{method!r} (add --shaping {methods[0]})"
+            )
     if options or "shaping" in given or "preset" in given:
         stored = base.shaping_options if method == base.shaping else {}
         preset = preset_shaping_options(config.preset, method, config.step_discount)

@@ -233,7 +233,7 @@ def test_bad_cli_input_exits_2_and_writes_nothing(tmp_path, capsys):
     assert main(["train", "--human-shaping", "dta", "--out", str(out)]) == 2
     assert "needs human='cadrl'" in capsys.readouterr().err
     assert main(["train", "--human", "cadrl", "--num-humans", "0", "--out", str(out)]) == 2
-    assert "num_humans=0 must be >= 1" in capsys.readouterr().err
+    assert "--num-humans 0 must be >= 1" in capsys.readouterr().err  # as typed
     assert not out.exists()
     with pytest.raises(SystemExit):
         main(["train", "--human", "robot", "--out", str(out)])

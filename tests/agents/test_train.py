@@ -110,9 +110,9 @@ def test_resume_with_other_settings_is_refused(reference, capsys):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--episodes", "-1"], "episodes=-1 must be an integer >= 0"),
-        (["--test-episodes", "0"], "test_episodes=0 must be an integer >= 1"),
-        (["--num-humans", "0"], "num_humans=0 must be >= 1"),
+        (["--episodes", "-1"], "--episodes -1 must be an integer >= 0"),
+        (["--test-episodes", "0"], "--test-episodes 0 must be an integer >= 1"),
+        (["--num-humans", "0"], "--num-humans 0 must be >= 1"),
     ],
 )
 def test_bad_counts_exit_2_with_a_message_and_write_nothing(tmp_path, capsys, args, message):
@@ -210,7 +210,7 @@ def test_shaping_never_changes_the_reported_reward():
     [
         (
             ["--shaping", "dta", "--nrs-eta", "2"],
-            "shaping option 'eta' is unknown for method 'dta'",
+            "--nrs-eta applies to --shaping nrs; this run's shaping is 'dta'",
         ),
         (["--shaping", "dta", "--dta-alpha-v", "0"], "alpha_v"),
         (["--shaping", "nrs", "--nrs-eta", "nan"], "eta"),

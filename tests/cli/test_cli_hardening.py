@@ -159,7 +159,8 @@ def assert_rejected(outcome: Outcome, command: str, mentions: Sequence[str], arg
     else:
         assert len(lines) == 1, f"not one line: {context}"
         assert lines[0].startswith(f"crowdnav-pz {command}: error: "), context
-    named = any(mention in outcome.err for mention in mentions)
+    typed = [f"--{m.replace('_', '-')}" for m in mentions if m.isidentifier()]  # as typed
+    named = any(mention in outcome.err for mention in (*mentions, *typed))
     assert named, f"names none of {list(mentions)}: {context}"
     assert outcome.out == "", context
 
@@ -625,7 +626,7 @@ def _shaping_of_another_method(draw: st.DrawFn) -> Piece:
     options: dict[str, str | None] = {flag: "0.5" if takes_value else None}
     if method is not None:
         options["--shaping"] = method
-    return Piece(options, (name,), SHAPING)
+    return Piece(options, (name, flag), SHAPING)  # the option's name, or the flag as typed
 
 
 def _human_shaping_without_learners(draw: st.DrawFn) -> Piece:

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
+import pytest
+
 from crowdnav_pz import CrowdNavConfig
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.cli.main import build_parser
@@ -108,3 +110,24 @@ def test_help_version_and_argument_errors_import_no_learning_library():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
     assert result.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--out", "{tmp}/x", "--seed", "-1"], "--seed -1 must be an integer >= 0"),
+        (["train", "--out", "{tmp}/x", "--num-humans", "0"], "--num-humans 0 must be >= 1"),
+        (["reproduce", "--out", "{tmp}/y", "--learnings", "0"], "--learnings 0 must be"),
+        (["rollout", "--seed", "-5"], "--seed -5 must be an integer >= 0"),
+        (
+            ["train", "--out", "{tmp}/x", "--dta-alpha-v", "0.5"],
+            "--dta-alpha-v applies to --shaping dta; this run's shaping is 'none' "
+            "(add --shaping dta)",
+        ),
+    ],
+)
+def test_errors_name_the_options_as_typed(argv, message, tmp_path, capsys):
+    from crowdnav_pz.cli.main import main
+
+    assert main([part.replace("{tmp}", str(tmp_path)) for part in argv]) == 2
+    assert message in capsys.readouterr().err
