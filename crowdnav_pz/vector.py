@@ -247,8 +247,12 @@ class CrowdNavVectorEnv:
                 "starts and goals are the single env's (crowdnav_pz.parallel_env)"
             )
         seeds = world_seeds(seed, self.num_envs)
-        if seed is not None or not self._rngs:
+        if not self._rngs:
             self._rngs = [seeding.np_random(value)[0] for value in seeds]
+        else:  # a world without a seed keeps its generator going, as SyncVectorEnv's envs do
+            for i, value in enumerate(seeds):
+                if value is not None:
+                    self._rngs[i] = seeding.np_random(value)[0]
         everyone = np.arange(self.num_envs)
         self._reset_worlds(everyone)
         self._ended[:] = False  # a pending NEXT_STEP autoreset is done by this reset
@@ -346,10 +350,11 @@ class CrowdNavVectorEnv:
                 self._ended = episode_over & ~restarting
             infos["autoreset"] = restarting
         elif episode_over.any():  # SAME_STEP: the ended worlds start over now
-            infos["final_obs"] = observations.copy()
-            infos["_final_obs"] = episode_over
+            infos["live"] = ~self._finished  # the step's own, kept in final_info
             infos["final_info"] = _copy(infos)
-            infos["_final_info"] = episode_over
+            infos["_final_info"] = episode_over.copy()
+            infos["final_obs"] = observations.copy()
+            infos["_final_obs"] = episode_over.copy()
             self._restart(episode_over, observations, infos)
         infos["live"] = ~self._finished
         infos["episode_steps"] = self._steps.copy()

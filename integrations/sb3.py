@@ -77,7 +77,10 @@ class SB3VecEnv(VecEnv):
         ``(N, D)``."""
         seeds = self._seeds
         seed = None if all(value is None for value in seeds) else list(seeds)
-        observations, _ = self.envs.reset(seed=seed)
+        options = self._options[0] if self._options and self._options[0] else None
+        if any(option != self._options[0] for option in self._options):
+            raise ValueError("set_options: the vector env takes one options dict for all worlds")
+        observations, _ = self.envs.reset(seed=seed, options=options)
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()

@@ -74,6 +74,16 @@ def _outcome(value: Any) -> str | None:
     return None if code < 0 else OUTCOMES[code]
 
 
+def _final_outcome(told: Any, terminated: Any, truncated: Any) -> str:
+    """The outcome of an episode's final step: the env's, else a truncation without one (a
+    ``TimeLimit`` wrapper's step limit) is a ``timeout``, else ``collision`` (a termination
+    that is not the goal: the env always names a success)."""
+    outcome = _outcome(told)
+    if outcome is not None:
+        return outcome
+    return "timeout" if truncated and not terminated else "collision"
+
+
 def _num_humans(space: gymnasium.spaces.Box) -> int:
     return (space.shape[-1] - 9) // 5
 
@@ -109,7 +119,7 @@ class ShapedReward(gymnasium.Wrapper):
         """Reset the env and start the shaper's episode."""
         observation, info = self.env.reset(**kwargs)
         self.shaper.reset(observation)
-        self._observation = observation
+        self._observation = np.array(observation, copy=True)
         return observation, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -118,13 +128,13 @@ class ShapedReward(gymnasium.Wrapper):
             raise ValueError("step() was called before reset(); call reset() first")
         observation, reward, terminated, truncated, info = self.env.step(action)
         done = bool(terminated or truncated)
-        outcome = _outcome(info.get("outcome")) if done else None
+        outcome = _final_outcome(info.get("outcome"), terminated, truncated) if done else None
         shaping = self.shaper.step(self._observation, reward, observation, done, outcome=outcome)
         if done:
-            self.shaper.end_episode(outcome or ("timeout" if truncated else "collision"))
+            self.shaper.end_episode(outcome)
             self._observation = None
         else:
-            self._observation = observation
+            self._observation = np.array(observation, copy=True)
         info = {**info, "env_reward": reward, "shaping": shaping}
         return observation, reward + shaping, terminated, truncated, info
 
@@ -176,7 +186,7 @@ class ShapedRewardVector(VectorWrapper):
         observations, infos = self.env.reset(seed=seed, options=options)
         for shaper, observation in zip(self.shapers, observations, strict=True):
             shaper.reset(observation)
-        self._observations = observations
+        self._observations = np.array(observations, copy=True)  # the env may reuse its buffer
         self._ended = np.zeros(len(self.shapers), dtype=bool)
         return observations, infos
 
@@ -204,15 +214,16 @@ class ShapedRewardVector(VectorWrapper):
             if done:
                 if self._same_step:
                     following = infos["final_obs"][i]
-                    outcome = _outcome(final_infos["outcome"][i])
+                    told = None if final_infos.get("outcome") is None else final_infos["outcome"][i]
                 else:
-                    outcome = _outcome(outcomes[i])
+                    told = None if outcomes is None else outcomes[i]
+                outcome = _final_outcome(told, terminated[i], truncated[i])
             shaping[i] = shaper.step(before[i], float(rewards[i]), following, done, outcome=outcome)
             if done:
-                shaper.end_episode(outcome or ("timeout" if truncated[i] else "collision"))
+                shaper.end_episode(outcome)
                 if self._same_step:
                     shaper.reset(observations[i])
-        self._observations = observations
+        self._observations = np.array(observations, copy=True)
         ended = np.logical_or(terminated, truncated)
         self._ended = ended if restarted is None else ended & ~restarted
         infos = {**infos, "env_reward": rewards, "shaping": shaping}

@@ -335,3 +335,38 @@ def test_ppo_vector_example_writes_its_files_and_refuses_a_used_out(tmp_path, ca
     with pytest.raises(SystemExit):
         example.main(["--shaping", "magic"])
     assert "accepted: none, dta, nrs, distance" in capsys.readouterr().err
+
+
+def test_a_time_limit_truncation_without_outcome_is_shaped_as_a_timeout():
+    """Gymnasium's TimeLimit truncates without the env's outcome: not a terminal state."""
+    env = ShapedReward(gymnasium.make(ROBOT_NAV_ID, max_episode_steps=3), "distance", gamma=1.0)
+    env.reset(seed=0)
+    for _ in range(3):  # standing still: Phi(s') = Phi(s), so F = 0 every step, the last too
+        _, _, terminated, truncated, info = env.step(np.zeros(2, dtype=np.float32))
+        assert info["shaping"] == 0.0
+    assert truncated and not terminated and "outcome" in info and info["outcome"] is None
+    sync = gymnasium.make_vec(
+        ROBOT_NAV_ID, num_envs=2, vectorization_mode="sync", max_episode_steps=3
+    )
+    shaped = ShapedRewardVector(sync, "distance", gamma=1.0)
+    shaped.reset(seed=0)
+    for _ in range(3):
+        _, _, _, truncated, infos = shaped.step(np.zeros((2, 2), dtype=np.float32))
+        assert not infos["shaping"].any()
+    assert truncated.all()
+
+
+def test_the_vector_wrapper_keeps_its_own_copy_of_the_observations():
+    from gymnasium.vector import SyncVectorEnv
+
+    made = [
+        SyncVectorEnv([lambda: gymnasium.make(ROBOT_NAV_ID)] * 2, copy=copy)
+        for copy in (True, False)
+    ]
+    shaped = [ShapedRewardVector(envs, "distance", gamma=1.0) for envs in made]
+    for env in shaped:
+        env.reset(seed=0)
+    towards_goal = np.tile(np.array([[0.0, 1.0]], dtype=np.float32), (2, 1))
+    got = [env.step(towards_goal)[4]["shaping"] for env in shaped]
+    np.testing.assert_array_equal(got[0], got[1])
+    assert (got[0] > 0).all()  # one step of progress towards the goal

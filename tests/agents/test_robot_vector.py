@@ -144,3 +144,24 @@ def test_linear_humans_are_batched_too():
             assert rewards[i] == reward
             assert not (terminated or truncated)
     assert crowdnav_pz.VECTOR_ENTRY_POINTS[ROBOT_NAV_ID].endswith(":RobotNavVectorEnv")
+
+
+def test_a_seed_list_with_none_keeps_that_worlds_generator_going_as_sync_does():
+    world = {"num_humans": 2, "scenario": "circle_crossing"}
+    native = gymnasium.make_vec(ROBOT_NAV_ID, num_envs=2, **world)
+    sync = gymnasium.make_vec(ROBOT_NAV_ID, num_envs=2, vectorization_mode="sync", **world)
+    np.testing.assert_array_equal(native.reset(seed=0)[0], sync.reset(seed=0)[0])
+    np.testing.assert_array_equal(native.reset(seed=[None, 7])[0], sync.reset(seed=[None, 7])[0])
+    np.testing.assert_array_equal(native.reset()[0], sync.reset()[0])
+
+
+def test_same_step_final_info_is_the_steps_infos_with_their_own_masks():
+    envs = RobotNavVectorEnv(2, autoreset_mode=AutoresetMode.SAME_STEP, max_cycles=1)
+    envs.reset(seed=0)
+    _, _, _, truncated, infos = envs.step(np.zeros((2, 2)))
+    assert truncated.all()
+    worlds = envs.worlds
+    assert infos["_final_obs"] is not infos["_final_info"]
+    final = infos["final_info"]
+    assert "final_obs" not in final and final["outcome"].tolist() == [2, 2]  # timeout
+    assert worlds.autoreset_mode == AutoresetMode.SAME_STEP
