@@ -134,7 +134,7 @@ def test_bad_reset_options():
 def test_cli_bad_value_is_one_line_and_exit_2(capsys):
     assert main(["rollout", "--num-humans", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["crowdnav-pz rollout: error: num_humans=0 must be >= 1 and <= 1000"]
+    assert err == ["crowdnav-pz rollout: error: --num-humans 0 must be >= 1 and <= 1000"]
 
 
 def test_cli_unknown_choice_exits_2():

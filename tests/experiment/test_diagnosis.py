@@ -116,9 +116,9 @@ def test_training_outcomes_counts_and_running_shares():
 @pytest.mark.parametrize(
     ("extra", "mentions"),
     [
-        (["--resolution", "1"], "resolution=1"),
-        (["--resolution", "502"], "resolution=502"),
-        (["--window", "0"], "window=0"),
+        (["--resolution", "1"], "--resolution 1"),  # as typed
+        (["--resolution", "502"], "--resolution 502"),
+        (["--window", "0"], "--window 0"),
     ],
 )
 def test_diagnose_rejects_bad_options_before_writing(runs, tmp_path, capsys, extra, mentions):
