@@ -129,7 +129,7 @@ from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, build_observations
-from crowdnav_pz.transition import pair_separation, row_min, world_step
+from crowdnav_pz.transition import pair_separation, row_min, start_state, world_step
 
 OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
 """The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
@@ -257,13 +257,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if options:
             starts, goals = self._custom_layout(options, starts, goals)
         state = self._state
-        state[:, [_PX, _PY]] = starts
-        state[:, [_VX, _VY]] = 0.0
-        state[:, _R] = self._radius
-        state[:, [_GX, _GY]] = goals
-        state[:, _VPREF] = self._v_pref
-        heading = goals - starts
-        state[:, _THETA] = np.arctan2(heading[:, 1], heading[:, 0])
+        state[:] = start_state(starts, goals, self._radius, self._v_pref)
         self._finished[:] = False
         self._steps = 0
         self._outcome = None

@@ -65,6 +65,32 @@ def pair_separation(
     return closest_separation(relative, moving, radius_sum, time_step)
 
 
+def start_state(
+    starts: np.ndarray, goals: np.ndarray, radius: np.ndarray, v_pref: np.ndarray
+) -> np.ndarray:
+    """The full state of a world (or a batch ``W`` of worlds) at an episode's start: everyone
+    at rest at its start, facing its goal.
+
+    Args:
+        starts: start positions (m), ``W + (A, 2)``.
+        goals: goals (m), ``W + (A, 2)``.
+        radius: radii (m), ``(A,)``.
+        v_pref: speed limits (m/s), ``(A,)``.
+
+    Returns:
+        float64 ``W + (A, 9)`` in the layout of :mod:`crowdnav_pz.observation`.
+    """
+    state = np.empty((*np.shape(starts)[:-1], 9))
+    state[..., 0:2] = starts
+    state[..., 2:4] = 0.0
+    state[..., 4] = radius
+    state[..., 5:7] = goals
+    state[..., 7] = v_pref
+    heading = goals - starts
+    state[..., 8] = np.arctan2(heading[..., 1], heading[..., 0])
+    return state
+
+
 def row_min(values: np.ndarray) -> np.ndarray:
     """``values.min(axis=-1)`` for a last axis of at least one element: the same numbers, by
     elementwise ``np.minimum`` over a short axis (a reduction over a few elements per row

@@ -74,7 +74,7 @@ from crowdnav_pz.crowdnav_v0 import OUTCOMES, CrowdNavEnv, _build_config
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.observation import SELF_SIZE, observation_index
-from crowdnav_pz.transition import pair_separation, row_min, world_step
+from crowdnav_pz.transition import pair_separation, row_min, start_state, world_step
 
 MAX_WORLDS = 1_000_000
 """Largest ``num_envs`` accepted."""
@@ -404,15 +404,7 @@ class CrowdNavVectorEnv:
             ]
             starts = np.stack([pair[0] for pair in drawn])
             goals = np.stack([pair[1] for pair in drawn])
-        block = np.empty((len(which), self.num_agents, SELF_SIZE))
-        block[..., _PX : _PY + 1] = starts
-        block[..., _VX : _VY + 1] = 0.0
-        block[..., _R] = self._radius
-        block[..., _GX : _GY + 1] = goals
-        block[..., _VPREF] = self._v_pref
-        heading = goals - starts
-        block[..., _THETA] = np.arctan2(heading[..., 1], heading[..., 0])
-        self._state[which] = block
+        self._state[which] = start_state(starts, goals, self._radius, self._v_pref)
         self._finished[which] = False
         self._steps[which] = 0
 

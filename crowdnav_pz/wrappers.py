@@ -94,6 +94,15 @@ def numeric_infos(infos: dict[str, dict[str, Any]]) -> dict[str, dict[str, float
     }
 
 
+def outcome_name(value: Any) -> str | None:
+    """The inverse of :func:`outcome_code`: a code (-1: None) or a name, as a name or None
+    (vector envs report codes, single envs names)."""
+    if value is None or isinstance(value, str):
+        return value
+    code = int(value)
+    return None if code < 0 else OUTCOMES[code]
+
+
 def outcome_code(outcome: str | None) -> int:
     """``outcome`` as a number: its index in ``crowdnav_pz.OUTCOMES``, -1 for None."""
     return -1 if outcome is None else OUTCOMES.index(outcome)

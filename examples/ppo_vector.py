@@ -47,8 +47,9 @@ from tqdm import tqdm
 from crowdnav_pz import OUTCOMES
 from crowdnav_pz.agents.vector import RobotNavVectorEnv
 from crowdnav_pz.files.atomic import atomic_open, check_output_directory
-from crowdnav_pz.integrations.sb3 import SB3VecEnv, outcome_name
+from crowdnav_pz.integrations.sb3 import SB3VecEnv
 from crowdnav_pz.integrations.shaping import WRAPPER_METHODS, ShapedRewardVector
+from crowdnav_pz.wrappers import outcome_name
 
 TEST_SEED = 1_000_000
 """World ``i`` of the greedy test is seeded ``TEST_SEED + i``."""

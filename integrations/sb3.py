@@ -23,7 +23,6 @@ with ``s + i`` at the next ``reset()``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium
@@ -31,20 +30,51 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from crowdnav_pz import OUTCOMES
+from crowdnav_pz.wrappers import outcome_name
 
-__all__ = ["SB3AgentsVecEnv", "SB3VecEnv", "outcome_name"]
-
-
-def outcome_name(value: Any) -> str | None:
-    """An outcome as its name: an index into ``crowdnav_pz.OUTCOMES`` (-1: None) or a name."""
-    if value is None or isinstance(value, str):
-        return value
-    code = int(value)
-    return None if code < 0 else OUTCOMES[code]
+__all__ = ["SB3AgentsVecEnv", "SB3VecEnv"]
 
 
-class SB3VecEnv(VecEnv):
+class _OneTarget(VecEnv):
+    """An SB3 ``VecEnv`` whose slots all live in one object, ``self._target`` (a vector env or
+    batched worlds): attributes and methods are that object's, reported once per slot asked."""
+
+    _target: Any
+
+    def close(self) -> None:
+        """Close the object underneath."""
+        self._target.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """The object's attribute, once per index (the slots share it)."""
+        return [getattr(self._target, attr_name)] * self._count(indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set the object's attribute (for every slot: they share it)."""
+        setattr(self._target, attr_name, value)
+
+    def env_method(
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
+        **method_kwargs: Any,
+    ) -> list[Any]:
+        """Call the object's method once, reported for every index asked."""
+        result = getattr(self._target, method_name)(*method_args, **method_kwargs)
+        return [result] * self._count(indices)
+
+    def env_is_wrapped(
+        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
+    ) -> list[bool]:
+        """False for every slot: the slots are not single Gymnasium envs."""
+        return [False] * self._count(indices)
+
+    def _count(self, indices: VecEnvIndices) -> int:
+        return len(list(self._get_indices(indices)))
+
+
+class SB3VecEnv(_OneTarget):
     """An SB3 ``VecEnv`` stepping a Gymnasium vector env (``SAME_STEP`` autoreset) in one call.
 
     Args:
@@ -68,7 +98,7 @@ class SB3VecEnv(VecEnv):
                 f"envs have autoreset_mode={mode!r}; SB3 needs AutoresetMode.SAME_STEP (make "
                 "them with autoreset_mode=gymnasium.vector.AutoresetMode.SAME_STEP)"
             )
-        self.envs = envs
+        self.envs = self._target = envs
         self._actions: np.ndarray | None = None
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
 
@@ -112,40 +142,8 @@ class SB3VecEnv(VecEnv):
                 }
         return observations, np.asarray(rewards, dtype=np.float32), dones, per_world
 
-    def close(self) -> None:
-        """Close the vector env."""
-        self.envs.close()
 
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """The vector env's attribute, once per index (its worlds share one object)."""
-        return [getattr(self.envs, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Set the vector env's attribute (for every world: they share one object)."""
-        setattr(self.envs, attr_name, value)
-
-    def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        """Call the vector env's method once, reported for every index asked."""
-        result = getattr(self.envs, method_name)(*method_args, **method_kwargs)
-        return [result] * len(self._indices(indices))
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        """False for every world: the worlds are not single Gymnasium envs."""
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices: VecEnvIndices) -> Sequence[int]:
-        return list(self._get_indices(indices))
-
-
-class SB3AgentsVecEnv(VecEnv):
+class SB3AgentsVecEnv(_OneTarget):
     """Every agent of ``N`` worlds as one SB3 env slot: one policy shared by robot and humans.
 
     Slot ``w * A + a`` is agent ``a`` (robot first) of world ``w`` of a
@@ -182,12 +180,10 @@ class SB3AgentsVecEnv(VecEnv):
                 "every agent needs the same action space for one shared policy (a holonomic "
                 f"robot with robot_v_pref == human_v_pref); got {sorted(set(map(str, spaces)))}"
             )
-        self.worlds = worlds
+        self.worlds = self._target = worlds
         self.agents_per_world = worlds.num_agents
         self._actions: np.ndarray | None = None
         self._live = np.ones((worlds.num_envs, worlds.num_agents), dtype=bool)
-        self._observation_size = worlds.single_observation_space.shape[0]
-        self.render_mode = None
         super().__init__(
             worlds.num_envs * worlds.num_agents,
             worlds.single_observation_space,
@@ -243,32 +239,3 @@ class SB3AgentsVecEnv(VecEnv):
             dones,
             per_slot,
         )
-
-    def close(self) -> None:
-        """Close the worlds."""
-        self.worlds.close()
-
-    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """The worlds' attribute, once per index."""
-        return [getattr(self.worlds, attr_name)] * len(list(self._get_indices(indices)))
-
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Set the worlds' attribute."""
-        setattr(self.worlds, attr_name, value)
-
-    def env_method(
-        self,
-        method_name: str,
-        *method_args: Any,
-        indices: VecEnvIndices = None,
-        **method_kwargs: Any,
-    ) -> list[Any]:
-        """Call the worlds' method once, reported for every index asked."""
-        result = getattr(self.worlds, method_name)(*method_args, **method_kwargs)
-        return [result] * len(list(self._get_indices(indices)))
-
-    def env_is_wrapped(
-        self, wrapper_class: type[gymnasium.Wrapper], indices: VecEnvIndices = None
-    ) -> list[bool]:
-        """False for every slot."""
-        return [False] * len(list(self._get_indices(indices)))

@@ -39,6 +39,7 @@ from gymnasium.vector import AutoresetMode, VectorWrapper
 
 from crowdnav_pz.shaping import SHAPING_METHODS, DTAShaper, SeriesShaper, make_shaper
 from crowdnav_pz.shaping.distance import GoalDistanceShaper
+from crowdnav_pz.wrappers import outcome_name
 
 __all__ = ["WRAPPER_METHODS", "ShapedReward", "ShapedRewardVector", "shaper_factory"]
 
@@ -65,23 +66,33 @@ def shaper_factory(
     return lambda: make_shaper(method, gamma=gamma, num_humans=num_humans, **options)
 
 
-def _outcome(value: Any) -> str | None:
-    from crowdnav_pz import OUTCOMES
-
-    if value is None or isinstance(value, str):
-        return value
-    code = int(value)
-    return None if code < 0 else OUTCOMES[code]
-
-
 def _final_outcome(told: Any, terminated: Any, truncated: Any) -> str:
     """The outcome of an episode's final step: the env's, else a truncation without one (a
     ``TimeLimit`` wrapper's step limit) is a ``timeout``, else ``collision`` (a termination
     that is not the goal: the env always names a success)."""
-    outcome = _outcome(told)
+    outcome = outcome_name(told)
     if outcome is not None:
         return outcome
     return "timeout" if truncated and not terminated else "collision"
+
+
+def _shaped_step(
+    shaper: SeriesShaper,
+    observation: np.ndarray,
+    reward: float,
+    next_observation: np.ndarray,
+    terminated: Any,
+    truncated: Any,
+    told: Any,
+) -> float:
+    """``F`` of one step of one episode; a final step also closes the shaper's episode with
+    its outcome (``told``: the env's, a code or a name; see :func:`_final_outcome`)."""
+    done = bool(terminated or truncated)
+    outcome = _final_outcome(told, terminated, truncated) if done else None
+    shaping = shaper.step(observation, reward, next_observation, done, outcome=outcome)
+    if outcome is not None:
+        shaper.end_episode(outcome)
+    return shaping
 
 
 def _num_humans(space: gymnasium.spaces.Box) -> int:
@@ -127,14 +138,17 @@ class ShapedReward(gymnasium.Wrapper):
         if self._observation is None:
             raise ValueError("step() was called before reset(); call reset() first")
         observation, reward, terminated, truncated, info = self.env.step(action)
-        done = bool(terminated or truncated)
-        outcome = _final_outcome(info.get("outcome"), terminated, truncated) if done else None
-        shaping = self.shaper.step(self._observation, reward, observation, done, outcome=outcome)
-        if done:
-            self.shaper.end_episode(outcome)
-            self._observation = None
-        else:
-            self._observation = np.array(observation, copy=True)
+        shaping = _shaped_step(
+            self.shaper,
+            self._observation,
+            reward,
+            observation,
+            terminated,
+            truncated,
+            info.get("outcome"),
+        )
+        done = terminated or truncated
+        self._observation = None if done else np.array(observation, copy=True)
         info = {**info, "env_reward": reward, "shaping": shaping}
         return observation, reward + shaping, terminated, truncated, info
 
@@ -203,26 +217,22 @@ class ShapedRewardVector(VectorWrapper):
         # rule, so any vector env in that mode works, not only the native one)
         restarted = None if self._same_step else self._ended
         final_infos = infos.get("final_info", {})
-        outcomes = infos.get("outcome")
         for i, shaper in enumerate(self.shapers):  # the fixed order: world index
             if restarted is not None and restarted[i]:
                 shaper.reset(observations[i])
                 continue
             done = bool(terminated[i] or truncated[i])
-            outcome = None
-            following = observations[i]
+            following, told = observations[i], None
             if done:
+                told_by = final_infos if self._same_step else infos
+                told = None if told_by.get("outcome") is None else told_by["outcome"][i]
                 if self._same_step:
                     following = infos["final_obs"][i]
-                    told = None if final_infos.get("outcome") is None else final_infos["outcome"][i]
-                else:
-                    told = None if outcomes is None else outcomes[i]
-                outcome = _final_outcome(told, terminated[i], truncated[i])
-            shaping[i] = shaper.step(before[i], float(rewards[i]), following, done, outcome=outcome)
-            if done:
-                shaper.end_episode(outcome)
-                if self._same_step:
-                    shaper.reset(observations[i])
+            shaping[i] = _shaped_step(
+                shaper, before[i], float(rewards[i]), following, terminated[i], truncated[i], told
+            )
+            if done and self._same_step:
+                shaper.reset(observations[i])
         self._observations = np.array(observations, copy=True)
         ended = np.logical_or(terminated, truncated)
         self._ended = ended if restarted is None else ended & ~restarted

@@ -172,7 +172,7 @@ class SeriesShaper:
         z_next = series.advance(self._z, next_observation) if series is not None else 0
         if z_next != self._z:
             self._count += len(series.achieved(z_next)) - len(series.achieved(self._z))
-        shaping = self._transition(observation, reward, next_observation, done, z_next)
+        shaping = self._transition(observation, reward, next_observation, done, z_next, outcome)
         if done:
             self._phase = "terminal"
             self._z_next = z_next
@@ -314,8 +314,10 @@ class SeriesShaper:
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
+        outcome: str | None,
     ) -> float:
-        """Subclass hook: ``F`` of the step (``self._z`` is still ``z``)."""
+        """Subclass hook: ``F`` of the step (``self._z`` is still ``z``); ``outcome`` is the
+        env's on a final step when the caller gave it, else None."""
         raise NotImplementedError
 
     def _terminal_update(self, outcome: str) -> None:
@@ -365,6 +367,7 @@ class NoShaper(SeriesShaper):
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
+        outcome: str | None,
     ) -> float:
         return 0.0
 

@@ -4,7 +4,8 @@ Not one of the paper's methods (so not in :data:`~crowdnav_pz.shaping.SHAPING_ME
 the baseline potential that general-purpose learners (PPO over the vector env) are compared
 with. ``F = gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` when ``s'`` is terminal (a collision
 or the goal, never a timeout: a truncated episode's last state is not absorbing), which keeps
-the optimal policies of the discounted episodic task (Ng, Harada and Russell 1999): the
+the optimal policies of the discounted episodic task (a final step without an outcome counts
+as terminal) (Ng, Harada and Russell 1999): the
 shaping of a whole episode sums to ``-Phi(s_0)`` plus discounting, whatever the robot does.
 """
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from crowdnav_pz.numbers import REALS, finite_float
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
-from crowdnav_pz.shaping.potential import check_outcome, shaping_term
+from crowdnav_pz.shaping.potential import shaping_term
 
 TERMINAL_OUTCOMES = ("success", "collision")
 """Outcomes whose final state is absorbing (potential 0); a timeout is a truncation."""
@@ -43,7 +44,6 @@ class GoalDistanceShaper(SeriesShaper):
         if number is None or not 0.0 < number <= 100.0:
             raise ValueError(f"scale={scale!r} must be a number in (0, 100] (1/m)")
         self._scale = number
-        self._pending: str | None = None
 
     @property
     def options(self) -> dict[str, object]:
@@ -68,20 +68,6 @@ class GoalDistanceShaper(SeriesShaper):
         )
         return potentials if terminal is None else np.where(terminal, 0.0, potentials)
 
-    def step(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        *,
-        outcome: str | None = None,
-    ) -> float:
-        """As :meth:`SeriesShaper.step`; ``Phi(s') = 0`` when ``outcome`` is a collision or
-        success (a final step without an outcome counts as terminal)."""
-        self._pending = check_outcome(outcome, optional=True)
-        return super().step(observation, reward, next_observation, done, outcome=outcome)
-
     def _transition(
         self,
         observation: np.ndarray,
@@ -89,7 +75,8 @@ class GoalDistanceShaper(SeriesShaper):
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
+        outcome: str | None,
     ) -> float:
-        absorbing = done and (self._pending is None or self._pending in TERMINAL_OUTCOMES)
+        absorbing = done and (outcome is None or outcome in TERMINAL_OUTCOMES)
         next_potential = 0.0 if absorbing else self.potential(next_observation)
         return float(shaping_term(self._gamma, self.potential(observation), next_potential))

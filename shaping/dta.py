@@ -192,6 +192,7 @@ class DTAShaper(SeriesShaper):
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
+        outcome: str | None,
     ) -> float:
         values, z = self._values, self._z
         next_potential = 0.0 if done and self._zero_terminal else float(values[z_next])

@@ -98,6 +98,7 @@ class NRSShaper(SeriesShaper):
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
+        outcome: str | None,
     ) -> float:
         next_potential = 0.0 if done and self._zero_terminal else self.potential(next_observation)
         return float(shaping_term(self._gamma, self.potential(observation), next_potential))
