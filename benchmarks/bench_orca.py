@@ -7,6 +7,13 @@ preferred velocities, ``doStep`` (which computes every simulated agent's velocit
 CrowdNav's simulator does), read the deciding agent's velocity. For the crowd of 64 the table
 also shows RVO2's best case, one shared simulator stepping all 64 agents at once.
 
+``ORCAPolicy`` runs its compiled decision loop when it is built (``policy.COMPILED``); one row
+times the numpy kernels on the same decisions for reference. The last figures are the paper's
+world as a user steps it: one parallel ``step()`` plus the human's ``act()``, read in RVO2
+decisions timed in the same run (a fresh simulator per decision, as above, and the cheaper
+persistent simulator whose agents are moved each decision); the target is at most 9 fresh
+decisions, the cost of a step with its RVO2 human in the authors' CrowdNav.
+
 States are CrowdNav-like and seeded: radius 0.3 m, v_pref 1 m/s, speeds up to 1 m/s, agents
 uniform in a square (6 m for the 11-agent groups, 16 m for the crowd of 64), single
 neighbours 0.7-5 m away. Each row prints microseconds per decision (best of several
@@ -24,7 +31,9 @@ from dataclasses import dataclass
 import numpy as np
 import pyrvo
 
+from crowdnav_pz import parallel_env
 from crowdnav_pz.agents.orca import ORCAPolicy, preferred_velocity
+from crowdnav_pz.agents.orca import policy as orca_policy
 
 OWN, OTHER = 9, 5
 POLICY = ORCAPolicy()
@@ -82,6 +91,48 @@ def pyrvo_shared_crowd(observations: np.ndarray, prefs: list[tuple[float, float]
     return np.array([sim.get_agent_velocity(i).to_tuple() for i in range(len(observations))])
 
 
+def pyrvo_persistent() -> Callable[[np.ndarray, tuple[float, float]], tuple[float, float]]:
+    """One decision in a kept two-agent simulator (CrowdNav's ``ORCA.predict`` while the agent
+    count stays the same): move both agents, set the preferred velocities, ``doStep``, read."""
+    sim = pyrvo.RVOSimulator(POLICY.time_step, *PARAMS, 0.3, 1.0)
+    for _ in range(2):
+        sim.add_agent((0.0, 0.0), *PARAMS, 0.31, 1.0, (0.0, 0.0))
+
+    def decide(observation: np.ndarray, pref: tuple[float, float]) -> tuple[float, float]:
+        own, other = observation[:OWN].tolist(), observation[OWN : OWN + OTHER].tolist()
+        sim.set_agent_position(0, (own[0], own[1]))
+        sim.set_agent_velocity(0, (own[2], own[3]))
+        sim.set_agent_position(1, (other[0], other[1]))
+        sim.set_agent_velocity(1, (other[2], other[3]))
+        sim.set_agent_pref_velocity(0, pref)
+        sim.set_agent_pref_velocity(1, (0.0, 0.0))
+        sim.do_step()
+        velocity = sim.get_agent_velocity(0)
+        return velocity.x, velocity.y
+
+    return decide
+
+
+def paper_step_us(repeats: int, episodes: int, steps: int = 20) -> float:
+    """Microseconds of one parallel ``step()`` of the paper's world plus its ORCA human's
+    ``act()`` (the robot stands still; ``steps`` steps per episode, before the human can reach
+    its goal; resets not timed); best over ``repeats`` runs of ``episodes`` episodes."""
+    env = parallel_env()
+    still = np.zeros(2, dtype=np.float32)
+    best = np.inf
+    for repeat in range(repeats):
+        total = 0.0
+        for episode in range(episodes):
+            observations, _ = env.reset(seed=repeat * episodes + episode)
+            start = time.perf_counter()
+            for _ in range(steps):
+                human = POLICY.act(observations["human_0"])
+                observations = env.step({"robot_0": still, "human_0": human})[0]
+            total += time.perf_counter() - start
+        best = min(best, total / (episodes * steps))
+    return best * 1e6
+
+
 def best_time(function: Callable[[], object], repeats: int, number: int) -> float:
     """Best wall time of one call, in seconds, over ``repeats`` runs of ``number`` calls."""
     best = np.inf
@@ -119,7 +170,7 @@ def measure(
 
     chunks = (
         []
-        if batch is None
+        if not batch
         else [observations[start : start + batch] for start in range(0, decisions, batch)]
     )
 
@@ -129,15 +180,20 @@ def measure(
     def ours_single() -> np.ndarray:
         return np.array([POLICY.act(row) for row in observations])
 
+    def ours_numpy() -> np.ndarray:
+        return np.array([POLICY._act_batch_numpy(row[None])[0] for row in observations])
+
     def rvo2() -> np.ndarray:
         pairs = zip(observations, prefs, strict=True)
         return np.array([pyrvo_decision(row, tuple(pref)) for row, pref in pairs])
 
-    ours = ours_single if batch is None else ours_batched
+    ours = {None: ours_single, 0: ours_numpy}.get(batch, ours_batched)
     difference = float(np.abs(ours() - rvo2()).max())
     ours_s = best_time(ours, repeats, number) / decisions
     rvo2_s = best_time(rvo2, repeats, number) / decisions
-    form = "act() per decision" if batch is None else f"act_batch(B={batch})"
+    form = {None: "act() per decision", 0: "numpy kernels, 1 by 1"}.get(
+        batch, f"act_batch(B={batch})"
+    )
     share = float(POLICY.solve(observations).used_lp3.mean())
     return Row(case, form, ours_s * 1e6, rvo2_s * 1e6, difference, share)
 
@@ -164,6 +220,7 @@ def figures(quick: bool = True, scale: float | None = None, repeats: int | None 
     cadrl[:, 2:4] = rng.uniform(-1, 1, (81, 2))
     cases = [
         ("1 decision, 1 neighbour", pairs[:8], None, 50),
+        ("1 decision, 1 neighbour", pairs[:8], 0, 50),
         ("1 decision, 1 neighbour", pairs[:8], 1, 50),
         ("2 decisions, 1 neighbour each", pairs[:8], 2, 50),
         ("4 decisions, 1 neighbour each", pairs[:8], 4, 50),
@@ -195,7 +252,32 @@ def figures(quick: bool = True, scale: float | None = None, repeats: int | None 
             "pyrvo shared sim",
         )
     )
+    result.extend(paper_step_figures(rows[0].rvo2_us, pairs[:8], repeats, calls))
     return result
+
+
+def paper_step_figures(
+    fresh_us: float, pairs: np.ndarray, repeats: int, calls: Callable[[int], int]
+) -> list:
+    """The paper's step plus its human's ``act()``, against a fresh-simulator RVO2 decision
+    (``fresh_us``, timed in this run) and a persistent-simulator one (timed here)."""
+    from crowdnav_pz.benchmarks.suite import Figure
+
+    decide = pyrvo_persistent()
+    obs64 = pairs.astype(np.float64)
+    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    persistent = best_time(
+        lambda: [decide(row, tuple(pref)) for row, pref in zip(pairs, prefs, strict=True)],
+        repeats,
+        calls(50),
+    )
+    persistent_us = persistent / len(pairs) * 1e6
+    step = paper_step_us(repeats, calls(40))
+    name = "paper world: parallel step + the human's act()"
+    return [
+        Figure(name, step, "us", fresh_us, "pyrvo decision", target="<= 9 x anchor"),
+        Figure(name, step, "us", persistent_us, "pyrvo decision, persistent sim"),
+    ]
 
 
 def main() -> None:
@@ -208,6 +290,7 @@ def main() -> None:
     cadrl[:, 2:4] = rng.uniform(-1, 1, (81, 2))  # 81 hypothetical robot replies
     rows = [
         measure("1 decision, 1 neighbour", pairs[:8], batch=None, number=50),
+        measure("1 decision, 1 neighbour", pairs[:8], batch=0, number=50),
         measure("1 decision, 1 neighbour", pairs[:8], batch=1, number=50),
         measure("2 decisions, 1 neighbour each", pairs[:8], batch=2, number=50),
         measure("4 decisions, 1 neighbour each", pairs[:8], batch=4, number=50),
@@ -228,7 +311,7 @@ def main() -> None:
         f"{'case':<36} {'ours':<22} {'ours us':>9} {'RVO2 us':>9} {'ours/RVO2':>10} "
         f"{'max |dv|':>9} {'lp3':>5}"
     )
-    print("per-decision time, numpy ORCA vs RVO2 (pyrvo 0.4.3, CrowdNav-style per decision)")
+    print("per-decision time, ORCAPolicy vs RVO2 (pyrvo 0.4.3, CrowdNav-style per decision)")
     print(header)
     print("-" * len(header))
     for row in rows:
@@ -237,11 +320,18 @@ def main() -> None:
             f"{row.ours_us / row.rvo2_us:10.2f} {row.max_difference:9.1e} {row.lp3_share:5.0%}"
         )
     crowd_row = rows[-1]
+    step = paper_step_figures(rows[0].rvo2_us, pairs[:8], 7, lambda number: number)
     print(
         f"{'crowd of 64, RVO2 one shared sim':<36} {crowd_row.ours_form:<22} "
         f"{crowd_row.ours_us:9.2f} {shared:9.2f} {crowd_row.ours_us / shared:10.2f} "
         f"{shared_difference:9.1e} {crowd_row.lp3_share:5.0%}"
     )
+    print(f"compiled decision loop: {'built' if orca_policy.COMPILED else 'not built'}")
+    for figure in step:
+        print(
+            f"{figure.name}: {figure.value:.1f} us = {figure.ratio:.2f} x {figure.anchor_name} "
+            f"({figure.anchor:.2f} us)"
+        )
 
 
 if __name__ == "__main__":

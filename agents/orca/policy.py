@@ -32,6 +32,18 @@ from crowdnav_pz.agents.orca.solver import (
 )
 from crowdnav_pz.observation import OTHER_FIELDS, OTHER_SIZE, SELF_FIELDS, SELF_SIZE
 
+try:  # the decision loop in C, built at install when a C compiler is there (pyproject.toml)
+    import crowdnav_pz.agents.orca._compiled as _compiled
+except ImportError:  # pragma: no cover - exercised only on machines without a compiler
+    _compiled = None
+
+COMPILED = _compiled is not None
+"""Whether :meth:`ORCAPolicy.act` and :meth:`ORCAPolicy.act_batch` run the compiled decision
+loop (``agents/orca/_compiled.c``, float for float the numpy kernels, so the same bits) on
+float32 C-contiguous observations; otherwise, and for every other input, the numpy path."""
+
+_FLOAT32 = np.dtype(np.float32)
+
 RADIUS_MARGIN = 0.01
 """Metres CrowdNav adds to every radius before handing it to RVO2."""
 
@@ -70,8 +82,10 @@ class _PolicySetup(NamedTuple):
     """0-d float64 ``RADIUS_MARGIN``, added first (CrowdNav's order)."""
     safety_space: FloatArray | None
     """0-d float64 ``safety_space``, added second; None when 0 (adding 0 changes nothing)."""
-    rotation: FloatArray | None
-    """Tie-break rotation matrix, None when the angle is 0."""
+    rotation: tuple[float, float] | None
+    """Tie-break rotation ``(cos, sin)``, None when the angle is 0."""
+    compiled: bytes
+    """The same parameters packed for the compiled loop (float64s, ``_compiled.c``'s order)."""
 
 
 @dataclass(frozen=True)
@@ -129,17 +143,28 @@ class ORCAPolicy:
     @cached_property
     def _setup(self) -> _PolicySetup:
         """The parameters in the form the hot path uses (computed on first use)."""
+        lines = _checked_line_parameters(
+            self.time_step, self.time_horizon, self.neighbor_dist, self.max_neighbors, np.float32
+        )
+        rotation = _rotation(float(self.tie_break_angle))
+        packed = (
+            lines.inv_time_step,
+            lines.inv_time_horizon,
+            lines.reach_sq,
+            lines.max_neighbors,
+            RADIUS_MARGIN,
+            float(self.safety_space),
+            bool(self.safety_space),
+            rotation is not None,
+            *(rotation or (1.0, 0.0)),
+            np.float32(1 + LP3_SPEED_TOLERANCE),
+        )
         return _PolicySetup(
-            lines=_checked_line_parameters(
-                self.time_step,
-                self.time_horizon,
-                self.neighbor_dist,
-                self.max_neighbors,
-                np.float32,
-            ),
+            lines=lines,
             radius_margin=np.array(RADIUS_MARGIN),
             safety_space=np.array(float(self.safety_space)) if self.safety_space else None,
-            rotation=_rotation(float(self.tie_break_angle)),
+            rotation=rotation,
+            compiled=np.array(packed, dtype=np.float64).tobytes(),
         )
 
     def act(self, observation: ArrayLike) -> NDArray[np.float32]:
@@ -155,6 +180,17 @@ class ORCAPolicy:
             ValueError: if the observation is not 1-D of length 9 + 5k, is non-finite, or
                 holds a negative radius or ``v_pref``.
         """
+        if (
+            _compiled is not None
+            and type(observation) is np.ndarray
+            and observation.dtype is _FLOAT32
+            and observation.ndim == 1
+            and observation.flags.c_contiguous
+        ):
+            velocity = np.empty(2, dtype=np.float32)
+            width = observation.shape[0]
+            if _compiled.act_rows(observation, width, self._setup.compiled, velocity) == 1:
+                return velocity
         observation = np.asarray(observation)
         if observation.ndim != 1:
             raise ValueError(
@@ -180,6 +216,21 @@ class ORCAPolicy:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
+        if (
+            _compiled is not None
+            and type(observations) is np.ndarray
+            and observations.dtype is _FLOAT32
+            and observations.ndim == 2
+            and observations.flags.c_contiguous
+        ):
+            batch, width = observations.shape
+            velocity = np.empty((batch, 2), dtype=np.float32)
+            if _compiled.act_rows(observations, width, self._setup.compiled, velocity) == batch:
+                return velocity
+        return self._act_batch_numpy(observations)
+
+    def _act_batch_numpy(self, observations: ArrayLike) -> NDArray[np.float32]:
+        """:meth:`act_batch` by the numpy kernels (the reference the compiled loop equals)."""
         velocity, _, used_lp3, _, max_speed = self._solve(observations)
         if used_lp3 is not None:  # only linearProgram3 can leave the max-speed disc
             velocity = _cap_lp3_speed(velocity, max_speed, used_lp3)

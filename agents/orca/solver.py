@@ -563,10 +563,14 @@ def _solve(
 
 
 def _preferred_velocity(
-    position: FloatArray, goal: FloatArray, v_pref: FloatArray, rotation: FloatArray | None
+    position: FloatArray,
+    goal: FloatArray,
+    v_pref: FloatArray,
+    rotation: tuple[float, float] | None,
 ) -> NDArray[np.float64]:
     """CrowdNav's preferred velocity (:func:`crowdnav_pz.agents.orca.api.preferred_velocity`)
-    on float64 arrays, with the tie-break rotation matrix (None: no rotation)."""
+    on float64 arrays, turned by the tie-break rotation ``(cos, sin)`` (None: no rotation):
+    ``(cos x - sin y, sin x + cos y)``."""
     to_goal = goal - position
     square = to_goal * to_goal
     distance = np.sqrt(square[0] + square[1])
@@ -581,15 +585,15 @@ def _preferred_velocity(
         pref = to_goal * scale
     else:
         pref = to_goal  # * 1
-    if rotation is not None:
-        pref = rotation @ pref
+    if rotation is not None:  # element by element (a matrix product may fuse the operations)
+        cos, sin = rotation
+        x, y = pref[0], pref[1]
+        pref = np.stack((cos * x - sin * y, sin * x + cos * y))
     return pref
 
 
-@cache
-def _rotation(angle: float) -> FloatArray | None:
-    """The (2, 2) matrix turning a vector counter-clockwise by ``angle`` rad (None for 0)."""
+def _rotation(angle: float) -> tuple[float, float] | None:
+    """``(cos, sin)`` of a counter-clockwise turn by ``angle`` rad (None for 0)."""
     if not angle:
         return None
-    cos, sin = math.cos(angle), math.sin(angle)
-    return np.array([[cos, -sin], [sin, cos]])
+    return math.cos(angle), math.sin(angle)
