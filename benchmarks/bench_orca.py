@@ -113,14 +113,15 @@ def pyrvo_persistent() -> Callable[[np.ndarray, tuple[float, float]], tuple[floa
     return decide
 
 
-def paper_step_us(repeats: int, episodes: int, steps: int = 20) -> float:
-    """Microseconds of one parallel ``step()`` of the paper's world plus its ORCA human's
-    ``act()`` (the robot stands still; ``steps`` steps per episode, before the human can reach
-    its goal; resets not timed); best over ``repeats`` runs of ``episodes`` episodes."""
+def paper_step_cycle(episodes: int, steps: int = 20) -> Callable[[int], float]:
+    """A timer of one parallel ``step()`` of the paper's world plus its ORCA human's ``act()``
+    (the robot stands still; ``steps`` steps per episode, before the human can reach its
+    goal; resets not timed): ``timer(repeat)`` plays ``episodes`` episodes (seeds follow
+    ``repeat``) and returns the seconds per step."""
     env = parallel_env()
     still = np.zeros(2, dtype=np.float32)
-    best = np.inf
-    for repeat in range(repeats):
+
+    def timer(repeat: int) -> float:
         total = 0.0
         for episode in range(episodes):
             observations, _ = env.reset(seed=repeat * episodes + episode)
@@ -129,8 +130,9 @@ def paper_step_us(repeats: int, episodes: int, steps: int = 20) -> float:
                 human = POLICY.act(observations["human_0"])
                 observations = env.step({"robot_0": still, "human_0": human})[0]
             total += time.perf_counter() - start
-        best = min(best, total / (episodes * steps))
-    return best * 1e6
+        return total / (episodes * steps)
+
+    return timer
 
 
 def best_time(function: Callable[[], object], repeats: int, number: int) -> float:
@@ -252,31 +254,43 @@ def figures(quick: bool = True, scale: float | None = None, repeats: int | None 
             "pyrvo shared sim",
         )
     )
-    result.extend(paper_step_figures(rows[0].rvo2_us, pairs[:8], repeats, calls))
+    result.extend(paper_step_figures(pairs[:8], repeats, calls))
     return result
 
 
-def paper_step_figures(
-    fresh_us: float, pairs: np.ndarray, repeats: int, calls: Callable[[int], int]
-) -> list:
-    """The paper's step plus its human's ``act()``, against a fresh-simulator RVO2 decision
-    (``fresh_us``, timed in this run) and a persistent-simulator one (timed here)."""
+def paper_step_figures(pairs: np.ndarray, repeats: int, calls: Callable[[int], int]) -> list:
+    """The paper's step plus its human's ``act()`` against one RVO2 decision, a fresh
+    simulator's and a persistent one's, on the decisions ``pairs``; the three are timed in
+    turn within each repeat (so that a change of the machine's speed meets all three), best
+    of ``repeats``."""
     from crowdnav_pz.benchmarks.suite import Figure
 
     decide = pyrvo_persistent()
     obs64 = pairs.astype(np.float64)
-    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
-    persistent = best_time(
-        lambda: [decide(row, tuple(pref)) for row, pref in zip(pairs, prefs, strict=True)],
-        repeats,
-        calls(50),
-    )
-    persistent_us = persistent / len(pairs) * 1e6
-    step = paper_step_us(repeats, calls(40))
+    prefs = [
+        tuple(pref)
+        for pref in preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T
+    ]
+    step = paper_step_cycle(calls(40))
+    best = np.full(3, np.inf)
+    for repeat in range(repeats):
+        fresh = best_time(
+            lambda: [pyrvo_decision(row, pref) for row, pref in zip(pairs, prefs, strict=True)],
+            1,
+            calls(50),
+        )
+        persistent = best_time(
+            lambda: [decide(row, pref) for row, pref in zip(pairs, prefs, strict=True)],
+            1,
+            calls(50),
+        )
+        times = (step(repeat), fresh / len(pairs), persistent / len(pairs))
+        best = np.minimum(best, times)
+    step_us, fresh_us, persistent_us = (best * 1e6).tolist()
     name = "paper world: parallel step + the human's act()"
     return [
-        Figure(name, step, "us", fresh_us, "pyrvo decision", target="<= 9 x anchor"),
-        Figure(name, step, "us", persistent_us, "pyrvo decision, persistent sim"),
+        Figure(name, step_us, "us", fresh_us, "pyrvo decision", target="<= 9 x anchor"),
+        Figure(name, step_us, "us", persistent_us, "pyrvo decision, persistent sim"),
     ]
 
 
@@ -320,7 +334,7 @@ def main() -> None:
             f"{row.ours_us / row.rvo2_us:10.2f} {row.max_difference:9.1e} {row.lp3_share:5.0%}"
         )
     crowd_row = rows[-1]
-    step = paper_step_figures(rows[0].rvo2_us, pairs[:8], 7, lambda number: number)
+    step = paper_step_figures(pairs[:8], 7, lambda number: number)
     print(
         f"{'crowd of 64, RVO2 one shared sim':<36} {crowd_row.ours_form:<22} "
         f"{crowd_row.ours_us:9.2f} {shared:9.2f} {crowd_row.ours_us / shared:10.2f} "

@@ -60,8 +60,15 @@ def holonomic_velocity(
         ``(velocity (..., 2) m/s, theta (...) rad)``; theta is the direction of motion, or the
         old heading for an agent that stands still.
     """
-    velocity, speed = _clip_speed(np.asarray(action, dtype=np.float64), v_pref)
-    heading = np.arctan2(velocity[..., 1], velocity[..., 0])
+    action = np.asarray(action, dtype=np.float64)
+    x, y = action[..., 0], action[..., 1]
+    speed = np.hypot(x, y)
+    if np.count_nonzero(speed > v_pref):
+        velocity = action * (v_pref / np.maximum(speed, v_pref))[..., None]  # as _clip_speed
+        heading = np.arctan2(velocity[..., 1], velocity[..., 0])
+    else:  # nobody too fast: the scale would be v_pref / v_pref = 1 exactly, a no-op
+        velocity = action.copy()
+        heading = np.arctan2(y, x)
     return velocity, np.where(speed > 0.0, heading, theta)
 
 

@@ -120,6 +120,26 @@ def reward_terms(
         d_min = np.asarray(d_min, dtype=np.float64)
     if type(reached_goal) is not np.ndarray:
         reached_goal = np.asarray(reached_goal, dtype=bool)
+    if (
+        d_min.dtype is _FLOAT64
+        and config.preset != "scr"
+        and not np.count_nonzero(reached_goal)
+        # NaN fails >=, and goes the formula's way
+        and np.count_nonzero(d_min >= _operands(config, True)[3]) == d_min.size
+    ):
+        return _quiet_batch(d_min.shape, time_step, config)  # the common step: no event
+    return _terms(d_min, reached_goal, speed, v_pref, time_step, config)
+
+
+def _terms(
+    d_min: np.ndarray,
+    reached_goal: np.ndarray,
+    speed: np.ndarray | None,
+    v_pref: np.ndarray | float,
+    time_step: float,
+    config: RewardConfig,
+) -> RewardTerms:
+    """:func:`reward_terms` by its formula, on arrays."""
     zero, success, penalty, near_limit, offset, slope = _operands(config, d_min.dtype is _FLOAT64)
     collided = d_min < zero
     blocked = collided | reached_goal  # collision, then goal, take precedence over discomfort
@@ -183,6 +203,27 @@ _recent_operands: list[tuple[RewardConfig | None, bool, tuple[np.ndarray | float
 ]
 
 
+def _quiet_batch(shape: tuple[int, ...], time_step: float, config: RewardConfig) -> RewardTerms:
+    """:func:`quiet_terms` as new float64 arrays of ``shape``: what :func:`reward_terms` gives
+    when nothing happens anywhere in the batch (the same bits: every quiet element's terms
+    are the same numbers)."""
+    recent_key, values = _recent_quiet[0]  # one tuple: thread-safe
+    if recent_key is None or recent_key[0] is not config or recent_key[1] != time_step:
+        terms = quiet_terms(time_step, config)
+        assert terms is not None  # not scr
+        values = tuple(float(term) for term in terms)
+        _recent_quiet[0] = ((config, time_step), values)
+    arrays = []
+    for value in values:
+        array = np.empty(shape)
+        array.fill(value)
+        arrays.append(array)
+    return tuple.__new__(RewardTerms, arrays)
+
+
+_recent_quiet: list[tuple[tuple[RewardConfig, float] | None, tuple[float, ...]]] = [(None, ())]
+
+
 @lru_cache(maxsize=64)
 def quiet_terms(time_step: float, config: RewardConfig) -> RewardTerms | None:
     """The terms of every quiet step (no collision, goal not reached, ``d_min >=
@@ -198,4 +239,4 @@ def quiet_terms(time_step: float, config: RewardConfig) -> RewardTerms | None:
     """
     if config.preset == "scr":
         return None
-    return reward_terms(np.array(np.inf), np.array(False), None, 1.0, time_step, config)
+    return _terms(np.array(np.inf), np.array(False), None, 1.0, time_step, config)

@@ -57,11 +57,16 @@ def pair_separation(
     Returns:
         float64 ``W + (A, A)``: ``[..., i, j]`` is the separation of agents ``i`` and ``j``.
     """
-    relative = position[..., :, None] - position[..., None, :]
-    if isinstance(velocity, np.ndarray):
-        moving = velocity[..., :, None] - velocity[..., None, :]
+    if position.ndim == 1:  # one world: [i, j] = x_i - x_j in one call
+        relative = np.subtract.outer(position, position)
     else:
+        relative = position[..., :, None] - position[..., None, :]
+    if not isinstance(velocity, np.ndarray):
         moving = velocity
+    elif velocity.ndim == 1:
+        moving = np.subtract.outer(velocity, velocity)
+    else:
+        moving = velocity[..., :, None] - velocity[..., None, :]
     return closest_separation(relative, moving, radius_sum, time_step)
 
 
@@ -157,7 +162,10 @@ def world_step(
     arrived = reached_goal(new_position, goal, radius)
     speed = np.abs(moving) if reward.preset == "scr" else None
     terms = reward_terms(d_min, arrived, speed, v_pref, time_step, reward)
-    return WorldStep(moving, new_theta, separation, d_min, new_position, arrived, terms)
+    # without namedtuple's __new__ (a keyword-handling call)
+    return tuple.__new__(
+        WorldStep, (moving, new_theta, separation, d_min, new_position, arrived, terms)
+    )
 
 
 class StepOutcome(NamedTuple):

@@ -1,4 +1,4 @@
-"""ORCA, the humans' collision-avoidance policy, as exact batched numpy.
+"""ORCA, the humans' collision-avoidance policy, as exact batched numpy (and a C loop).
 
 ORCA (Optimal Reciprocal Collision Avoidance; van den Berg, Guy, Lin and Manocha,
 "Reciprocal n-body collision avoidance", 2011) lets every agent pick, each step, the velocity
@@ -89,11 +89,19 @@ Usage
 :func:`orca_velocities` is the same computation on explicit arrays (positions, velocities,
 radii, preferred velocities), without the observation layout or CrowdNav's radius margin.
 
+Speed: :meth:`ORCAPolicy.act` and :meth:`ORCAPolicy.act_batch` run a compiled loop over the
+decisions (``_compiled.c``, built at install when a C compiler is present, see
+``policy.COMPILED``) on float32 C-contiguous observations: the numpy kernels' float operations
+in the same order and precision, so the same bits (the tests compare them over every branch),
+about 1.5-2.5 us per decision with one neighbour (a fifth of one RVO2 call through pyrvo).
+Every other input, :meth:`ORCAPolicy.solve` and the functions below run the numpy kernels.
+
 Modules
 -------
 * :mod:`crowdnav_pz.agents.orca.policy`: :class:`ORCAPolicy`, its observation parsing and
   checks, :data:`RADIUS_MARGIN` and the ``linearProgram3`` speed cap
-  (:data:`LP3_SPEED_TOLERANCE`);
+  (:data:`LP3_SPEED_TOLERANCE`), the choice of the compiled loop;
+* ``crowdnav_pz.agents.orca._compiled`` (``_compiled.c``): the decision loop in C;
 * :mod:`crowdnav_pz.agents.orca.api`: the checked public functions, one per step of the
   computation (:func:`select_neighbors`, :func:`agent_orca_lines`, :func:`linear_program1`,
   :func:`linear_program2`, :func:`linear_program3`, :func:`solve_orca_program`,

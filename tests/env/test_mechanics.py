@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz import RewardConfig, parallel_env, rewards
 from crowdnav_pz.dynamics import (
     advance,
     clip_speed,
@@ -201,6 +201,48 @@ def test_quiet_terms_are_the_terms_of_every_quiet_step(preset):
     # float32 separations keep float32 discomfort terms
     single = reward_terms(d_min.astype(np.float32), np.zeros(4, dtype=bool), None, 1, 0.25, config)
     assert single.discomfort.dtype == np.float32 and single.goal.dtype == np.float64
+
+
+def test_holonomic_velocity_has_the_clipping_formulas_bits_with_or_without_a_fast_agent():
+    # nobody above v_pref skips the scale (v_pref / v_pref = 1); its bits are the formula's
+    rng = np.random.default_rng(2)
+    for limit in (0.5, 1.0, 2.0):
+        for _ in range(50):
+            action = rng.uniform(-1, 1, (3, 2)) * rng.choice([0.0, -0.0, 0.3, 1.0, 1.5], (3, 1))
+            theta = rng.uniform(-np.pi, np.pi, 3)
+            velocity, heading = holonomic_velocity(action, theta, limit)
+            clipped = clip_speed(action, limit)
+            expected = np.where(
+                np.hypot(action[:, 0], action[:, 1]) > 0,
+                np.arctan2(clipped[:, 1], clipped[:, 0]),
+                theta,
+            )
+            assert _same(velocity, clipped) and _same(heading, expected)
+            assert velocity is not action and not np.shares_memory(velocity, action)
+
+
+@pytest.mark.parametrize("preset", ["paper", "crowdnav", "scr"])
+@pytest.mark.parametrize("discomfort_dist", [0.2, 0.0])
+def test_reward_terms_of_quiet_batches_have_the_formulas_bits(preset, discomfort_dist):
+    """reward_terms answers a batch where nothing happens without the formula (the common
+    step); its terms, signed zeros included, are the formula's, and fresh arrays."""
+    config = RewardConfig(preset=preset, discomfort_dist=discomfort_dist)
+    rng = np.random.default_rng(3)
+    quiet_seen = 0
+    for shape in [(2,), (6,), (4, 3), ()]:
+        for _ in range(20):
+            d_min = rng.choice([-0.1, 0.0, 0.1, 0.25, 3.0, np.inf], size=shape)
+            arrived = rng.random(shape) < 0.05
+            speed = rng.uniform(0, 1, shape)
+            fast = reward_terms(d_min, arrived, speed, 1.0, 0.25, config)
+            formula = rewards._terms(d_min, np.asarray(arrived), speed, 1.0, 0.25, config)
+            for term, expected in zip(fast, formula, strict=True):
+                assert term.dtype == expected.dtype and term.shape == expected.shape
+                assert term.tobytes() == expected.tobytes()
+            quiet_seen += not arrived.any() and (d_min >= discomfort_dist).all()
+        calm = np.full(shape, np.inf), np.zeros(shape, bool), np.zeros(shape), 1.0, 0.25, config
+        assert reward_terms(*calm).goal is not reward_terms(*calm).goal  # new arrays each time
+    assert quiet_seen > 5
 
 
 @pytest.mark.parametrize("preset", ["paper", "crowdnav", "scr"])
