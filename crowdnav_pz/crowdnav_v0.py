@@ -102,8 +102,10 @@ Arguments
   ``render()`` returns a top-down uint8 frame ``(480, 480, 3)`` (``CrowdNavEnv.FRAME_SIZE``) of
   the square ``+-(scenario extent + 1 m + max radius)``, rounded up to whole metres
   (``render_bounds``): white, a light grid every 1 m, robot blue and humans orange as discs of
-  their radii, velocity lines, goal crosses and this episode's trails (``crowdnav_pz.render``).
-  Rendering draws no random number and changes nothing in the episode.
+  their radii, velocity lines, goal crosses and this episode's trails (``crowdnav_pz.render``),
+  captioned at the top left with the step, the time and the outcome (``running`` until the
+  episode ends) and a colour legend at the bottom left; set ``env.render_caption = False``
+  for bare frames. Rendering draws no random number and changes nothing in the episode.
 
 Version history
 ---------------
@@ -220,6 +222,8 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         self._trail: list[np.ndarray] = []
         self.render_bounds = _render_bounds(config)
         self._background: np.ndarray | None = None
+        self.render_caption = True
+        """Whether ``render()`` writes the step, time, outcome and a colour legend."""
         if render_mode is not None:
             self._background = rendering.grid_image(self.render_bounds, self.FRAME_SIZE)
 
@@ -387,8 +391,10 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
 
         With ``render_mode="rgb_array"``: top-down over ``render_bounds`` (m); the mapping from
         world to pixels is ``crowdnav_pz.render.world_to_pixel``. Finished agents are drawn where
-        they stopped; after the episode ends the last frame can still be rendered. With
-        ``render_mode=None`` it warns and returns ``None`` (PettingZoo's convention).
+        they stopped; after the episode ends the last frame can still be rendered. Captioned
+        (step, time ``step * dt``, outcome or ``running``; a legend of the colours) unless
+        ``render_caption`` is False. With ``render_mode=None`` it warns and returns ``None``
+        (PettingZoo's convention).
 
         Raises:
             ValueError: when called before ``reset()`` (with a render mode).
@@ -402,7 +408,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if not self._has_reset:
             raise ValueError("render() was called before reset(); call reset() first")
         state = self._state
-        return rendering.render_frame(
+        frame = rendering.render_frame(
             state[:, _PX : _PY + 1],
             state[:, _VX : _VY + 1],
             state[:, _R],
@@ -412,6 +418,10 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
             size=self.FRAME_SIZE,
             background=self._background,
         )
+        if not self.render_caption:
+            return frame
+        caption = rendering.step_caption(self._steps, self.config.time_step, self._outcome)
+        return rendering.caption_frame(frame, [caption])
 
     def close(self) -> None:
         """Nothing to release."""

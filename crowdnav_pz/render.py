@@ -1,8 +1,9 @@
 """Top-down frames of the CrowdNav world, rasterised with numpy alone.
 
 Pure functions: arrays of positions (m) in, a ``uint8`` picture ``(height, width, 3)`` out. No
-state, no randomness, no drawing library; the env's ``render()`` only calls
-:func:`render_frame`.
+state, no randomness, no drawing library; the env's ``render()`` calls :func:`render_frame`,
+then :func:`caption_frame` (the step, time and outcome at the top left, a colour legend at the
+bottom left, in the bitmap font of :mod:`crowdnav_pz.glyphs`).
 
 The picture: white background, a light grid every metre, each agent a disc of its true radius
 (robot blue, humans orange, with a darker rim), a line along each velocity, each goal as a
@@ -34,6 +35,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from crowdnav_pz.glyphs import draw_text, text_size
 from crowdnav_pz.numbers import INTEGERS, check_int
 
 Bounds = tuple[float, float, float, float]
@@ -69,6 +71,13 @@ TRAIL_WIDTH = 1
 """Trail line thickness (pixels)."""
 TRAIL_DOT = 3
 """Side of the square dot drawn at each past position (pixels)."""
+
+TEXT_COLOUR = (40, 40, 40)
+"""Caption and legend text colour (RGB)."""
+TEXT_SCALE = 2
+"""Pixels per font pixel of captions (a line is ``7 * TEXT_SCALE`` pixels tall)."""
+LEGEND = (("robot", ROBOT_COLOUR), ("humans", HUMAN_COLOUR))
+"""The legend's entries: a colour swatch and its name; goals are crosses of these colours."""
 
 _DARK = 0.6  # rim and velocity line: the agent's colour times this
 _TINT = 0.5  # trail: the agent's colour mixed with this much white
@@ -256,6 +265,49 @@ def render_frame(
 
 
 # ---------------------------------------------------------------------- rasteriser
+def step_caption(step: int, time_step: float, outcome: str | None) -> str:
+    """The caption of a frame: ``step 12  t 3.00 s  running`` (or the episode's outcome)."""
+    return f"step {step}  t {step * time_step:.2f} s  {outcome or 'running'}"
+
+
+def caption_frame(
+    frame: np.ndarray, lines: Sequence[str], *, legend: bool = True, scale: int = TEXT_SCALE
+) -> np.ndarray:
+    """Write ``lines`` at the top left of ``frame`` and, with ``legend``, the colours' legend
+    (:data:`LEGEND`, plus "x goals") at the bottom left, each on a white box; in place.
+
+    Args:
+        frame: uint8 ``(H, W, 3)``, e.g. from :func:`render_frame`.
+        lines: caption lines, top to bottom (the font of :mod:`crowdnav_pz.glyphs`: lower
+            case, digits and a little punctuation; clipped at the frame's right edge).
+        legend: whether to draw the legend.
+        scale: pixels per font pixel (>= 1).
+
+    Returns:
+        ``frame``.
+    """
+    check_int("scale", scale, 1, 16)
+    margin, gap = 2 * scale + 2, 2 * scale
+    row = margin
+    for line in lines:
+        height, _ = draw_text(frame, line, row, margin, TEXT_COLOUR, scale=scale, box=BACKGROUND)
+        row += height + gap
+    if legend:
+        height = text_size("x", scale)[0]
+        swatch = 7 * scale  # the height of a capital, above the descenders
+        row = frame.shape[0] - margin - height
+        column = margin
+        for name, colour in LEGEND:
+            top, left = max(row - 2, 0), max(column - 2, 0)
+            frame[top : row + swatch + 2, left : column + swatch + 2] = BACKGROUND
+            frame[row : row + swatch, column : column + swatch] = colour
+            column += swatch + scale
+            text = draw_text(frame, name, row, column, TEXT_COLOUR, scale=scale, box=BACKGROUND)
+            column += text[1] + 5 * scale
+        draw_text(frame, "x goals", row, column, TEXT_COLOUR, scale=scale, box=BACKGROUND)
+    return frame
+
+
 def _check_frame(bounds: Sequence[float], size: Sequence[int]) -> None:
     if len(bounds) != 4 or not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
         raise ValueError(f"bounds={bounds!r} must be (x_min, x_max, y_min, y_max) with min < max")

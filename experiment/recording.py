@@ -88,6 +88,7 @@ def record_run(
     config, policy = run.config, run.policy
     learned = greedy_actors(run.learned)
     env = parallel_env(config.world, render_mode=None if pictures is None else "rgb_array")
+    env.render_caption = False  # label() writes the caption with the subgoal state
     humans = human_policy(config)
     frames: list[np.ndarray] = []
 
@@ -96,8 +97,8 @@ def record_run(
 
         shaper = run.shaper
         achieved = None if shaper is None else ", ".join(sorted(shaper.achieved)) or "none"
-        text = caption(env.num_steps, config.world.time_step, env.outcome, achieved)
-        return label(env.render(), text)
+        lines = caption(env.num_steps, config.world.time_step, env.outcome, achieved)
+        return label(env.render(), lines)
 
     def robot(observation: np.ndarray, world_state: np.ndarray) -> np.ndarray:
         if pictures is not None:

@@ -1,8 +1,9 @@
 """Episodes as pictures: an animated GIF of labelled frames and a PNG of the whole trajectory.
 
 The frames are the env's own ``render()`` (``render_mode="rgb_array"``, 480 x 480, its trails
-included); :func:`label` writes a caption strip over the top of each one (step, time, outcome,
-the subgoal state and a legend of the colours), and :func:`write_gif` / :func:`write_png`
+included), drawn bare (``render_caption = False``) and then labelled by :func:`label` with the
+env's own caption drawing (:func:`crowdnav_pz.render.caption_frame`): the step, time and
+outcome, the subgoal state, a legend of the colours. :func:`write_gif` / :func:`write_png`
 write them atomically with Pillow (installed with matplotlib; no external binary).
 """
 
@@ -14,31 +15,22 @@ from pathlib import Path
 import numpy as np
 
 from crowdnav_pz.files.atomic import atomic_open
-
-LEGEND = "blue: robot   orange: humans   x: goals"
-"""The colour legend of :func:`crowdnav_pz.render.render_frame` frames."""
-_STRIP = 34
-"""Height of the caption strip (pixels)."""
+from crowdnav_pz.render import caption_frame, step_caption
 
 
-def caption(step: int, time_step: float, outcome: str | None, subgoals: str | None) -> str:
-    """The first caption line: ``step 12  t = 3.00 s  running  subgoals: z1``."""
-    state = outcome or "running"
-    text = f"step {step}  t = {step * time_step:.2f} s  {state}"
-    return text if subgoals is None else f"{text}  subgoals: {subgoals}"
+def caption(step: int, time_step: float, outcome: str | None, subgoals: str | None) -> list[str]:
+    """The caption lines: ``step 12  t 3.00 s  running``, then ``subgoals: z1`` when the run's
+    shaper tracks subgoals (``subgoals`` None: no such line)."""
+    lines = [step_caption(step, time_step, outcome)]
+    if subgoals is not None:
+        lines.append(f"subgoals: {subgoals}")
+    return lines
 
 
-def label(frame: np.ndarray, text: str, legend: str = LEGEND) -> np.ndarray:
-    """``frame`` (uint8 ``(H, W, 3)``) with a white strip over its top holding ``text`` and
-    ``legend``; a new array of the same shape."""
-    from PIL import Image, ImageDraw
-
-    image = Image.fromarray(np.ascontiguousarray(frame, dtype=np.uint8))
-    draw = ImageDraw.Draw(image)
-    draw.rectangle((0, 0, image.width, _STRIP), fill=(255, 255, 255))
-    draw.text((6, 3), text, fill=(0, 0, 0))
-    draw.text((6, 18), legend, fill=(90, 90, 90))
-    return np.asarray(image)
+def label(frame: np.ndarray, lines: Sequence[str]) -> np.ndarray:
+    """``frame`` (uint8 ``(H, W, 3)``) with ``lines`` at its top left and the colour legend at
+    its bottom left; a new array of the same shape."""
+    return caption_frame(np.array(frame, dtype=np.uint8), lines)
 
 
 def write_gif(path: Path, frames: Sequence[np.ndarray], fps: float) -> Path:

@@ -16,6 +16,7 @@ from pettingzoo.test import render_test
 
 import crowdnav_pz
 from crowdnav_pz import crowdnav_v0, parallel_env
+from crowdnav_pz import render as rendering
 from crowdnav_pz.render import (
     BACKGROUND,
     GRID_COLOUR,
@@ -138,6 +139,7 @@ def _lens_area(r1, r2, d):
 
 def test_frame_changes_where_agents_move_and_not_when_they_stand_still():
     env = parallel_env(render_mode="rgb_array")
+    env.render_caption = False  # the caption's step count changes every step
     env.reset(seed=0)
     start = env.render()
     env.step({"robot_0": (0.0, 0.0), "human_0": (0.0, 0.0)})
@@ -374,3 +376,47 @@ def test_render_fps_follows_the_time_step():
     fast = parallel_env(time_step=0.1, render_mode="rgb_array")
     assert fast.metadata["render_fps"] == pytest.approx(10.0)
     assert crowdnav_v0.CrowdNavEnv.metadata["render_fps"] == 4  # the class literal is untouched
+
+
+def test_frames_are_captioned_with_step_time_and_outcome_and_carry_a_legend():
+    env = parallel_env(render_mode="rgb_array")
+    env.reset(seed=0)
+    frames = [env.render()]
+    env.step({"robot_0": (0.0, 0.0), "human_0": (0.0, 0.0)})
+    frames.append(env.render())
+    env.render_caption = False
+    bare = env.render()
+    captioned = frames[1]
+    differs = (captioned != bare).any(axis=-1)
+    rows, columns = np.nonzero(differs)
+    height, width = captioned.shape[:2]
+    # the caption at the top left and the legend at the bottom left, nothing elsewhere
+    top = rows < height // 8
+    bottom = rows > height - height // 8
+    assert top.any() and bottom.any() and (top | bottom).all()
+    assert columns.max() < width * 0.8
+    # the legend shows the robot's and the humans' colours; the caption changed with the step
+    legend = captioned[height - height // 8 :]
+    assert (legend == ROBOT).all(axis=-1).any() and (legend == HUMAN).all(axis=-1).any()
+    caption_rows = slice(0, height // 8)
+    assert (frames[0][caption_rows] != frames[1][caption_rows]).any()
+    assert rendering.step_caption(1, 0.25, None) == "step 1  t 0.25 s  running"
+    assert rendering.step_caption(40, 0.25, "success") == "step 40  t 10.00 s  success"
+
+
+def test_caption_text_is_the_fonts_glyphs_and_is_clipped_at_the_edges():
+    from crowdnav_pz.glyphs import GLYPH_HEIGHT, GLYPHS, draw_text, text_size
+
+    frame = np.zeros((20, 40, 3), dtype=np.uint8)
+    height, width = draw_text(frame, "1", 0, 0, (255, 255, 255))
+    assert (height, width) == (GLYPH_HEIGHT, 5) == text_size("1")
+    lit = frame[..., 0] > 0
+    expected = np.array([[(row >> (4 - k)) & 1 for k in range(5)] for row in GLYPHS["1"]])
+    np.testing.assert_array_equal(lit[:7, :5], expected.astype(bool))
+    assert not lit[:, 5:].any()
+    assert text_size("ab", 2) == (2 * GLYPH_HEIGHT, 2 * 11)
+    assert text_size("A?") == text_size("a#")  # upper case as lower, unknown as '?'
+    # partly outside the frame: no error, only the visible part is drawn
+    frame[:] = 0
+    draw_text(frame, "step 12", 15, 30, (0, 255, 0), box=(9, 9, 9))
+    assert (frame[15:, 30:, 1] == 255).any() and frame[:13, :28].max() == 0
