@@ -92,11 +92,12 @@ class TrainConfig:
     """Discount per second at v_pref; per step ``gamma^(dt v_pref)`` (in (0, 1])."""
     epsilon_schedule: str = "paper"
     """Exploration schedule: ``paper`` (0.5 -> 0.4 over all) or ``authors`` (0.5 -> 0.1 / 500)."""
-    human: str = "orca"
-    """Policy of the humans: ``orca``, ``linear`` or ``cadrl`` (learned, one learner each)."""
+    humans: str = "orca"
+    """Policy of the humans: ``orca``, ``linear`` or ``cadrl`` (learned, one learner each).
+    (Run files of earlier versions call it ``human``; :meth:`from_dict` reads both.)"""
     human_shaping: str = "none"
     """Reward shaping of learned humans (a method of the ``shaping`` package: ``none``, ``dta``,
-    ``nrs``; its shapers check the name); needs ``human="cadrl"``."""
+    ``nrs``; its shapers check the name); needs ``humans="cadrl"``."""
     human_model: str = "constant_velocity"
     """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
     constrained_actions: bool = False
@@ -133,7 +134,7 @@ class TrainConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
         if isinstance(self.world, CrowdNavConfig):
-            learners = 1 + (self.world.num_humans if self.human == "cadrl" else 0)
+            learners = 1 + (self.world.num_humans if self.humans == "cadrl" else 0)
             item_bytes = (self.world.num_humans * ROTATED_SIZE + 1) * 4 * learners  # float32
             if self.capacity * item_bytes > MAX_REPLAY_BYTES:
                 raise ValueError(
@@ -154,7 +155,7 @@ class TrainConfig:
             raise ValueError(f"il_safety_space={self.il_safety_space!r} must be >= 0 (m)")
         choices = (
             ("epsilon_schedule", EPSILON_SCHEDULES),
-            ("human", HUMAN_POLICIES),
+            ("humans", HUMAN_POLICIES),
             ("human_model", ("constant_velocity", "orca")),
             ("il_scenario", IL_SCENARIOS),
             ("value_target", VALUE_TARGETS),
@@ -170,10 +171,10 @@ class TrainConfig:
             raise ValueError(f"human_shaping={self.human_shaping!r} must be a method name")
         if not isinstance(self.world, CrowdNavConfig):
             raise ValueError(f"world must be a CrowdNavConfig, got {type(self.world).__name__}")
-        if self.human_shaping != "none" and self.human != "cadrl":
+        if self.human_shaping != "none" and self.humans != "cadrl":
             raise ValueError(
                 f"human_shaping {self.human_shaping!r} shapes learned humans: it needs "
-                f"human='cadrl' (got human={self.human!r})"
+                f"humans='cadrl' (got humans={self.humans!r})"
             )
         check_preset(self.preset)
         if self.il_scenario != "same":
@@ -181,8 +182,8 @@ class TrainConfig:
                 self.il_world  # noqa: B018 - the imitation world must exist
             except ValueError as error:
                 raise ValueError(f"il_scenario {self.il_scenario!r}: {error}") from None
-        if self.human == "cadrl" and self.world.num_humans < 1:  # the world refuses it today
-            raise ValueError("human='cadrl' needs at least one human (num_humans >= 1)")
+        if self.humans == "cadrl" and self.world.num_humans < 1:  # the world refuses it today
+            raise ValueError("humans='cadrl' needs at least one human (num_humans >= 1)")
 
     @classmethod
     def from_preset(cls, name: str, **settings: Any) -> TrainConfig:
@@ -222,7 +223,7 @@ class TrainConfig:
     @property
     def learned_humans(self) -> tuple[str, ...]:
         """Names of the learned humans (all of them with ``cadrl``, else none)."""
-        if self.human != "cadrl":
+        if self.humans != "cadrl":
             return ()
         return tuple(human_name(i) for i in range(self.world.num_humans))
 
@@ -249,6 +250,8 @@ class TrainConfig:
         reward = world.pop("reward", {})
         if not isinstance(reward, dict):
             raise ValueError(f"world.reward must be a JSON object, got {reward!r}")
+        if "human" in data and "humans" not in data:  # its name in earlier versions
+            data["humans"] = data.pop("human")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -271,7 +274,7 @@ def seed_of(*entropy: int) -> int:
 
 def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
     """The fixed policy of the humans (for ``cadrl``: ORCA, what they imitate)."""
-    if config.human in ("orca", "cadrl"):
+    if config.humans in ("orca", "cadrl"):
         return ORCAPolicy(time_step=config.world.time_step)
     return LinearPolicy(time_step=config.world.time_step)
 

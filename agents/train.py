@@ -33,7 +33,7 @@ Randomness: the robot's ``numpy.random.Generator`` (exploration and replay sampl
 ``torch.Generator`` (network initialisation) both come from ``seed``; each episode's env seed is
 derived from ``(seed, phase, episode)`` (:func:`~crowdnav_pz.agents.config.episode_seed`).
 
-Learned humans (``human="cadrl"``)
+Learned humans (``humans="cadrl"``)
 ----------------------------------
 Every human ``human_<i>`` (env agent index ``1 + i``) gets its own learner
 (:meth:`Learner.human <crowdnav_pz.agents.learner.Learner.human>`), trained in the same episodes
@@ -78,7 +78,7 @@ unshaped return over its own steps), ``human_<i>_outcome`` and ``human_<i>_loss`
 robot's columns; ``model_human_<i>.pt`` next to ``model.pt``; ``checkpoint.pt`` adds
 ``humans`` (every learner's networks, optimiser, memory, generator, shaper);
 ``evaluation.json`` adds ``humans`` (per human outcome rates and total reward). With
-``human="orca"`` or ``"linear"`` none of these appear (``human_shaping`` at its default is
+``humans="orca"`` or ``"linear"`` none of these appear (``human_shaping`` at its default is
 left out of ``config.json``).
 """
 
@@ -158,7 +158,7 @@ class Trainer:
     CSV's ``subgoals`` column is 0). The CLI passes
     :func:`crowdnav_pz.experiment.shapers.build_shaper`'s, whose ``none`` method also counts the
     subgoals that plain CADRL happens to achieve. ``human_shapers`` (one per human, with
-    ``human="cadrl"``) are the learned humans' plug-ins; ``NoShaping`` for each when None (required
+    ``humans="cadrl"``) are the learned humans' plug-ins; ``NoShaping`` for each when None (required
     for ``human_shaping != "none"``).
     """
 
@@ -195,7 +195,7 @@ class Trainer:
             Learner.human(config, i, human_shapers[i] if human_shapers is not None else None)
             for i in range(len(learned))
         ]
-        """One learner per learned human (empty unless ``human="cadrl"``)."""
+        """One learner per learned human (empty unless ``humans="cadrl"``)."""
         self.csv_columns = csv_columns(config)
         self.progress = progress
         world = config.world

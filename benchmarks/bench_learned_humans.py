@@ -48,7 +48,7 @@ def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]
 
 def greedy_step_us(repeat: int) -> dict[str, float]:
     """Microseconds per step of a greedy episode (CADRL robot), ORCA vs CADRL human."""
-    config = TrainConfig(human="cadrl")
+    config = TrainConfig(humans="cadrl")
     robot_policy = make_policy(config, ValueNetwork(torch.Generator().manual_seed(1)))
     human_policy = make_human_policy(config, ValueNetwork(torch.Generator().manual_seed(2)))
     env, orca = parallel_env(), ORCAPolicy()

@@ -70,3 +70,46 @@ def add_field_option(
         options["type"] = type(default)
     options.update(kwargs)
     return parser.add_argument(option_name(name), **options)
+
+
+class _RenamedOption(argparse.Action):
+    """An old option name that still works: it warns once, in one line, and stores into the
+    new option's destination."""
+
+    def __init__(self, option_strings: list[str], dest: str, new: str, **kwargs: Any) -> None:
+        self.new = new
+        super().__init__(option_strings, dest, **kwargs)
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        import warnings
+
+        warnings.warn(
+            f"{option_string} is renamed {self.new} (same values); {option_string} goes in a "
+            "later release",
+            FutureWarning,
+            stacklevel=2,
+        )
+        setattr(namespace, self.dest, values)
+
+
+def add_renamed_option(
+    parser: argparse.ArgumentParser, old: str, new_action: argparse.Action
+) -> argparse.Action:
+    """``old``, the name before a rename, as a hidden alias of ``new_action``'s option (same
+    choices and type): it works and warns (:class:`FutureWarning`, one line on the CLI)."""
+    return parser.add_argument(
+        old,
+        dest=new_action.dest,
+        action=_RenamedOption,
+        new=new_action.option_strings[0],
+        choices=new_action.choices,
+        type=new_action.type,
+        default=argparse.SUPPRESS,
+        help=argparse.SUPPRESS,
+    )

@@ -1,13 +1,16 @@
 """``crowdnav-pz record`` and ``crowdnav-pz inspect``: ``.rrd`` recordings of a trained run.
 
-``record RUN_DIR --episodes N --out FILE.rrd`` replays the run's greedy policy on the run's
-own test episodes (the seeds ``evaluate`` uses), with the run's shaper (its learned state from
-the checkpoint, when there is one) tracking the subgoals and potentials; ``inspect FILE.rrd``
-reads a recording back and prints one line per episode. ``train --record-every K`` records
+``record RUN_DIR --episodes N --out DIR`` replays the run's greedy policy on the run's own
+test episodes (the seeds ``evaluate`` uses) into ``DIR/replay.rrd`` (and, with
+``--pictures``, ``DIR/episode_<k>.gif`` and ``.png``), with the run's shaper (its learned
+state from the checkpoint, when there is one) tracking the subgoals and potentials; ``--out``
+is a folder, as for every other command (``--out FILE.rrd``, the earlier form, still
+writes that file, with a warning). ``inspect FILE.rrd`` (or the folder) reads a recording back
+and prints one line per episode; ``view`` serves it to a browser. ``train --record-every K`` records
 every K-th RL episode into ``RUN_DIR/recordings/``
 (:class:`crowdnav_pz.experiment.recording.TrainingRecorder`).
 
-A run with learned humans (``train --human cadrl``) is replayed with every human acting
+A run with learned humans (``train --humans cadrl``) is replayed with every human acting
 greedily from its ``model_human_<i>.pt``; the recording marks them as learned (their own
 colour, labelled "(learned)").
 """
@@ -19,42 +22,67 @@ from pathlib import Path
 
 from crowdnav_pz.viz.viewers import VIEWERS
 
+REPLAY_FILE = "replay.rrd"
+"""The recording ``record --out DIR`` writes: ``DIR/replay.rrd``."""
+PICTURES_IN_OUT = Path("<--out>")
+"""``--pictures`` given without a folder: the pictures go into ``--out``."""
+
 
 def add_record_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``record``'s options."""
     parser.add_argument("run", type=Path, help="a trained run directory (with model.pt)")
-    parser.add_argument("--out", type=Path, required=True, help="the .rrd file to write")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help=f"the folder to write {REPLAY_FILE} (and the pictures) into; made if needed",
+    )
     parser.add_argument(
         "--episodes", type=int, default=2, help="episodes to record (>= 1, default 2)"
     )
     parser.add_argument(
-        "--viewer", choices=VIEWERS, default="none", help="also stream to a live viewer"
+        "--viewer",
+        choices=VIEWERS,
+        default="none",
+        help="also stream to a live viewer (default none)",
     )
     parser.add_argument(
         "--force",
         action="store_true",
-        help="replace --out (and --pictures files) if they exist (default: refuse)",
+        help="replace the recording (and the pictures) if they exist (default: refuse)",
     )
     parser.add_argument(
         "--pictures",
         type=Path,
+        nargs="?",
+        const=PICTURES_IN_OUT,
         default=None,
         metavar="DIR",
-        help="also write DIR/episode_<k>.gif (the episode, frames labelled with step, time, "
-        "outcome and subgoals) and DIR/episode_<k>.png (the whole trajectory); default: none",
+        help="also write episode_<k>.gif (the episode, frames labelled with step, time, "
+        "outcome and subgoals) and episode_<k>.png (the whole trajectory) into --out, or into "
+        "DIR when given; default: none",
     )
 
 
 def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``inspect``'s options."""
-    parser.add_argument("recording", type=Path, help="a .rrd file written by crowdnav-pz")
+    parser.add_argument(
+        "recording",
+        type=Path,
+        help=f"a .rrd file written by crowdnav-pz, or a record --out folder (its {REPLAY_FILE})",
+    )
 
 
 def add_view_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``view``'s options."""
     from crowdnav_pz.viz.serve import DEFAULT_WEB_PORT
 
-    parser.add_argument("recording", type=Path, help="a .rrd file written by crowdnav-pz")
+    parser.add_argument(
+        "recording",
+        type=Path,
+        help=f"a .rrd file written by crowdnav-pz, or a record --out folder (its {REPLAY_FILE})",
+    )
     parser.add_argument(
         "--port",
         type=int,
@@ -76,7 +104,8 @@ def view_main(namespace: argparse.Namespace) -> int:
 
     from crowdnav_pz.viz.serve import serve_recording
 
-    served = serve_recording(namespace.recording, web_port=namespace.port, host=namespace.host)
+    recording = recording_path(namespace.recording)
+    served = serve_recording(recording, web_port=namespace.port, host=namespace.host)
     print(f"serving {served.recording} in rerun's web viewer; open this address in a browser:")
     print(f"  {served.viewer_url}")
     print(f"from another machine, forward both ports first: {served.ssh_hint()}")
@@ -93,28 +122,67 @@ def record_main(namespace: argparse.Namespace) -> int:
     """Run ``record``: replay the run's greedy policy into an ``.rrd`` file."""
     from crowdnav_pz.experiment.recording import RecordingInterrupted, record_run
 
+    out, pictures = _record_outputs(namespace.out, namespace.pictures)
     try:
         done = record_run(
             namespace.run,
             namespace.episodes,
-            namespace.out,
+            out,
             namespace.viewer,
             overwrite=namespace.force,
-            pictures=namespace.pictures,
+            pictures=pictures,
+            make_folder=out.parent == namespace.out,
         )
     except RecordingInterrupted as stop:
         print(
-            f"crowdnav-pz record: {namespace.out} keeps the {stop.done} finished episode(s) "
-            "and the cut one, marked interrupted"
+            f"crowdnav-pz record: {out} keeps the {stop.done} finished episode(s) and the cut "
+            "one, marked interrupted"
         )
         raise
-    print(f"recorded {done} episode(s) of {namespace.run} to {namespace.out}")
+    print(f"recorded {done} episode(s) of {namespace.run} to {out}")
+    if pictures is not None:
+        print(f"pictures: {pictures}/episode_<k>.gif and .png")
     return 0
+
+
+def _record_outputs(out: Path, pictures: Path | None) -> tuple[Path, Path | None]:
+    """``(the .rrd file, the pictures folder or None)`` of ``record --out``/``--pictures``.
+
+    ``--out DIR``: ``DIR/replay.rrd``, the pictures in DIR (or ``--pictures DIR2``); DIR must
+    be a folder or makeable (``record_run`` makes it once the run has loaded). ``--out
+    FILE.rrd``, the earlier form: that file (a ``FutureWarning``), the pictures next to it.
+    """
+    import warnings
+
+    from crowdnav_pz.files.atomic import check_output_directory
+
+    if out.suffix == ".rrd" and not out.is_dir():
+        warnings.warn(
+            f"--out {out}: --out is a folder now (record writes DIR/{REPLAY_FILE}); a .rrd "
+            "file name still works, until a later release",
+            FutureWarning,
+            stacklevel=2,
+        )
+        folder, file = out.parent, out
+    else:
+        check_output_directory(out)
+        folder, file = out, out / REPLAY_FILE
+    if pictures is PICTURES_IN_OUT:
+        pictures = folder
+    return file, pictures
+
+
+def recording_path(path: Path) -> Path:
+    """A recording named on the command line: a ``.rrd`` file, or a ``record --out`` folder
+    (its ``replay.rrd``)."""
+    if path.is_dir() and (path / REPLAY_FILE).is_file():
+        return path / REPLAY_FILE
+    return path
 
 
 def inspect_main(namespace: argparse.Namespace) -> int:
     """Run ``inspect``: one line per recorded episode."""
     from crowdnav_pz.viz.rrd import format_summaries, inspect_recording
 
-    print(format_summaries(inspect_recording(namespace.recording)))
+    print(format_summaries(inspect_recording(recording_path(namespace.recording))))
     return 0

@@ -10,9 +10,10 @@ import numpy as np
 from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
 from crowdnav_pz.agents.linear import LinearPolicy
 from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.cli.options import add_renamed_option
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
-"""Policies ``--human`` accepts."""
+"""Policies ``--humans`` accepts."""
 
 
 @dataclass(frozen=True)
@@ -25,7 +26,7 @@ class RolloutArgs:
     """World layout: paper, circle_crossing or square_crossing."""
     num_humans: int = 1
     """Number of humans (1 for the paper scenario)."""
-    human: str = "orca"
+    humans: str = "orca"
     """Policy driving every human: ``orca`` (default) or ``linear`` (straight to the goal)."""
 
 
@@ -57,15 +58,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--num-humans", type=int, default=defaults.num_humans, help="number of humans (>= 1)"
     )
-    parser.add_argument(
-        "--human", choices=HUMAN_POLICIES, default=defaults.human, help="policy of every human"
+    humans = parser.add_argument(
+        "--humans",
+        choices=HUMAN_POLICIES,
+        default=defaults.humans,
+        help=f"policy of every human (default {defaults.humans})",
     )
+    add_renamed_option(parser, "--human", humans)  # its name in earlier versions
 
 
 def run(args: RolloutArgs) -> RolloutResult:
-    """Play one episode: a straight-to-goal robot, humans on ``args.human``."""
-    if args.human not in HUMAN_POLICIES:
-        raise ValueError(f"human policy {args.human!r} is unknown; accepted: orca, linear")
+    """Play one episode: a straight-to-goal robot, humans on ``args.humans``."""
+    if args.humans not in HUMAN_POLICIES:
+        raise ValueError(f"--humans {args.humans!r} is unknown; accepted: orca, linear")
     if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
         raise ValueError(f"--seed {args.seed!r} must be an integer >= 0")
     config = CrowdNavConfig(scenario=args.scenario, num_humans=args.num_humans)
@@ -73,7 +78,7 @@ def run(args: RolloutArgs) -> RolloutResult:
     robot_policy = LinearPolicy(time_step=config.time_step)
     human_policy = (
         ORCAPolicy(time_step=config.time_step)
-        if args.human == "orca"
+        if args.humans == "orca"
         else LinearPolicy(time_step=config.time_step)
     )
     observations, infos = env.reset(seed=args.seed)
@@ -105,7 +110,7 @@ def main(namespace: argparse.Namespace) -> int:
         seed=namespace.seed,
         scenario=namespace.scenario,
         num_humans=namespace.num_humans,
-        human=namespace.human,
+        humans=namespace.humans,
     )
     result = run(args)
     print(

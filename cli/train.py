@@ -27,7 +27,7 @@ from crowdnav_pz.agents.presets import (
     preset_shaping_options,
 )
 from crowdnav_pz.agents.rotation import HUMAN_MODELS
-from crowdnav_pz.cli.options import add_field_option, field_help
+from crowdnav_pz.cli.options import add_field_option, add_renamed_option, field_help
 from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.shaping import (
@@ -51,7 +51,7 @@ TRAIN_COUNTS: tuple[str, ...] = (
 """The integer settings of :class:`TrainConfig` offered as ``--<field>``."""
 TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
     "shaping": SHAPING_METHODS,
-    "human": HUMAN_POLICIES,
+    "humans": HUMAN_POLICIES,
     "human_shaping": SHAPING_METHODS,
     "human_model": HUMAN_MODELS,
     "epsilon_schedule": EPSILON_SCHEDULES,
@@ -93,7 +93,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
         add_field_option(parser, TrainConfig, name)
     add_field_option(parser, CrowdNavConfig, "num_humans")
     for name, choices in TRAIN_CHOICES.items():
-        add_field_option(parser, TrainConfig, name, choices=choices)
+        action = add_field_option(parser, TrainConfig, name, choices=choices)
+        if name == "humans":
+            add_renamed_option(parser, "--human", action)  # its name in earlier versions
     for flag, (name, methods) in SHAPING_FLAGS.items():
         default = SHAPING_OPTIONS[methods[0]][name]
         kind = type(default)

@@ -44,6 +44,7 @@ def record_run(
     *,
     overwrite: bool = False,
     pictures: Path | None = None,
+    make_folder: bool = False,
 ) -> int:
     """Replay ``episodes`` greedy test episodes of the trained run in ``run_dir`` into ``out``.
 
@@ -58,6 +59,8 @@ def record_run(
             frames, labelled with step, time, outcome and the subgoals achieved) and
             ``pictures/episode_<k>.png`` (the last frame: the whole trajectory); the folder is
             made if needed, and existing pictures are refused unless ``overwrite``.
+        make_folder: make ``out``'s folder (with its parents) once the run has loaded;
+            without it the folder must exist.
 
     Returns:
         the episodes recorded.
@@ -85,6 +88,8 @@ def record_run(
     from crowdnav_pz.viz.rrd import recorded_env
 
     run = load_trained_run(run_dir, shaper=True)
+    if make_folder:
+        out.parent.mkdir(parents=True, exist_ok=True)
     config, policy = run.config, run.policy
     learned = greedy_actors(run.learned)
     env = parallel_env(config.world, render_mode=None if pictures is None else "rgb_array")

@@ -53,6 +53,7 @@ from crowdnav_pz.experiment.comparisons import (
     paper_ordering,
 )
 from crowdnav_pz.experiment.methods import method_label
+from crowdnav_pz.experiment.plan import run_name
 from crowdnav_pz.experiment.statistics import TABLE_METRICS, Aggregate, MethodSummary, Statistic
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import write_json
@@ -113,7 +114,7 @@ def table_markdown(result: Aggregate) -> str:
     """``table.md``: the table with the paper's numbers in adjacent columns (when any method
     has them: the paper's world), and its notes."""
     with_paper = any(summary.paper for summary in result.summaries)
-    header = ["method", "learnings"]
+    header = ["method", "runs", "learnings"]
     for _, title, _, _ in TABLE_METRICS:
         header += [title, "paper"] if with_paper else [title]
     header.append(f"first episode with total reward >= {result.threshold:g}")
@@ -122,7 +123,8 @@ def table_markdown(result: Aggregate) -> str:
         "| " + " | ".join("---" for _ in header) + " |",
     ]
     for summary in result.summaries:
-        cells = [summary.label, str(len(summary.run_dirs))]
+        folders = f"`runs/{run_name(summary.method, 0)[:-1]}*`"  # e.g. runs/none_seed*
+        cells = [summary.label, folders, str(len(summary.run_dirs))]
         for key, _, decimals, paper_decimals in TABLE_METRICS:
             paper = summary.paper.get(key) if summary.paper else None
             cells.append(_plus_minus(summary.metrics[key], decimals))
@@ -132,6 +134,8 @@ def table_markdown(result: Aggregate) -> str:
         lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
+        "Runs: the method's run directories under runs/, named for its key (the "
+        "--methods/--shaping name: none is CADRL, dta CADRL+DTA, nrs CADRL+NRS) and seed. "
         "Mean ± standard error over learnings (std with ddof=1 / sqrt(n); n/a for one "
         "learning). Success and collision are rates over each learning's test episodes; "
         "navigation time (s) is the mean episode length with a timeout counted as the full 25 s "

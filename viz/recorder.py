@@ -67,6 +67,7 @@ from crowdnav_pz.viz.scene import (
     cone_polygons,
     robot_observations,
 )
+from crowdnav_pz.viz.spawn import flush_stream
 
 ANNOTATION_NAMES = ("shaping", "potential", "abstract_state", "value")
 """Annotations with a documented meaning (any other finite number is accepted too)."""
@@ -252,7 +253,7 @@ class RecordingWrapper(BaseParallelWrapper):
     def close(self) -> None:
         """Send the buffered episode (see :meth:`finish`), flush the stream, close the env."""
         self.finish()
-        self.stream.flush()
+        flush_stream(self.stream)
         self.env.close()
 
     # ------------------------------------------------------------------ logging
@@ -405,7 +406,7 @@ class RecordingWrapper(BaseParallelWrapper):
                 seed=[-1 if buffer.seed is None else buffer.seed],
             ),
         )
-        stream.flush()
+        flush_stream(stream)
         self._next_episode = buffer.episode + 1
         self._next_step = buffer.first_step + steps + 1
         self.episodes_recorded += 1

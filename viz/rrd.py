@@ -25,6 +25,7 @@ import rerun as rr
 
 from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.viz.blueprint import EPISODES, METRICS, default_blueprint
+from crowdnav_pz.viz.spawn import flush_stream, start_viewer
 from crowdnav_pz.viz.viewers import VIEWERS
 
 APPLICATION_ID = "crowdnav-pz"
@@ -79,8 +80,12 @@ def recording_file(
         place (on an exception only if it holds an episode, see the module docstring).
 
     Raises:
-        ValueError: on a path that cannot be written, an unknown viewer, or a live viewer
-            that cannot start (e.g. its port is taken).
+        ValueError: on a path that cannot be written, an unknown viewer, or a gRPC server
+            (``serve``) that cannot start (e.g. its port is taken).
+
+    A desktop viewer (``spawn``) that cannot start (no display, a display that leads
+    nowhere, the viewer exits) is a one-line ``RuntimeWarning``, and the file is written
+    alone; so is a viewer that stops taking the stream before the end.
     """
     path = Path(path)
     _check_output(path)
@@ -97,13 +102,23 @@ def recording_file(
             stacklevel=3,
         )
         viewer = "none"
+    started = None
+    if viewer == "spawn":
+        started = start_viewer()
+        if started.url is None:
+            warnings.warn(
+                f"{path}: no viewer ({started.failure}); the file is still written (watch it "
+                f"later: crowdnav-pz view {path})",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            viewer = "none"
     partial = path.with_name(path.name + ".partial")
     stream = stream if stream is not None else new_stream(recording_id)
     sinks: list[Any] = [rr.FileSink(str(partial))]
     try:
-        if viewer == "spawn":
-            stream.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
+        if viewer == "spawn" and started is not None:
+            sinks.append(rr.GrpcSink(started.url))
         elif viewer == "serve":
             sinks.append(rr.GrpcServerSink())
         stream.set_sinks(*sinks, default_blueprint=default_blueprint())
@@ -137,7 +152,7 @@ def has_display(environ: Mapping[str, str] | None = None) -> bool:
 
 
 def _close(stream: rr.RecordingStream) -> None:
-    stream.flush()
+    flush_stream(stream)
     stream.disconnect()
 
 

@@ -1,4 +1,4 @@
-"""Learned humans (``train --human cadrl``): run files, determinism, kill-and-resume, evaluate,
+"""Learned humans (``train --humans cadrl``): run files, determinism, kill-and-resume, evaluate,
 record, the humans' own episodes, and bad input (tiny budgets)."""
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper, human_series
 
 TINY = TINY_TRAIN
-LEARNED = ["--human", "cadrl", "--human-shaping", "dta", "--seed", "3"]
+LEARNED = ["--humans", "cadrl", "--human-shaping", "dta", "--seed", "3"]
 FILES = ("episodes.csv", "evaluation.json", "config.json", "model.pt", "model_human_0.pt")
 
 
@@ -64,14 +64,14 @@ def test_run_directory_has_per_agent_columns_models_and_checkpoint(reference):
     robot, learned = torch.load(reference / "model.pt"), torch.load(reference / "model_human_0.pt")
     assert any(not torch.equal(robot[k], learned[k]) for k in robot)  # two different learners
     config = json.loads((reference / "config.json").read_text())["train"]
-    assert config["human"] == "cadrl" and config["human_shaping"] == "dta"
+    assert config["humans"] == "cadrl" and config["human_shaping"] == "dta"
     evaluation = json.loads((reference / "evaluation.json").read_text())
     rates = evaluation["humans"]["human_0"]
     assert sum(rates[f"{o}_rate"] for o in HUMAN_OUTCOMES) == pytest.approx(1.0)
 
 
 def test_same_seed_same_bytes(reference, tmp_path):
-    config = _tiny_config(human="cadrl", human_shaping="dta")
+    config = _tiny_config(humans="cadrl", human_shaping="dta")
     again = tmp_path / "again"
     Trainer(
         config,
@@ -96,7 +96,7 @@ def test_sigkill_mid_rl_then_resume_gives_the_same_bytes(reference, tmp_path, ep
 
 
 def test_orca_runs_keep_their_files(tmp_path):
-    """``--human orca`` writes no learned-human setting, column, model or checkpoint field."""
+    """``--humans orca`` writes no learned-human setting, column, model or checkpoint field."""
     out = tmp_path / "orca"
     config = _tiny_config(episodes=2, test_episodes=1)
     Trainer(config, out, progress=False).run()
@@ -114,7 +114,7 @@ def test_learned_humans_leave_the_robots_imitation_and_generator_alone(tmp_path)
     # during imitation the humans are ORCA: the robot's demonstrations, its net and its
     # generator are the same as in a run with ORCA humans
     plain = Trainer(_tiny_config(), tmp_path / "a", progress=False)
-    learned = Trainer(_tiny_config(human="cadrl"), tmp_path / "b", progress=False)
+    learned = Trainer(_tiny_config(humans="cadrl"), tmp_path / "b", progress=False)
     plain.imitate()
     learned.imitate()
     for key, tensor in plain.robot.network.state_dict().items():
@@ -127,7 +127,7 @@ def test_learned_humans_leave_the_robots_imitation_and_generator_alone(tmp_path)
 
 def test_each_human_has_its_own_seeded_learner():
     config = _tiny_config(
-        human="cadrl", world=CrowdNavConfig(scenario="circle_crossing", num_humans=3)
+        humans="cadrl", world=CrowdNavConfig(scenario="circle_crossing", num_humans=3)
     )
     trainer = Trainer(config, Path("/nonexistent/unused"), progress=False)
     first = [h.network.state_dict()["layers.0.weight"] for h in trainer.human_learners]
@@ -174,7 +174,7 @@ def test_evaluate_drives_learned_humans_greedily_and_reuse_is_exact(reference, c
     config, policy = load_run(reference)
     learned = load_human_policies(reference, config)
     world = CrowdNavConfig(scenario="circle_crossing", num_humans=2)
-    wide = TrainConfig(world=world, seed=3, human="cadrl")
+    wide = TrainConfig(world=world, seed=3, humans="cadrl")
     two = {"human_0": learned["human_0"], "human_1": learned["human_0"]}
     reused = evaluate_policy(policy, wide, 4, learned=two)
     assert reused == evaluate_policy(policy, wide, 4, learned=two, reuse=False)
@@ -185,7 +185,7 @@ def test_record_marks_and_drives_the_learned_humans(reference, tmp_path):
     from crowdnav_pz.viz.rrd import column, inspect_recording, read_columns
 
     path = tmp_path / "replay.rrd"
-    assert main(["record", str(reference), "--episodes", "1", "--out", str(path)]) == 0
+    assert main(["record", str(reference), "--episodes", "1", "--out", str(tmp_path)]) == 0
     labels = column(read_columns(path), "world/humans/human_0", "Points2D:labels")
     assert "(learned)" in str(labels)
     (summary,) = inspect_recording(path)
@@ -199,7 +199,7 @@ def test_human_subgoal_series_is_pass_behind_each_other_agent():
     from crowdnav_pz.shaping import behind_human
 
     config = TrainConfig(
-        human="cadrl", world=CrowdNavConfig(scenario="circle_crossing", num_humans=3)
+        humans="cadrl", world=CrowdNavConfig(scenario="circle_crossing", num_humans=3)
     )
     series = human_series(config, 1)
     assert series.names == ("behind robot_0", "behind human_0", "behind human_2")
@@ -213,8 +213,8 @@ def test_human_subgoal_series_is_pass_behind_each_other_agent():
 @pytest.mark.parametrize(
     ("changes", "message"),
     [
-        ({"human": "robot"}, "human 'robot' is unknown; accepted: orca, linear, cadrl"),
-        ({"human_shaping": "dta"}, "needs human='cadrl'"),
+        ({"humans": "robot"}, "humans 'robot' is unknown; accepted: orca, linear, cadrl"),
+        ({"human_shaping": "dta"}, "needs humans='cadrl'"),
     ],
 )
 def test_bad_settings_are_refused(changes, message):
@@ -223,7 +223,7 @@ def test_bad_settings_are_refused(changes, message):
 
 
 def test_an_unknown_human_shaping_method_is_refused_when_its_shapers_are_built():
-    config = TrainConfig(human="cadrl", human_shaping="sarsa")
+    config = TrainConfig(humans="cadrl", human_shaping="sarsa")
     with pytest.raises(ValueError, match="shaping method 'sarsa' is unknown; accepted: none, dta"):
         build_human_shapers(config)
 
@@ -231,17 +231,17 @@ def test_an_unknown_human_shaping_method_is_refused_when_its_shapers_are_built()
 def test_bad_cli_input_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "bad"
     assert main(["train", "--human-shaping", "dta", "--out", str(out)]) == 2
-    assert "needs human='cadrl'" in capsys.readouterr().err
-    assert main(["train", "--human", "cadrl", "--num-humans", "0", "--out", str(out)]) == 2
+    assert "needs humans='cadrl'" in capsys.readouterr().err
+    assert main(["train", "--humans", "cadrl", "--num-humans", "0", "--out", str(out)]) == 2
     assert "--num-humans 0 must be >= 1" in capsys.readouterr().err  # as typed
     assert not out.exists()
     with pytest.raises(SystemExit):
-        main(["train", "--human", "robot", "--out", str(out)])
+        main(["train", "--humans", "robot", "--out", str(out)])
     assert "invalid choice" in capsys.readouterr().err
 
 
 def test_trainer_needs_the_humans_shapers(tmp_path):
-    config = _tiny_config(human="cadrl", human_shaping="nrs")
+    config = _tiny_config(humans="cadrl", human_shaping="nrs")
     with pytest.raises(ValueError, match="needs the humans' shapers"):
         Trainer(config, tmp_path / "x", progress=False)
     with pytest.raises(ValueError, match="2 human shaper"):
@@ -252,7 +252,7 @@ def test_training_recordings_mark_the_learned_humans(tmp_path):
     from crowdnav_pz.experiment.recording import training_recorder
     from crowdnav_pz.viz.rrd import column, read_columns
 
-    config = _tiny_config(human="cadrl", episodes=2, test_episodes=1)
+    config = _tiny_config(humans="cadrl", episodes=2, test_episodes=1)
     out = tmp_path / "run"
     record = training_recorder(out, 2, learned=config.learned_humans)
     Trainer(config, out, progress=False, record=record).run()

@@ -73,7 +73,7 @@ IL_SCENARIOS = ("same", "circle_crossing", "square_crossing")  # "paper" needs 1
 BACKENDS = ("local", "ray")
 VIEWERS = ("none", "spawn", "serve")
 WORLD = frozenset({"--scenario", "--num-humans"})
-LEARNED = frozenset({"--human", "--human-shaping"})
+LEARNED = frozenset({"--humans", "--human-shaping"})
 OUT = frozenset({"--out", "--resume"})
 # shaping flag -> (option name in config.json, methods that take it, takes a value)
 SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...], bool]] = {
@@ -260,7 +260,7 @@ def build_template(root: Path) -> Path:
         root / "run_bad_checkpoint", _run_config(shaping="dta", shaping_options=lookahead), True
     )
     (root / "run_bad_checkpoint" / "checkpoint.pt").write_bytes(b"PK\x03\x04 truncated")
-    _write_run(root / "run_cadrl_no_human_model", _run_config(human="cadrl"), model=True)
+    _write_run(root / "run_cadrl_no_human_model", _run_config(humans="cadrl"), model=True)
     experiment = ExperimentConfig(learnings=STORED_LEARNINGS)
     for name in ("exp", "exp_garbage", "exp_unchecked", "exp_bad", "exp_no_record", "exp_dir"):
         (root / name).mkdir()
@@ -507,7 +507,7 @@ def rollout_valid(draw: st.DrawFn) -> dict[str, str | None]:
         _maybe(draw, options, "--num-humans", "1")
     else:
         _maybe(draw, options, "--num-humans", st.integers(1, 6).map(str))
-    _maybe(draw, options, "--human", st.sampled_from(["orca", "linear"]))
+    _maybe(draw, options, "--humans", st.sampled_from(["orca", "linear"]))
     return options
 
 
@@ -529,7 +529,7 @@ ROLLOUT_PIECES: dict[str, PieceMaker] = {
     "paper_many": _humans(["paper"], 2, 2**63),
     "crowded": _humans(SCENARIOS[1:], 300, 3000),  # never fit: refused at reset
     "scenario_choice": _value("--scenario", bad_choice(SCENARIOS)),
-    "human_choice": _value("--human", bad_choice(("orca", "linear"))),
+    "human_choice": _value("--humans", bad_choice(("orca", "linear"))),
     **COMMON,
 }
 
@@ -591,7 +591,7 @@ def train_valid(draw: st.DrawFn, out: bool = True) -> dict[str, str | None]:
                 _maybe(draw, options, flag, value)
     human = draw(st.sampled_from([None, *HUMANS]))
     if human is not None:
-        options["--human"] = human
+        options["--humans"] = human
     shapings = SHAPINGS if human == "cadrl" else ("none",)
     _maybe(draw, options, "--human-shaping", st.sampled_from(shapings))
     _maybe(draw, options, "--human-model", st.sampled_from(HUMAN_MODELS))
@@ -633,7 +633,7 @@ def _human_shaping_without_learners(draw: st.DrawFn) -> Piece:
     options: dict[str, str | None] = {"--human-shaping": draw(st.sampled_from(["dta", "nrs"]))}
     human = draw(st.sampled_from([None, "orca", "linear"]))
     if human is not None:
-        options["--human"] = human
+        options["--humans"] = human
     return Piece(options, ("human_shaping", "--human-shaping"), LEARNED)
 
 
@@ -642,7 +642,7 @@ def _train_choice(draw: st.DrawFn) -> Piece:
         st.sampled_from(
             [
                 ("--shaping", SHAPINGS, SHAPING),
-                ("--human", HUMANS, LEARNED),
+                ("--humans", HUMANS, LEARNED),
                 ("--human-shaping", SHAPINGS, LEARNED),
                 ("--human-model", HUMAN_MODELS, frozenset()),
                 ("--epsilon-schedule", EPSILON_SCHEDULES, frozenset()),
@@ -767,7 +767,7 @@ def test_damaged_stored_run_settings_are_rejected_naming_the_file(
         argv = {
             "train": ["train", "--out", str(run), "--resume", "--no-progress"],
             "evaluate": ["evaluate", str(run), "--no-progress"],
-            "record": ["record", str(run), "--out", str(root / "new.rrd")],
+            "record": ["record", str(run), "--out", str(root / "new")],
         }[command]
         before = snapshot(root)
         with guards():
@@ -828,7 +828,7 @@ def evaluate_valid(draw: st.DrawFn) -> dict[str, str | None]:
 
 @st.composite
 def record_valid(draw: st.DrawFn) -> dict[str, str | None]:
-    options: dict[str, str | None] = {"<run>": f"{ARENA}/run", "--out": f"{ARENA}/new.rrd"}
+    options: dict[str, str | None] = {"<run>": f"{ARENA}/run", "--out": f"{ARENA}/new"}
     _maybe(draw, options, "--episodes", st.integers(1, 2**63).map(str))
     _maybe(draw, options, "--viewer", "none")
     return options
@@ -844,12 +844,8 @@ def _rrd(names: st.SearchStrategy[str]) -> PieceMaker:
 
 RECORD_PIECES: dict[str, PieceMaker] = {
     **RUN_PIECES,
-    "out_suffix": _rrd(
-        st.from_regex(r"\A[a-z]{1,6}(\.[a-z0-9]{0,4}){0,2}\Z").filter(
-            lambda name: not name.endswith(".rrd")
-        )
-    ),
-    "out:a_directory": _rrd(st.sampled_from(["dir.rrd", "emptydir", "run"])),
+    # --out is a folder (a .rrd name is the old form, a file): a file, or under one, is refused
+    "out:a_file": _rrd(st.sampled_from(["afile", "afile/sub", "run/config.json"])),
     "out:no_parent": _rrd(st.sampled_from(["nodir/x.rrd", "afile/x.rrd"])),
     "out_missing": lambda draw: Piece({}, ("--out",), frozenset({"--out"})),
     "viewer_choice": _value("--viewer", bad_choice(VIEWERS)),
@@ -1177,7 +1173,7 @@ FOUND_BUGS = [
         id="evaluate-wrong-model-multiline-message",
     ),
     pytest.param(
-        ["record", f"{ARENA}/run_model_wrong", "--out", f"{ARENA}/x.rrd"],
+        ["record", f"{ARENA}/run_model_wrong", "--out", f"{ARENA}/x"],
         [f"{ARENA}/run_model_wrong"],
         id="record-wrong-model-multiline-message",
     ),
@@ -1212,7 +1208,7 @@ def test_train_config_takes_the_given_values(
         expected = _int(options, option) if option in options else getattr(defaults, name)
         assert getattr(config, name) == expected, option
     for option in (
-        "--human", "--human-shaping", "--human-model", "--epsilon-schedule", "--il-scenario",
+        "--humans", "--human-shaping", "--human-model", "--epsilon-schedule", "--il-scenario",
         "--value-target",
     ):  # fmt: skip
         name = option[2:].replace("-", "_")

@@ -148,7 +148,7 @@ def test_cli_default_rollout_orca_human_avoids_the_straight_robot(capsys):
     fields = dict(item.split("=") for item in capsys.readouterr().out.split())
     assert fields["outcome"] == "success"  # the ORCA human steps aside
     assert float(fields["min_separation"].rstrip("m")) >= 0.0
-    assert main(["rollout", "--human", "linear"]) == 0  # two straight walkers collide
+    assert main(["rollout", "--humans", "linear"]) == 0  # two straight walkers collide
     assert "outcome=collision" in capsys.readouterr().out
 
 

@@ -283,7 +283,9 @@ def test_aggregation_of_hand_made_runs(tmp_path):
     record = results_record(result)
     assert record["methods"]["b"]["metrics"]["total_reward"]["standard_error"] is None
     assert record["methods"]["dta"]["first_reach"]["episodes"] == [2, None]
-    assert "| CADRL+DTA | 2 | 0.50 ± 0.50 | 0.5 | 17.5 ± 7.5 | 17.2 |" in table_markdown(result)
+    table = table_markdown(result)
+    assert "| CADRL+DTA | `runs/dta_seed*` | 2 | 0.50 ± 0.50 | 0.5 | 17.5 ± 7.5 | 17.2 |" in table
+    assert "none is CADRL, dta CADRL+DTA" in table
     assert "reached in 1/2: 2 ± n/a" in table_markdown(result)
     rows = list(csv.DictReader(io.StringIO(table_csv(result))))
     assert rows[1]["total_reward_se"] == "" and rows[1]["success_rate_paper"] == ""
@@ -353,7 +355,10 @@ def test_a_methods_label_says_what_its_switched_option_ends_up_as(tmp_path):
     run = _hand_made_run(tmp_path / "r", [0.0, 0.1], [25.0, 20.0], _evaluation(1.0, 10.0, 0.0, 0.3))
     labels = {robust.methods[0]: robust.method_label(robust.methods[0])}
     result = aggregate({robust.methods[0]: [run]}, window=1, labels=labels)
-    assert "| CADRL+DTA (learn_from_demonstrations off) | 1 |" in table_markdown(result)
+    assert (
+        "| CADRL+DTA (learn_from_demonstrations off) | `runs/dta+learn_from_demonstrations_seed*` "
+        "| 1 |" in table_markdown(result)
+    )
     assert "preset" not in table_markdown(result)  # the paper's preset goes unnamed
     assert "Preset: robust (experiment.json)." in table_markdown(
         dataclasses.replace(result, preset="robust"))  # fmt: skip

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -299,8 +300,9 @@ def test_record_every_writes_one_file_per_checkpoint_segment(tmp_path: Path) -> 
 
 
 def test_record_cli(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "replay.rrd"
-    assert main(["record", str(trained), "--episodes", "2", "--out", str(out)]) == 0
+    folder = tmp_path / "made" / "replay"  # --out is a folder, made if needed
+    out = folder / "replay.rrd"
+    assert main(["record", str(trained), "--episodes", "2", "--out", str(folder)]) == 0
     summaries = inspect_recording(out)
     evaluation = json.loads((trained / "evaluation.json").read_text())
     assert len(summaries) == 2
@@ -311,11 +313,27 @@ def test_record_cli(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     assert len(values) == sum(s.steps for s in summaries) and all(map(math.isfinite, values))
     assert "recorded 2 episode(s)" in capsys.readouterr().out
     before = out.read_bytes()
-    assert main(["record", str(trained), "--episodes", "1", "--out", str(out)]) == 2
+    assert main(["record", str(trained), "--episodes", "1", "--out", str(folder)]) == 2
     assert f"--out {out} exists; pass --force to replace it" in capsys.readouterr().err
     assert out.read_bytes() == before  # nothing lost
-    assert main(["record", str(trained), "--episodes", "1", "--out", str(out), "--force"]) == 0
+    assert main(["record", str(trained), "--episodes", "1", "--out", str(folder), "--force"]) == 0
     assert len(inspect_recording(out)) == 1
+    capsys.readouterr()
+    assert main(["inspect", str(folder)]) == 0  # a record folder names its recording
+    assert "1 episode(s)" in capsys.readouterr().out
+
+
+def test_record_out_as_a_file_name_still_works_and_warns(trained: Path, tmp_path: Path) -> None:
+    out = tmp_path / "old.rrd"  # the form before 0.2
+    with pytest.warns(FutureWarning, match="--out is a folder now"):
+        assert main(["record", str(trained), "--episodes", "1", "--out", str(out)]) == 0
+    assert len(inspect_recording(out)) == 1 and sorted(p.name for p in tmp_path.iterdir()) == [
+        "old.rrd"
+    ]
+    with pytest.warns(FutureWarning):
+        arguments = ["record", str(trained), "--episodes", "1", "--out", str(out), "--pictures"]
+        assert main([*arguments, "--force"]) == 0
+    assert (tmp_path / "episode_0.gif").is_file()  # next to the file
 
 
 @pytest.mark.parametrize(
@@ -324,10 +342,11 @@ def test_record_cli(trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture
         (["inspect", "{tmp}/missing.rrd"], "no such recording file"),
         (["inspect", "{tmp}/text.rrd"], "not a readable rerun recording"),
         (["inspect", "{tmp}/foreign.rrd"], "not a crowdnav-pz recording"),
-        (["record", "{tmp}/nowhere", "--out", "{tmp}/x.rrd"], "no such run directory"),
+        (["record", "{tmp}/nowhere", "--out", "{tmp}/x"], "no such run directory"),
+        (["record", "{run}", "--out", "{tmp}/text.rrd/x"], "is not a directory"),
+        (["record", "{run}", "--out", "{tmp}/text.rrd"], "exists; pass --force"),
         (["record", "{run}", "--out", "{tmp}/no/dir/x.rrd"], "does not exist"),
-        (["record", "{run}", "--out", "{tmp}/x.txt"], "must end in .rrd"),
-        (["record", "{run}", "--out", "{tmp}/x.rrd", "--episodes", "0"], "must be >= 1"),
+        (["record", "{run}", "--out", "{tmp}/x", "--episodes", "0"], "must be >= 1"),
         (["train", "--out", "{tmp}/r", "--record-every", "0"], "--record-every 0"),
     ],
 )
@@ -348,7 +367,7 @@ def test_bad_input(
     assert main(arguments) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
-    assert not (tmp_path / "x.rrd").exists()
+    assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x").exists()
 
 
 def test_output_never_overwritten_by_a_failed_recording(trained: Path, tmp_path: Path) -> None:
@@ -420,8 +439,8 @@ def test_evaluate_and_record_replay_a_shaped_lookahead_run(
     text = capsys.readouterr().out
     printed = json.loads(text[: text.rindex("}") + 1])
     assert {k: printed[k] for k in printed} == {k: stored[k] for k in printed}
-    out = tmp_path / "replay.rrd"
-    assert main(["record", str(run), "--episodes", "2", "--out", str(out)]) == 0
+    out = tmp_path / "replay" / "replay.rrd"
+    assert main(["record", str(run), "--episodes", "2", "--out", str(out.parent)]) == 0
     summaries = inspect_recording(out)
     assert {s.steps for s in summaries} == {round(stored["navigation_time"] / 0.25)}
     potentials = column(read_columns(out), "metrics/potential", "Scalars:scalars")
@@ -457,10 +476,10 @@ def test_spawn_without_a_display_warns_once_and_still_writes_the_file(
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     monkeypatch.setattr("sys.platform", "linux")
-    out = tmp_path / "headless.rrd"
+    out = tmp_path / "replay.rrd"
     with pytest.warns(RuntimeWarning, match="no display for a viewer") as caught:
         code = main(
-            ["record", str(trained), "--episodes", "1", "--out", str(out), "--viewer", "spawn"]
+            ["record", str(trained), "--episodes", "1", "--out", str(tmp_path), "--viewer", "spawn"]
         )
     assert code == 0
     assert len(inspect_recording(out)) == 1
@@ -470,22 +489,39 @@ def test_spawn_without_a_display_warns_once_and_still_writes_the_file(
     assert shown.startswith("crowdnav-pz: warning: ") and shown.count("\n") == 1
 
 
+def test_spawn_with_a_display_that_leads_nowhere_warns_once_and_still_writes_the_file(
+    trained: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the case: DISPLAY is set, but the viewer cannot open a window there
+    import socket
+
+    from crowdnav_pz.viz import spawn
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        monkeypatch.setattr(spawn, "VIEWER_PORT", probe.getsockname()[1])
+    monkeypatch.setenv("DISPLAY", ":99")  # no X server there
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    started = time.monotonic()
+    with pytest.warns(RuntimeWarning, match="no viewer") as caught:
+        code = main(
+            ["record", str(trained), "--episodes", "1", "--out", str(tmp_path), "--viewer", "spawn"]
+        )
+    assert code == 0 and len(inspect_recording(tmp_path / "replay.rrd")) == 1
+    (warning,) = [w for w in caught if "viewer" in str(w.message)]
+    assert "the file is still written" in str(warning.message)
+    assert "\n" not in str(warning.message)
+    assert time.monotonic() - started < spawn.START_TIMEOUT  # no wait for a connection
+
+
 def test_record_pictures_write_a_labelled_gif_and_a_trajectory_png_per_episode(
     trained: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from PIL import Image
 
-    out, pictures = tmp_path / "replay.rrd", tmp_path / "pictures"
-    argv = [
-        "record",
-        str(trained),
-        "--episodes",
-        "2",
-        "--out",
-        str(out),
-        "--pictures",
-        str(pictures),
-    ]
+    out, pictures = tmp_path / "replay.rrd", tmp_path  # --pictures alone: into --out
+    argv = ["record", str(trained), "--episodes", "2", "--out", str(tmp_path), "--pictures"]
     assert main(argv) == 0
     summaries = inspect_recording(out)
     for k, summary in enumerate(summaries):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import socket
 import subprocess
@@ -91,3 +92,62 @@ def test_view_refuses_a_missing_file_and_a_taken_port(
             serve_recording(recording, web_port=port)
     with pytest.raises(ValueError, match="web_port=0 must be a port number"):
         serve_recording(recording, web_port=0)
+
+
+# ------------------------------------------------------------------ --viewer spawn start-up
+
+
+def _fake_rerun(folder: Path, body: str) -> None:
+    """A ``rerun`` executable in ``folder`` running the Python ``body`` (argv as sys.argv)."""
+    script = folder / "rerun"
+    script.write_text(f"#!{sys.executable}\nimport socket, sys, time\n{body}\n")
+    script.chmod(0o755)
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        (
+            "print('Error: no X server here'); sys.exit(3)",
+            "exited at start with status 3: Error: no X server here",
+        ),
+        # opens its port, then fails to open its window: listening is not enough
+        (
+            "s = socket.socket(); s.bind(('127.0.0.1', int(sys.argv[2]))); s.listen()\n"
+            "time.sleep(0.2); print('window failed'); sys.exit(1)",
+            "exited at start with status 1: window failed",
+        ),
+        ("time.sleep(60)", "did not start on port"),
+    ],
+)
+def test_a_viewer_that_cannot_start_is_one_line_and_leaves_nothing_running(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, body: str, expected: str
+) -> None:
+    from crowdnav_pz.viz import spawn
+
+    _fake_rerun(tmp_path, body)
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
+    started = spawn.start_viewer(port=_free_pair(), timeout=3.0)
+    assert started.url is None and started.process is None
+    assert expected in started.failure and "\n" not in started.failure
+
+
+def test_a_viewer_that_listens_and_stays_is_started(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from crowdnav_pz.viz import spawn
+
+    _fake_rerun(
+        tmp_path,
+        "s = socket.socket(); s.bind(('127.0.0.1', int(sys.argv[2]))); s.listen()\ntime.sleep(60)",
+    )
+    monkeypatch.setenv("PATH", f"{tmp_path}{os.pathsep}{os.environ['PATH']}")
+    port = _free_pair()
+    started = spawn.start_viewer(port=port, timeout=10.0)
+    try:
+        assert started.failure is None and started.url == f"rerun+http://127.0.0.1:{port}/proxy"
+        assert started.process is not None and started.process.poll() is None
+        again = spawn.start_viewer(port=port)  # one is there: it is used, none is started
+        assert again.url == started.url and again.process is None
+    finally:
+        spawn._stop(started.process)
