@@ -322,6 +322,12 @@ _SHAPER_OUTCOME = {
 """What a shaper (which knows the robot's three outcomes) is told of a human's ending."""
 
 
+def shaper_outcome(ending: str) -> str:
+    """What a shaper is told of a human's ending (:func:`human_outcome`): ``success``,
+    ``collision`` or ``timeout`` (a human cut by the robot's episode end counts as one)."""
+    return _SHAPER_OUTCOME[ending]
+
+
 @dataclass
 class _TrackLog:
     """A human's own episode while it is played (see :class:`AgentTrack`)."""

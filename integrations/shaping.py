@@ -9,7 +9,9 @@
     envs = ShapedRewardVector(gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=64),
                               "dta", gamma=0.99)
 
-The learner trains on ``reward + F``; ``info["env_reward"]`` holds the env's reward and
+:class:`ShapedParallelEnv` does the same for chosen agents of the PettingZoo parallel env (the
+multi-agent learners: RLlib, :mod:`crowdnav_pz.integrations.rllib`). The learner trains on
+``reward + F``; ``info["env_reward"]`` holds the env's reward and
 ``info["shaping"]`` ``F`` (arrays over worlds for the vector wrapper). ``gamma`` is the
 learner's discount (PPO's ``gamma``), the one for which potential-based shaping keeps the
 optimal policies. Methods: ``dta`` and ``nrs`` (the paper's,
@@ -36,12 +38,21 @@ from typing import Any
 import gymnasium
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorWrapper
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from crowdnav_pz import ROBOT
+from crowdnav_pz.agents.episodes import human_outcome, shaper_outcome
 from crowdnav_pz.shaping import SHAPING_METHODS, DTAShaper, SeriesShaper, make_shaper
 from crowdnav_pz.shaping.distance import GoalDistanceShaper
 from crowdnav_pz.wrappers import outcome_name
 
-__all__ = ["WRAPPER_METHODS", "ShapedReward", "ShapedRewardVector", "shaper_factory"]
+__all__ = [
+    "WRAPPER_METHODS",
+    "ShapedParallelEnv",
+    "ShapedReward",
+    "ShapedRewardVector",
+    "shaper_factory",
+]
 
 WRAPPER_METHODS: tuple[str, ...] = (*SHAPING_METHODS, "distance")
 """Shaping methods the wrappers accept by name."""
@@ -238,3 +249,89 @@ class ShapedRewardVector(VectorWrapper):
         self._ended = ended if restarted is None else ended & ~restarted
         infos = {**infos, "env_reward": rewards, "shaping": shaping}
         return observations, rewards + shaping, terminated, truncated, infos
+
+
+class ShapedParallelEnv(BaseParallelWrapper):
+    """The PettingZoo parallel env with ``F`` added to the rewards of ``agents`` (default the
+    robot; each agent has its own shaper, fed with its own observations).
+
+    A human's episode ends when it reaches its goal (the env parks it) or with the robot's;
+    its shaper is told ``success``, ``collision`` (if it was in the robot's collision) or
+    ``timeout`` (:func:`crowdnav_pz.agents.episodes.human_outcome`, as the CADRL trainer).
+    ``infos[agent]`` gains ``env_reward`` and ``shaping`` for every shaped agent.
+
+    Args:
+        env: ``crowdnav_pz.parallel_env(...)``.
+        shaping: a method of :data:`WRAPPER_METHODS`.
+        agents: the agents to shape (names of ``env.possible_agents``).
+        gamma: the learner's discount, in ``(0, 1]``.
+        **options: the method's options.
+
+    Raises:
+        ValueError: a bad method or option, or an unknown agent.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        shaping: str = "dta",
+        *,
+        agents: tuple[str, ...] | list[str] = (ROBOT,),
+        gamma: float = 0.99,
+        **options: object,
+    ) -> None:
+        super().__init__(env)
+        unknown = [agent for agent in agents if agent not in env.possible_agents]
+        if unknown or not agents:
+            raise ValueError(
+                f"agents={list(agents)!r}: shape some of {', '.join(env.possible_agents)}"
+            )
+        factory = shaper_factory(
+            shaping, gamma=gamma, num_humans=len(env.possible_agents) - 1, **options
+        )
+        self.shapers: dict[str, SeriesShaper] = {agent: factory() for agent in agents}
+        self._observations: dict[str, np.ndarray] = {}
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Reset the env and start every shaper's episode."""
+        observations, infos = self.env.reset(seed=seed, options=options)
+        self._observations = {}
+        for agent, shaper in self.shapers.items():
+            shaper.reset(observations[agent])
+            self._observations[agent] = np.array(observations[agent], copy=True)
+        return observations, infos
+
+    def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
+        """Step the env; each shaped agent's reward is the env's plus its ``F``."""
+        observations, rewards, terminations, truncations, infos = self.env.step(actions)
+        rewards, infos = dict(rewards), dict(infos)
+        robot_info = infos.get(ROBOT)
+        for agent, shaper in self.shapers.items():
+            before = self._observations.get(agent)
+            if before is None or agent not in rewards:
+                continue  # finished earlier
+            if agent == ROBOT:
+                told = infos[agent].get("outcome")
+            else:
+                ending = human_outcome(infos[agent], robot_info, agent)
+                told = None if ending is None else shaper_outcome(ending)
+            done = bool(terminations[agent] or truncations[agent])
+            reward = rewards[agent]
+            shaping = _shaped_step(
+                shaper,
+                before,
+                reward,
+                observations[agent],
+                terminations[agent],
+                truncations[agent],
+                told,
+            )
+            rewards[agent] = reward + shaping
+            infos[agent] = {**infos[agent], "env_reward": reward, "shaping": shaping}
+            if done:
+                del self._observations[agent]
+            else:
+                self._observations[agent] = np.array(observations[agent], copy=True)
+        return observations, rewards, terminations, truncations, infos

@@ -370,3 +370,62 @@ def test_the_vector_wrapper_keeps_its_own_copy_of_the_observations():
     got = [env.step(towards_goal)[4]["shaping"] for env in shaped]
     np.testing.assert_array_equal(got[0], got[1])
     assert (got[0] > 0).all()  # one step of progress towards the goal
+
+
+@pytest.mark.parametrize("method", ["dta", "nrs"])
+def test_parallel_wrapper_shapes_each_chosen_agent_with_its_own_shaper(method):
+    from crowdnav_pz.agents.episodes import human_outcome, shaper_outcome
+    from crowdnav_pz.integrations.shaping import ShapedParallelEnv
+
+    shaped_agents = ("robot_0", "human_1")
+    env = ShapedParallelEnv(crowdnav_pz.parallel_env(**WORLD), method, agents=shaped_agents)
+    plain = crowdnav_pz.parallel_env(**WORLD)
+    factory = shaper_factory(method, gamma=0.99, num_humans=2)
+    orca = ORCAPolicy()
+    rng = np.random.default_rng(5)
+    nonzero, endings = 0, set()
+    manual = {agent: factory() for agent in shaped_agents}  # learning over the episodes
+    for episode in range(4):
+        observations, _ = env.reset(seed=episode)
+        same, _ = plain.reset(seed=episode)
+        for agent, shaper in manual.items():
+            shaper.reset(same[agent])
+        while plain.agents:
+            actions = {agent: orca.act(observations[agent]) for agent in plain.agents}
+            actions["robot_0"] = _towards_goal(rng, observations["robot_0"][None])[0]
+            observations, rewards, terminations, truncations, infos = env.step(actions)
+            nxt, env_rewards, _, _, plain_infos = plain.step(actions)
+            for agent in env_rewards:
+                if agent not in manual:
+                    assert rewards[agent] == env_rewards[agent] and "shaping" not in infos[agent]
+                    continue
+                done = terminations[agent] or truncations[agent]
+                if agent == "robot_0":
+                    told = plain_infos[agent]["outcome"]
+                else:
+                    ending = human_outcome(plain_infos[agent], plain_infos["robot_0"], agent)
+                    told = None if ending is None else shaper_outcome(ending)
+                outcome = told if done else None
+                if done and outcome is None:
+                    outcome = "timeout" if truncations[agent] else "collision"
+                f = manual[agent].step(same[agent], env_rewards[agent], nxt[agent], done,
+                                       outcome=outcome)  # fmt: skip
+                if done:
+                    manual[agent].end_episode(outcome)
+                    endings.add((agent, outcome))
+                assert infos[agent]["env_reward"] == env_rewards[agent]
+                assert infos[agent]["shaping"] == f and rewards[agent] == env_rewards[agent] + f
+                nonzero += f != 0.0
+            same = nxt
+        for agent in shaped_agents:
+            assert env.shapers[agent].summary() == manual[agent].summary()
+    assert nonzero > 0 and ("human_1", "success") in endings
+
+
+def test_parallel_wrapper_refuses_unknown_agents_and_methods():
+    from crowdnav_pz.integrations.shaping import ShapedParallelEnv
+
+    with pytest.raises(ValueError, match="human_7"):
+        ShapedParallelEnv(crowdnav_pz.parallel_env(**WORLD), "dta", agents=("human_7",))
+    with pytest.raises(ValueError, match="accepted"):
+        ShapedParallelEnv(crowdnav_pz.parallel_env(**WORLD), "sarsa")

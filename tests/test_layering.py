@@ -12,7 +12,7 @@ crowdnav_pz.agents         the env, files; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
 crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
-crowdnav_pz.integrations   the env, agents, shaping; gymnasium, stable-baselines3 (optional)
+crowdnav_pz.integrations   the env, agents, shaping; gymnasium, pettingzoo; SB3, RLlib (optional)
 crowdnav_pz.cli            everything but the benchmarks
 crowdnav_pz.benchmarks     everything but the CLI
 =========================  ===================================================================
@@ -55,7 +55,14 @@ THIRD_PARTY = {
         "gymnasium",
     },
     "crowdnav_pz.experiment": {"numpy", "torch", "ray", "tqdm"},
-    "crowdnav_pz.integrations": {"numpy", "gymnasium", "stable_baselines3"},
+    "crowdnav_pz.integrations": {
+        "numpy",
+        "gymnasium",
+        "pettingzoo",
+        "stable_baselines3",
+        "ray",
+        "torch",
+    },
     "crowdnav_pz.cli": None,  # anything
     "crowdnav_pz.benchmarks": None,
 }
