@@ -191,19 +191,22 @@ def load_policies(
     checkpoint: str | os.PathLike[str], env_config: Mapping[str, Any] | None = None
 ) -> dict[str, RLModulePolicy]:
     """The greedy policies of an algorithm checkpoint, by module (``robot``, and ``human``
-    when it has one); no Ray cluster needed.
+    when it has one; a single-agent run's one module is the robot's); no Ray cluster needed.
 
     Raises:
         ValueError: when ``checkpoint`` holds no ``robot`` module.
     """
+    from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.core.rl_module.rl_module import RLModule
 
-    if not module_path(checkpoint, "robot").is_dir():
+    paths = {name: module_path(checkpoint, name) for name in MODULES}
+    if not paths["robot"].is_dir():  # a single-agent run (ORCA humans): RLlib's default module
+        paths["robot"] = module_path(checkpoint, DEFAULT_MODULE_ID)
+    if not paths["robot"].is_dir():
         raise ValueError(f"{checkpoint}: not an RLlib checkpoint with a 'robot' module")
     env = parallel_env(**_world(env_config or {}))
     policies = {}
-    for name in MODULES:
-        path = module_path(checkpoint, name)
+    for name, path in paths.items():
         if path.is_dir():
             agent = ROBOT if name == "robot" else env.possible_agents[-1]
             space = env.action_space(agent)

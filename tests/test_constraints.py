@@ -1,4 +1,5 @@
-"""constraints-dev.txt: the pinned test environment agrees with pyproject.toml's ranges."""
+"""constraints-dev.txt and constraints-rllib.txt: the pinned test environments agree with
+pyproject.toml's ranges."""
 
 from __future__ import annotations
 
@@ -12,9 +13,9 @@ from packaging.version import Version
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _pins() -> dict[str, Version]:
+def _pins(file: str = "constraints-dev.txt") -> dict[str, Version]:
     pins: dict[str, Version] = {}
-    for line in (ROOT / "constraints-dev.txt").read_text().splitlines():
+    for line in (ROOT / file).read_text().splitlines():
         line = line.split("#", 1)[0].strip()
         if not line:
             continue
@@ -41,3 +42,18 @@ def test_every_dependency_of_the_test_environment_is_pinned_inside_its_range() -
     # the CPU wheel the machine holds, and the RVO2 oracle that the README installs apart
     assert pins["torch"] == Version("2.13.0")
     assert pins["pyrvo"] == Version("0.4.3")
+
+
+def test_the_rllib_environment_is_pinned_inside_the_ranges_with_its_own_gymnasium() -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    requirements = project["dependencies"] + project["optional-dependencies"]["rllib"]
+    pins = _pins("constraints-rllib.txt")
+    for text in [*requirements, "pytest>=8"]:
+        requirement = Requirement(text)
+        name = canonicalize_name(requirement.name)
+        assert name in pins, f"{name} ({text}) has no pin in constraints-rllib.txt"
+        assert requirement.specifier.contains(pins[name], prereleases=True), (
+            f"constraints-rllib.txt pins {name}=={pins[name]}, outside pyproject's {text!r}"
+        )
+    assert pins["gymnasium"] == Version("1.2.2")  # what ray[rllib] 2.61 pins
+    assert pins["torch"] == Version("2.13.0")
