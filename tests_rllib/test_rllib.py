@@ -67,17 +67,30 @@ def _returns(results) -> list[dict]:
     return [result["env_runners"]["agent_episode_returns_mean"] for result in results]
 
 
+def _losses(results) -> list[tuple[float, ...]]:
+    return [
+        tuple(
+            float(result["learners"][module][name])
+            for module in ("robot", "human")
+            for name in ("policy_loss", "vf_loss", "entropy")
+        )
+        for result in results
+    ]
+
+
+def _weights_equal(first, second, module: str = "robot") -> bool:
+    state, other = first.get_module(module).state_dict(), second.get_module(module).state_dict()
+    return all(torch.equal(value, other[key]) for key, value in state.items())
+
+
 def test_a_seed_repeats_the_training_and_a_checkpoint_restores_it(tmp_path: Path) -> None:
     algo, results = _train(seed=3)
     again, repeated = _train(seed=3)
-    assert _returns(results) == _returns(repeated)  # the same episodes, the same learning
-    weights = algo.get_module("robot").state_dict()
-    assert all(
-        torch.equal(value, again.get_module("robot").state_dict()[key])
-        for key, value in weights.items()
-    )
-    other, differing = _train(seed=4, iterations=1)
-    assert _returns(differing) != _returns(results[:1])
+    # the same episodes, the same learning: returns, losses and weights
+    assert _returns(results) == _returns(repeated) and _losses(results) == _losses(repeated)
+    assert _weights_equal(algo, again) and _weights_equal(algo, again, "human")
+    other, differing = _train(seed=4, iterations=2)
+    assert _losses(differing) != _losses(results) and not _weights_equal(algo, other)
     checkpoint = tmp_path / "checkpoint"
     algo.save(str(checkpoint))
     restored = ppo_config(WORLD, seed=3, workers=0, **TINY).build_algo()
