@@ -91,6 +91,14 @@ def pyrvo_shared_crowd(observations: np.ndarray, prefs: list[tuple[float, float]
     return np.array([sim.get_agent_velocity(i).to_tuple() for i in range(len(observations))])
 
 
+def preferred_velocities(observations: np.ndarray) -> list[tuple[float, float]]:
+    """The policy's own preferred velocity (tie-break rotation included) of each observation,
+    computed as the policy does: what RVO2 is given, so that both solve the same problem."""
+    obs64 = observations.astype(np.float64)
+    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T
+    return [tuple(pref) for pref in prefs.tolist()]
+
+
 def pyrvo_persistent() -> Callable[[np.ndarray, tuple[float, float]], tuple[float, float]]:
     """One decision in a kept two-agent simulator (CrowdNav's ``ORCA.predict`` while the agent
     count stays the same): move both agents, set the preferred velocities, ``doStep``, read."""
@@ -166,8 +174,7 @@ def measure(
     ``batch`` None calls ``act`` once per row; otherwise ``act_batch`` runs on consecutive
     chunks of ``batch`` rows (``len(observations)`` for one call on everything).
     """
-    obs64 = observations.astype(np.float64)
-    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    prefs = preferred_velocities(observations)
     decisions = len(observations)
 
     chunks = (
@@ -187,7 +194,7 @@ def measure(
 
     def rvo2() -> np.ndarray:
         pairs = zip(observations, prefs, strict=True)
-        return np.array([pyrvo_decision(row, tuple(pref)) for row, pref in pairs])
+        return np.array([pyrvo_decision(row, pref) for row, pref in pairs])
 
     ours = {None: ours_single, 0: ours_numpy}.get(batch, ours_batched)
     difference = float(np.abs(ours() - rvo2()).max())
@@ -242,8 +249,7 @@ def figures(quick: bool = True, scale: float | None = None, repeats: int | None 
         Figure(f"{row.case}, {row.ours_form}", row.ours_us, "us", row.rvo2_us, "pyrvo")
         for row in rows
     ]
-    obs64 = crowd.astype(np.float64)
-    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    prefs = preferred_velocities(crowd)
     shared = best_time(lambda: pyrvo_shared_crowd(crowd, prefs), repeats, calls(20))
     result.append(
         Figure(
@@ -266,11 +272,7 @@ def paper_step_figures(pairs: np.ndarray, repeats: int, calls: Callable[[int], i
     from crowdnav_pz.benchmarks.suite import Figure
 
     decide = pyrvo_persistent()
-    obs64 = pairs.astype(np.float64)
-    prefs = [
-        tuple(pref)
-        for pref in preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T
-    ]
+    prefs = preferred_velocities(pairs)
     step = paper_step_cycle(calls(40))
     best = np.full(3, np.inf)
     for repeat in range(repeats):
@@ -316,8 +318,7 @@ def main() -> None:
         measure("64 decisions, 10 neighbours each", groups, batch=64, number=10),
         measure("crowd of 64, 63 neighbours each", crowd, batch=64, number=3),
     ]
-    obs64 = crowd.astype(np.float64)
-    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T.tolist()
+    prefs = preferred_velocities(crowd)
     shared = best_time(lambda: pyrvo_shared_crowd(crowd, prefs), 7, 20) / len(crowd) * 1e6
     shared_difference = np.abs(POLICY.act_batch(crowd) - pyrvo_shared_crowd(crowd, prefs)).max()
 

@@ -122,7 +122,7 @@ def record_main(namespace: argparse.Namespace) -> int:
     """Run ``record``: replay the run's greedy policy into an ``.rrd`` file."""
     from crowdnav_pz.experiment.recording import RecordingInterrupted, record_run
 
-    out, pictures = _record_outputs(namespace.out, namespace.pictures)
+    out, pictures, make_folder = _record_outputs(namespace.out, namespace.pictures)
     try:
         done = record_run(
             namespace.run,
@@ -131,7 +131,7 @@ def record_main(namespace: argparse.Namespace) -> int:
             namespace.viewer,
             overwrite=namespace.force,
             pictures=pictures,
-            make_folder=out.parent == namespace.out,
+            make_folder=make_folder,
         )
     except RecordingInterrupted as stop:
         print(
@@ -145,8 +145,9 @@ def record_main(namespace: argparse.Namespace) -> int:
     return 0
 
 
-def _record_outputs(out: Path, pictures: Path | None) -> tuple[Path, Path | None]:
-    """``(the .rrd file, the pictures folder or None)`` of ``record --out``/``--pictures``.
+def _record_outputs(out: Path, pictures: Path | None) -> tuple[Path, Path | None, bool]:
+    """``(the .rrd file, the pictures folder or None, whether to make the file's folder)`` of
+    ``record --out``/``--pictures``.
 
     ``--out DIR``: ``DIR/replay.rrd``, the pictures in DIR (or ``--pictures DIR2``); DIR must
     be a folder or makeable (``record_run`` makes it once the run has loaded). ``--out
@@ -163,13 +164,13 @@ def _record_outputs(out: Path, pictures: Path | None) -> tuple[Path, Path | None
             FutureWarning,
             stacklevel=2,
         )
-        folder, file = out.parent, out
+        folder, file, make = out.parent, out, False
     else:
         check_output_directory(out)
-        folder, file = out, out / REPLAY_FILE
+        folder, file, make = out, out / REPLAY_FILE, True
     if pictures is PICTURES_IN_OUT:
         pictures = folder
-    return file, pictures
+    return file, pictures, make
 
 
 def recording_path(path: Path) -> Path:

@@ -180,17 +180,9 @@ class ORCAPolicy:
             ValueError: if the observation is not 1-D of length 9 + 5k, is non-finite, or
                 holds a negative radius or ``v_pref``.
         """
-        if (
-            _compiled is not None
-            and type(observation) is np.ndarray
-            and observation.dtype is _FLOAT32
-            and observation.ndim == 1
-            and observation.flags.c_contiguous
-        ):
-            velocity = np.empty(2, dtype=np.float32)
-            width = observation.shape[0]
-            if _compiled.act_rows(observation, width, self._setup.compiled, velocity) == 1:
-                return velocity
+        velocity = self._act_compiled(observation, 1)
+        if velocity is not None:
+            return velocity
         observation = np.asarray(observation)
         if observation.ndim != 1:
             raise ValueError(
@@ -216,18 +208,30 @@ class ORCAPolicy:
             ValueError: if the array is not 2-D of width 9 + 5k, is non-finite, or holds a
                 negative radius or ``v_pref``.
         """
-        if (
-            _compiled is not None
-            and type(observations) is np.ndarray
-            and observations.dtype is _FLOAT32
-            and observations.ndim == 2
-            and observations.flags.c_contiguous
-        ):
-            batch, width = observations.shape
-            velocity = np.empty((batch, 2), dtype=np.float32)
-            if _compiled.act_rows(observations, width, self._setup.compiled, velocity) == batch:
-                return velocity
+        velocity = self._act_compiled(observations, 2)
+        if velocity is not None:
+            return velocity
         return self._act_batch_numpy(observations)
+
+    def _act_compiled(self, observations: ArrayLike, ndim: int) -> NDArray[np.float32] | None:
+        """The compiled loop's velocities, ``(2,)`` for one observation (``ndim`` 1) or
+        ``(B, 2)`` for a batch (``ndim`` 2); None when it does not take the input (not a
+        float32 C-contiguous array of that rank, or a row it cannot decide): the numpy path
+        then answers, or raises the error that names the bad value."""
+        if (
+            _compiled is None
+            or type(observations) is not np.ndarray
+            or observations.dtype is not _FLOAT32
+            or observations.ndim != ndim
+            or not observations.flags.c_contiguous
+        ):
+            return None
+        rows = observations.shape[0] if ndim == 2 else 1
+        velocity = np.empty((*observations.shape[:-1], 2), dtype=np.float32)
+        width = observations.shape[-1]
+        if _compiled.act_rows(observations, width, self._setup.compiled, velocity) != rows:
+            return None
+        return velocity
 
     def _act_batch_numpy(self, observations: ArrayLike) -> NDArray[np.float32]:
         """:meth:`act_batch` by the numpy kernels (the reference the compiled loop equals)."""
