@@ -219,9 +219,9 @@ class Trainer:
 
     def _prepare_directory(self, resume: bool) -> None:
         record = {"crowdnav_pz_version": __version__, "train": self.config.to_dict()}
+        # resolved: not a symbolic link, not a file; sub/../x leaves no stray sub
+        self.out = check_output_directory(self.out)
         config_path = self.paths[CONFIG_FILE]
-        if self.out.exists() and not self.out.is_dir():
-            raise ValueError(f"--out {self.out} exists and is not a directory")
         occupied = holds_files(self.out)  # a killed writer's temporary file does not count
         if occupied and not resume:
             raise ValueError(
@@ -241,7 +241,6 @@ class Trainer:
             return
         if occupied:
             raise ValueError(f"{self.out} has no config.json: it is not a run directory")
-        check_output_directory(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(config_path, record)
 

@@ -76,7 +76,7 @@ def add_inspect_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_view_arguments(parser: argparse.ArgumentParser) -> None:
     """Register ``view``'s options."""
-    from crowdnav_pz.viz.serve import DEFAULT_WEB_PORT
+    from crowdnav_pz.viz.serve import DEFAULT_WEB_PORT, LOOPBACK
 
     parser.add_argument(
         "recording",
@@ -91,30 +91,54 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> None:
         f"{DEFAULT_WEB_PORT})",
     )
     parser.add_argument(
+        "--bind",
+        default=LOOPBACK,
+        metavar="ADDRESS",
+        help=f"the address both servers listen on (default {LOOPBACK}: this machine "
+        "only; 0.0.0.0 exposes the recording and the viewer to every network the machine is on)",
+    )
+    parser.add_argument(
         "--host",
-        default="localhost",
-        help="the host name printed in the address (default localhost; the servers listen on "
-        "every interface)",
+        default=None,
+        help="the host name printed in the address (default: the --bind address, or "
+        f"{LOOPBACK} for 0.0.0.0)",
     )
 
 
 def view_main(namespace: argparse.Namespace) -> int:
-    """Run ``view``: serve the recording in rerun's web viewer until Ctrl-C."""
+    """Run ``view``: serve the recording in rerun's web viewer until Ctrl-C, SIGTERM or SIGHUP;
+    each stops both servers."""
+    import signal
     import threading
 
-    from crowdnav_pz.viz.serve import serve_recording
+    from crowdnav_pz.viz.serve import is_loopback, serve_recording
 
     recording = recording_path(namespace.recording)
-    served = serve_recording(recording, web_port=namespace.port, host=namespace.host)
-    print(f"serving {served.recording} in rerun's web viewer; open this address in a browser:")
-    print(f"  {served.viewer_url}")
-    print(f"from another machine, forward both ports first: {served.ssh_hint()}")
-    print("Ctrl-C stops", flush=True)
+    stop = threading.Event()
+    handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {number: signal.signal(number, lambda *_: stop.set()) for number in handled}
     try:
-        threading.Event().wait()
-    except KeyboardInterrupt:
-        served.stop()
-        print("crowdnav-pz view: stopped")
+        served = serve_recording(
+            recording, web_port=namespace.port, bind=namespace.bind, host=namespace.host
+        )
+        try:
+            if not is_loopback(namespace.bind):
+                print(
+                    f"crowdnav-pz view: listening on {namespace.bind} (ports {served.web_port} "
+                    f"and {served.data_port}): the recording and the viewer are open to every "
+                    "machine that reaches this address"
+                )
+            print(f"serving {served.recording} in rerun's web viewer; open this address:")
+            print(f"  {served.viewer_url}")
+            print(f"from another machine, forward both ports first: {served.ssh_hint()}")
+            print("Ctrl-C stops", flush=True)
+            stop.wait()
+        finally:
+            served.stop()
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    print("crowdnav-pz view: stopped", flush=True)
     return 0
 
 
@@ -166,8 +190,8 @@ def _record_outputs(out: Path, pictures: Path | None) -> tuple[Path, Path | None
         )
         folder, file, make = out.parent, out, False
     else:
-        check_output_directory(out)
-        folder, file, make = out, out / REPLAY_FILE, True
+        folder = check_output_directory(out)
+        file, make = folder / REPLAY_FILE, True
     if pictures is PICTURES_IN_OUT:
         pictures = folder
     return file, pictures, make

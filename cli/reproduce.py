@@ -196,7 +196,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
     # stored settings (--num-humans alone is valid or not with the stored --scenario)
     if not namespace.resume:
         ExperimentConfig(**requested)
-    check_output_directory(namespace.out)
+    namespace.out = check_output_directory(namespace.out)
     experiment, existing = resolve_experiment(namespace.out, requested, namespace.resume)
     stored = read_aggregation(namespace.out) if existing else {}
     window = namespace.window if namespace.window is not None else stored.get("window", WINDOW)

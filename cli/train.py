@@ -208,7 +208,7 @@ def _headline(metrics: dict[str, Any]) -> str:
 def train_main(namespace: argparse.Namespace) -> int:
     """Run ``train``."""
     config = config_from_arguments(namespace)
-    check_output_directory(namespace.out)  # before the Trainer allocates its replay memory
+    namespace.out = check_output_directory(namespace.out)  # before the replay memory is made
     import torch
 
     from crowdnav_pz.agents.train import Trainer, TrainingInterrupted

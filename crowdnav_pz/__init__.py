@@ -41,9 +41,6 @@ from crowdnav_pz.scenarios import SCENARIOS
 ENV_ID = "crowdnav_pz/CrowdNav-v0"
 """The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``):
 the package's one namespace, as the Gymnasium ids'."""
-DEPRECATED_ENV_ID = "crowdnav/CrowdNav-v0"
-"""The id of releases before 0.2, still registered for one release; making it warns
-(``DeprecationWarning``) and builds the same env."""
 ROBOT_NAV_ID = "crowdnav_pz/RobotNav-v0"
 """Gymnasium id of ``crowdnav_pz.agents.views.RobotNavEnv`` (the robot acts)."""
 HUMAN_NAV_ID = "crowdnav_pz/HumanNav-v0"
@@ -65,11 +62,10 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0+unknown"
 
-for _id, _suffix in ((ENV_ID, ""), (DEPRECATED_ENV_ID, "_deprecated_id")):
-    if _id not in parallel_registry:
-        register("parallel", _id, entry_point=f"crowdnav_pz.crowdnav_v0:parallel_env{_suffix}")
-    if _id not in aec_registry:
-        register("aec", _id, entry_point=f"crowdnav_pz.crowdnav_v0:env{_suffix}")
+if ENV_ID not in parallel_registry:
+    register("parallel", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:parallel_env")
+if ENV_ID not in aec_registry:
+    register("aec", ENV_ID, entry_point="crowdnav_pz.crowdnav_v0:env")
 for _gym_id, _entry_point in GYMNASIUM_IDS.items():
     if _gym_id not in gymnasium.registry:
         gymnasium.register(
@@ -79,7 +75,6 @@ for _gym_id, _entry_point in GYMNASIUM_IDS.items():
         )
 
 __all__ = [
-    "DEPRECATED_ENV_ID",
     "ENV_ID",
     "GYMNASIUM_IDS",
     "HUMAN_NAV_ID",

@@ -657,27 +657,6 @@ def raw_env(config: CrowdNavConfig | None = None, **kwargs: Any) -> AECEnv:
     return parallel_to_aec(parallel_env(config, **kwargs))
 
 
-def _warn_deprecated_id() -> None:
-    warnings.warn(
-        "the PettingZoo id 'crowdnav/CrowdNav-v0' is deprecated and goes in the next release; "
-        "use 'crowdnav_pz/CrowdNav-v0' (crowdnav_pz.ENV_ID)",
-        DeprecationWarning,
-        stacklevel=4,
-    )
-
-
-def parallel_env_deprecated_id(config: CrowdNavConfig | None = None, **kwargs: Any) -> CrowdNavEnv:
-    """:func:`parallel_env` under the old PettingZoo id, with a ``DeprecationWarning``."""
-    _warn_deprecated_id()
-    return parallel_env(config, **kwargs)
-
-
-def env_deprecated_id(config: CrowdNavConfig | None = None, **kwargs: Any) -> AECEnv:
-    """:func:`env` under the old PettingZoo id, with a ``DeprecationWarning``."""
-    _warn_deprecated_id()
-    return env(config, **kwargs)
-
-
 def env(config: CrowdNavConfig | None = None, **kwargs: Any) -> AECEnv:
     """The AEC form with PettingZoo's standard order-enforcing wrapper.
 

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import ROBOT, parallel_env
+from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.files.atomic import atomic_open, check_output_directory, holds_files
 
 TEST_SEED = 1_000_000
@@ -140,7 +141,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     if args.address:
         ray.init(address=args.address, log_to_driver=False)
     else:
-        ray.init(num_cpus=max(2, args.workers + 1), include_dashboard=False, log_to_driver=False)
+        start_local_ray(num_cpus=max(2, args.workers + 1), log_to_driver=False)
     stop = {"requested": False}
     previous = signal.signal(signal.SIGINT, lambda *_: stop.update(requested=True))
     try:

@@ -41,6 +41,7 @@ import torch
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.rundir import EVALUATION_FILE
 from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.experiment.plan import RAY_HINT, ReproduceArgs, run_name
 from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.files.faults import fault_point
@@ -238,7 +239,8 @@ class LocalBackend:
 
 
 class RayBackend:
-    """Ray tasks (``num_cpus=1`` each) on a local instance or a cluster at ``address``.
+    """Ray tasks (``num_cpus=1`` each) on a local instance (on the loopback interface only,
+    :func:`~crowdnav_pz.experiment.local_ray.start_local_ray`) or a cluster at ``address``.
 
     The run directories are written by the tasks: on a multi-node cluster ``--out`` must be
     on a file system every node sees, and every node needs this package installed.
@@ -253,7 +255,7 @@ class RayBackend:
         self._owned = not ray.is_initialized()
         if self._owned:
             if address is None:
-                ray.init(num_cpus=workers, include_dashboard=False)
+                start_local_ray(num_cpus=workers)
             else:
                 ray.init(address=address)
         cpus = int(ray.cluster_resources().get("CPU", 1))

@@ -238,8 +238,7 @@ def diagnose_run(
     run: TrainedRun = load_trained_run(Path(run_dir))
     config = run.config
     rows = read_episodes(run.run_dir)
-    check_output_directory(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_output_directory(out).mkdir(parents=True, exist_ok=True)
 
     world = config.world
     bounds = parallel_env(world).render_bounds

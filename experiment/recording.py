@@ -21,7 +21,7 @@ from crowdnav_pz.agents.config import PHASE_TEST, episode_seed, human_policy
 from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.evaluation import greedy_actors
 from crowdnav_pz.experiment.runs import load_trained_run
-from crowdnav_pz.files.atomic import check_output_directory
+from crowdnav_pz.files.atomic import check_output_directory, remove_stale_temporaries
 
 RECORDINGS = "recordings"
 """Subdirectory of a run directory that ``train --record-every`` writes to."""
@@ -75,8 +75,7 @@ def record_run(
     if out.is_file() and not overwrite:
         raise ValueError(f"--out {out} exists; pass --force to replace it")
     if pictures is not None:
-        pictures = Path(pictures)
-        check_output_directory(pictures, "--pictures")
+        pictures = check_output_directory(Path(pictures), "--pictures")
         taken = [
             pictures / f"episode_{k}.{kind}"
             for k in range(episodes)
@@ -157,8 +156,10 @@ class TrainingRecorder:
     A segment runs from a checkpoint (or the episode a run resumed at) to the next checkpoint:
     ``rl_episodes_<first episode>.rrd`` holds the recorded episodes of ``[first, next multiple
     of segment)``. A segment's file is written atomically when the segment ends (or the run
-    stops, :meth:`close`); a killed run leaves its ``.partial`` file readable, and ``--resume``
-    replays from the checkpoint that began the segment, so it rewrites exactly that file. One
+    stops, :meth:`close`); a killed run leaves the segment's temporary file
+    (``.<name>.<random>.tmp``, readable up to its last whole message), and ``--resume`` removes
+    it and replays from the checkpoint that began the segment, so it rewrites exactly that
+    file. One
     stream per segment instead of one per episode keeps the cost of opening a recording (its
     blueprint, its sinks) off every episode.
 
@@ -217,6 +218,7 @@ class TrainingRecorder:
         self.close()
         self.folder.mkdir(exist_ok=True)
         if self._stream is None:  # one stream for every segment: rerun keeps threads per stream
+            remove_stale_temporaries(self.folder)  # a killed run's cut segment: rewritten now
             self._stream = new_stream(f"{self.folder.parent.name}-training")
         stack = ExitStack()
         stream = stack.enter_context(

@@ -26,14 +26,8 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
     On an error nothing at ``path`` changes and the temporary file is removed.
     """
     path = Path(path)
+    descriptor, temporary = temporary_sibling(path)
     try:
-        descriptor, temporary = tempfile.mkstemp(
-            prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
-        )
-    except OSError as error:
-        raise _write_error(path, error) from None
-    try:
-        os.chmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; a run file is a normal file
         with os.fdopen(
             descriptor, mode, **({} if "b" in mode else {"encoding": "utf-8", "newline": ""})
         ) as handle:
@@ -49,6 +43,26 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO[Any]]:
         if isinstance(error, OSError) and not isinstance(error, FileNotFoundError):
             raise _write_error(path, error) from None
         raise
+
+
+def temporary_sibling(path: Path) -> tuple[int, str]:
+    """``(descriptor, name)`` of a new file next to ``path``, ``.<name>.<random>.tmp``, created
+    exclusively (``mkstemp``: never a fixed name that a planted symlink could redirect) with
+    the permissions of a normal file; an ``OSError`` naming ``path``."""
+    path = Path(path)
+    try:
+        descriptor, temporary = tempfile.mkstemp(
+            prefix=f".{path.name}.", suffix=".tmp", dir=path.parent
+        )
+    except OSError as error:
+        raise _write_error(path, error) from None
+    try:
+        os.chmod(descriptor, 0o666 & ~_umask())  # mkstemp makes 0600; a run file is a normal file
+    except BaseException:
+        os.close(descriptor)
+        os.unlink(temporary)
+        raise
+    return descriptor, temporary
 
 
 def sync(path: Path) -> None:
@@ -80,23 +94,38 @@ def append_text(path: Path, text: str) -> None:
         raise OSError(error.errno, f"could not append to {path} ({reason})") from None
 
 
-def check_output_directory(path: Path, option: str = "--out") -> None:
-    """A ``ValueError`` naming ``option`` unless ``path`` is a directory, or can be made one
-    (its nearest existing ancestor is a writable directory). Nothing is created here."""
+def check_output_directory(path: Path, option: str = "--out") -> Path:
+    """The folder ``path`` names, resolved (symbolic links of its parents followed, ``..``
+    taken away), once it is a directory or can be made one (its nearest existing ancestor is a
+    writable directory); a ``ValueError`` naming ``option`` otherwise. Nothing is created here.
+
+    ``path`` itself may not be a symbolic link, dangling or not: a link planted where a run is
+    to be written would redirect the writes to wherever it points. Make the folder with
+    ``mkdir(parents=True)`` on the returned path: on ``path`` itself, ``sub/../x`` would leave a
+    stray ``sub``.
+    """
     path = Path(path)
-    if path.exists():
-        if not path.is_dir():
+    if path.is_symlink():
+        target = os.readlink(path)
+        state = "" if path.exists() else ", which does not exist"
+        raise ValueError(
+            f"{option} {path} is a symbolic link (to {target}{state}); pass the folder itself"
+        )
+    resolved = path.resolve()
+    if resolved.exists():
+        if not resolved.is_dir():
             raise ValueError(f"{option} {path} exists and is not a directory")
-        if not os.access(path, os.W_OK):
+        if not os.access(resolved, os.W_OK):
             raise ValueError(f"{option} {path}: the directory is not writable")
-        return
-    ancestor = path.parent
+        return resolved
+    ancestor = resolved.parent
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     if not ancestor.is_dir():
         raise ValueError(f"{option} {path}: {ancestor} is not a directory")
     if not os.access(ancestor, os.W_OK):
         raise ValueError(f"{option} {path}: cannot create it in {ancestor} (not writable)")
+    return resolved
 
 
 def is_temporary(path: Path) -> bool:

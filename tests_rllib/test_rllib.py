@@ -15,6 +15,7 @@ import torch
 from ray.rllib.utils.pre_checks.env import check_multiagent_environments
 
 import crowdnav_pz
+from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.integrations.rllib import (
     load_policies,
     make_multi_agent_env,
@@ -30,7 +31,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "rllib_multiagent.p
 
 @pytest.fixture(scope="module", autouse=True)
 def local_ray():
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    start_local_ray(num_cpus=2, log_to_driver=False)
     yield
     ray.shutdown()
 
@@ -164,4 +165,4 @@ def test_the_example_trains_resumes_evaluates_and_records(tmp_path: Path, capsys
         assert len(summaries) == 2
         assert example.main(["record", str(run), "--out", str(replay)]) == 2
     finally:
-        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        start_local_ray(num_cpus=2, log_to_driver=False)

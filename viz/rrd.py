@@ -1,11 +1,12 @@
 """``.rrd`` files: open one for writing (atomically), read one back, summarise its episodes.
 
-Writing goes to ``<name>.partial`` next to the target and is renamed over it when the
-recording closes. When it closes because of an exception (Ctrl-C), the partial file replaces
-the target only if it holds at least one episode (the ones sent before), else it is removed
-and the target stays as it was. A killed writer leaves only the ``.partial`` file, which
-rerun and :class:`rerun.chunk.RrdReader` read up to its last complete message; an existing
-target is never touched before the rename.
+Writing goes to a new temporary file next to the target (``.<name>.<random>.tmp``, created
+exclusively, so that nothing planted in the folder can redirect it) and is renamed over the
+target when the recording closes. When it closes because of an exception (Ctrl-C), the
+temporary file replaces the target only if it holds at least one episode (the ones sent
+before), else it is removed and the target stays as it was. A killed writer leaves only the
+temporary file, which rerun and :class:`rerun.chunk.RrdReader` read up to its last complete
+message; an existing target is never touched before the rename.
 """
 
 from __future__ import annotations
@@ -23,9 +24,16 @@ from typing import Any
 
 import rerun as rr
 
+from crowdnav_pz.files.atomic import temporary_sibling
 from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.viz.blueprint import EPISODES, METRICS, default_blueprint
-from crowdnav_pz.viz.spawn import flush_stream, start_viewer
+from crowdnav_pz.viz.spawn import (
+    ViewerStart,
+    flush_stream,
+    start_grpc_server,
+    start_viewer,
+    stop_process,
+)
 from crowdnav_pz.viz.viewers import VIEWERS
 
 APPLICATION_ID = "crowdnav-pz"
@@ -113,33 +121,61 @@ def recording_file(
                 stacklevel=3,
             )
             viewer = "none"
-    partial = path.with_name(path.name + ".partial")
+    server = None
+    if viewer == "serve":
+        server = start_grpc_server()
+        if server.url is None:
+            raise ValueError(f"{path}: {server.failure}")
+    try:
+        partial = _temporary_sibling(path)
+    except BaseException:
+        _stop_server(server)
+        raise
     stream = stream if stream is not None else new_stream(recording_id)
     sinks: list[Any] = [rr.FileSink(str(partial))]
     try:
         if viewer == "spawn" and started is not None:
             sinks.append(rr.GrpcSink(started.url))
-        elif viewer == "serve":
-            sinks.append(rr.GrpcServerSink())
+        elif server is not None:
+            sinks.append(rr.GrpcSink(server.url))
         stream.set_sinks(*sinks, default_blueprint=default_blueprint())
     except Exception as error:  # rerun raises its own kinds for a taken port or a bad path
         stream.disconnect()
         partial.unlink(missing_ok=True)
+        _stop_server(server)
         what = {"none": "cannot open it for writing", "spawn": "cannot start a viewer",
-                "serve": "cannot start the gRPC server"}[viewer]  # fmt: skip
+                "serve": "cannot stream to the gRPC server"}[viewer]  # fmt: skip
         raise ValueError(f"{path}: {what} ({error})") from None
     try:
         yield stream
     except BaseException:
         _close(stream)
+        _stop_server(server)
         if partial.exists() and _holds_episodes(partial):
             os.replace(partial, path)  # an interrupted recording keeps what it finished
         else:
             partial.unlink(missing_ok=True)  # nothing worth keeping: the target stays as it was
         raise
     _close(stream)
+    _stop_server(server)
     fault_point(f"write:{path.name}")
     os.replace(partial, path)
+
+
+def _temporary_sibling(path: Path) -> Path:
+    """A new, empty temporary file next to ``path`` for rerun's file sink to write into before
+    the rename (:func:`crowdnav_pz.files.atomic.temporary_sibling`)."""
+    try:
+        descriptor, name = temporary_sibling(path)
+    except OSError as error:
+        raise ValueError(f"{path}: cannot open it for writing ({error.strerror})") from None
+    os.close(descriptor)
+    return Path(name)
+
+
+def _stop_server(server: ViewerStart | None) -> None:
+    if server is not None and server.process is not None:
+        stop_process(server.process)
 
 
 def has_display(environ: Mapping[str, str] | None = None) -> bool:

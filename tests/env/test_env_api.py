@@ -10,6 +10,8 @@ import warnings
 import numpy as np
 import pettingzoo
 import pytest
+from pettingzoo import aec_registry, parallel_registry
+from pettingzoo.env_registry.exceptions import NamespaceNotFound
 from pettingzoo.test import (
     api_test,
     max_cycles_test,
@@ -70,11 +72,12 @@ def test_registered_with_pettingzoo():
 
 
 @pytest.mark.parametrize("kind", ["parallel", "aec"])
-def test_the_old_pettingzoo_id_still_works_and_warns(kind):
-    with pytest.warns(DeprecationWarning, match="'crowdnav/CrowdNav-v0' is deprecated"):
-        old = pettingzoo.make(kind, "crowdnav/CrowdNav-v0", num_humans=1)
-    new = pettingzoo.make(kind, crowdnav_pz.ENV_ID, num_humans=1)
-    assert type(old) is type(new) and old.possible_agents == new.possible_agents
+def test_only_the_package_namespace_is_registered(kind):
+    """The pre-release alias ``crowdnav/CrowdNav-v0`` is gone: one namespace."""
+    with pytest.raises(NamespaceNotFound, match="'crowdnav'"):
+        pettingzoo.make(kind, "crowdnav/CrowdNav-v0", num_humans=1)
+    ids = parallel_registry.keys() if kind == "parallel" else aec_registry.keys()
+    assert [i for i in ids if "CrowdNav" in i] == [crowdnav_pz.ENV_ID]
 
 
 def _play(env, seed, steps=40):

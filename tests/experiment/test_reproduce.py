@@ -10,6 +10,7 @@ import dataclasses
 import io
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -19,6 +20,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from support import listening_sockets
 
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.rundir import csv_columns, csv_text, write_torch
@@ -26,6 +28,8 @@ from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments
+from crowdnav_pz.experiment.backends import RayBackend
+from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS
 from crowdnav_pz.experiment.plan import QUICK, ExperimentConfig, ReproduceArgs
 from crowdnav_pz.experiment.reports import (
@@ -415,7 +419,7 @@ def test_bad_input_exits_2_with_one_line_and_touches_nothing(
 # ---------------------------------------------------------------------- ray
 def test_ray_backend_is_byte_identical_to_local(experiment, tmp_path):
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    start_local_ray(num_cpus=2, log_to_driver=False)
     try:
         config = ExperimentConfig(methods=("none", "dta"), learnings=1, **BUDGET)
         args = ReproduceArgs(tmp_path / "ray", config, backend="ray", window=3, progress=False)
@@ -428,6 +432,27 @@ def test_ray_backend_is_byte_identical_to_local(experiment, tmp_path):
         for name in ("config.json", "episodes.csv", "evaluation.json"):
             ours = (tmp_path / "ray" / "runs" / run / name).read_bytes()
             assert ours == (experiment / "runs" / run / name).read_bytes(), (run, name)
+
+
+def test_a_local_ray_instance_listens_on_loopback_only():
+    """Every process of the instance the backend starts (GCS, raylet, runtime-env agent,
+    workers, the driver's own servers) listens on 127.0.0.1 only, and nothing after close."""
+    ray = pytest.importorskip("ray")
+    assert not ray.is_initialized()
+    backend = RayBackend(None, 1)
+    try:
+        worker_pid = ray.remote(lambda: os.getpid()).remote()  # by value: no import
+        assert ray.get(worker_pid) != os.getpid()  # a worker is up
+        sockets = listening_sockets(os.getpid())
+    finally:
+        backend.close()
+    assert len(sockets) >= 3  # gcs_server, raylet, its agents and the worker's servers
+    assert {address for address, _ in sockets} == {"127.0.0.1"}, sockets
+    assert not ray.is_initialized()
+    deadline = time.monotonic() + 10
+    while listening_sockets(os.getpid()) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert listening_sockets(os.getpid()) == []
 
 
 # ---------------------------------------------------------------------- Ctrl-C

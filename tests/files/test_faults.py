@@ -137,7 +137,7 @@ def test_sigkill_of_train_then_resume_gives_the_same_bytes(reference, tmp_path, 
     assert resumed.returncode == 0, resumed.stderr
     assert _files(out) == _files(reference)  # no stale temporary file either
     assert _recordings(out) == _recordings(reference)
-    assert not list(out.rglob("*.partial"))
+    assert not list(out.rglob("*.tmp"))
 
 
 # ---------------------------------------------------------------------- SIGKILL of reproduce

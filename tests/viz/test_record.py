@@ -221,7 +221,7 @@ def test_interrupted_recording_keeps_finished_episodes(tmp_path: Path) -> None:
             play_episode(recording, robot, ORCA, seed)
     summaries = inspect_recording(path)
     assert [s.outcome for s in summaries] == ["success", "interrupted"]
-    assert not path.with_name("cut.rrd.partial").exists()
+    assert not list(tmp_path.glob(".cut.rrd.*.tmp"))
     # a killed writer leaves a file without its end: it still reads up to the last whole part
     data = path.read_bytes()
     cut = tmp_path / "killed.rrd"
@@ -376,7 +376,7 @@ def test_output_never_overwritten_by_a_failed_recording(trained: Path, tmp_path:
     with pytest.raises(RuntimeError), recording_file(out):
         raise RuntimeError("before any episode was sent")
     assert out.read_bytes() == b"precious"
-    assert not out.with_name("keep.rrd.partial").exists()
+    assert not list(tmp_path.glob(".keep.rrd.*.tmp"))
     with recording_file(out) as stream:
         stream.log("points", rr.Points2D([[0, 0]]))
     assert "points" in read_columns(out)  # a recording that closes normally replaces it
