@@ -10,7 +10,7 @@ crowdnav_pz (crowdnav_pz)  numpy, gymnasium, pettingzoo: the environment, never 
 crowdnav_pz.files (files)  nothing else: the standard library only
 crowdnav_pz.agents         the env, files; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
-crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pillow, pyarrow
+crowdnav_pz.viz            the env, shaping, files; numpy, rerun(_cli), matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
 crowdnav_pz.integrations   the env, agents, shaping; gymnasium, pettingzoo; SB3, RLlib (optional)
 crowdnav_pz.cli            everything but the benchmarks
@@ -48,6 +48,7 @@ THIRD_PARTY = {
     "crowdnav_pz.viz": {
         "numpy",
         "rerun",
+        "rerun_cli",  # rerun-sdk's own package of the rerun binary (viz/spawn.py)
         "matplotlib",
         "PIL",
         "pyarrow",
