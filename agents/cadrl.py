@@ -46,7 +46,12 @@ from crowdnav_pz.agents.rotation import (  # noqa: F401 - JOINT_SIZE, action_*: 
 )
 from crowdnav_pz.dynamics import advance
 from crowdnav_pz.geometry import as_complex
-from crowdnav_pz.observation import SELF_SIZE, build_observations, split_observation
+from crowdnav_pz.observation import (
+    SELF_SIZE,
+    build_observations,
+    observation_index,
+    split_observation,
+)
 from crowdnav_pz.rewards import RewardConfig
 from crowdnav_pz.transition import StepWork, step_outcome
 
@@ -90,6 +95,16 @@ class ValueNetwork(torch.nn.Module):
         return self.layers(rotated)
 
 
+def _detached_views(network: ValueNetwork) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """``(weight^T, bias)`` of each linear layer, detached views of the parameters (kept on the
+    network: they stay valid while the parameters are updated in place)."""
+    views = network.__dict__.get("_detached")
+    if views is None:
+        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
+        network.__dict__["_detached"] = views
+    return views
+
+
 def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
     """Values of rotated joint states ``(..., 13)`` as float64 ``(...)``, without autograd.
 
@@ -99,10 +114,7 @@ def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
     flat = torch.from_numpy(
         np.ascontiguousarray(rotated, dtype=np.float32).reshape(-1, ROTATED_SIZE)
     )
-    views = network.__dict__.get("_detached")
-    if views is None:
-        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
-        network.__dict__["_detached"] = views
+    views = _detached_views(network)
     hidden = flat
     last = len(views) - 1
     for index, (weight_t, bias) in enumerate(views):
@@ -136,10 +148,7 @@ def _forward(network: ValueNetwork, rotated: torch.Tensor, hidden: list[torch.Te
             MKL's products can depend on the output's alignment); the last, ``(N, 1)``,
             receives the values.
     """
-    views = network.__dict__.get("_detached")
-    if views is None:
-        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
-        network.__dict__["_detached"] = views
+    views = _detached_views(network)
     layer_input = rotated
     last = len(views) - 1
     for index, (weight_t, bias) in enumerate(views):
@@ -450,14 +459,174 @@ class CADRLPolicy:
         self.last_value = float(score[best])
         return self.to_action(velocities[best], own)
 
-    def act_batch(self, observations: np.ndarray) -> np.ndarray:
-        """Greedy actions ``(B, 2)`` for a batch of observations ``(B, 9 + 5 H)``."""
+    def act_batch(
+        self,
+        observations: np.ndarray,
+        world_states: np.ndarray | None = None,
+        agent_index: int = 0,
+    ) -> np.ndarray:
+        """Greedy actions ``(B, 2)`` for a batch of observations ``(B, 9 + 5 H)``: row ``b``'s
+        action is, bit for bit, ``act(observations[b], world_state=world_states[b])`` (tested).
+
+        One :meth:`scores_batch` over all rows (with ``lookahead_shaping``, which scores one
+        observation at a time, a loop of :meth:`scores`). ``world_states`` ``(B, A, 9)``: each
+        row's env full state, needed by ``human_model="orca"``; ``agent_index`` the deciding
+        agent's row in them.
+        """
         observations = np.asarray(observations)
-        if observations.ndim != 2:
+        if observations.ndim != 2 or not math.isfinite(float(observations.sum())):
             raise ValueError(
-                f"act_batch() takes (B, 9 + 5 H) observations, got {observations.shape}"
+                f"act_batch() takes finite (B, 9 + 5 H) observations, got shape "
+                f"{observations.shape}"
             )
-        return np.stack([self.act(row) for row in observations])
+        if len(observations) == 0:
+            return np.zeros((0, 2), dtype=np.float32)
+        if self.lookahead_shaping is not None:
+            return np.stack(
+                [
+                    self.act(
+                        row,
+                        world_state=None if world_states is None else world_states[index],
+                        agent_index=agent_index,
+                    )
+                    for index, row in enumerate(observations)
+                ]
+            )
+        velocities, score = self.scores_batch(observations, world_states, agent_index)
+        best = np.argmax(score, axis=1)
+        chosen = velocities[np.arange(len(best)), best]
+        if self.kinematics == "holonomic":
+            return chosen.astype(np.float32)
+        own = observations[:, :SELF_SIZE].astype(np.float64)
+        return np.stack([self.to_action(v, o) for v, o in zip(chosen, own, strict=True)])
+
+    def scores_batch(
+        self,
+        observations: np.ndarray,
+        world_states: np.ndarray | None = None,
+        agent_index: int = 0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`scores` of ``B`` observations at once: ``(velocities (B, 81, 2), scores (B,
+        81))``, row ``b`` bit for bit ``scores(observations[b], world_states[b])`` (without
+        ``lookahead_shaping``, which :meth:`act_batch` applies row by row).
+
+        The env's physics, reward and the rotated states are computed for all rows in one call
+        each; the network's first three layers run on all ``B x 81 x H`` states in one product
+        each, its last layer (100 -> 1) once per row, on copies laid out as :meth:`scores`
+        lays them out: MKL's product with one output column rounds differently for other row
+        counts (the first three layers give the same bits for any row count, tested).
+        """
+        observations = np.ascontiguousarray(observations, dtype=np.float64)
+        own, others = split_observation(observations)  # (B, 9), (B, H, 5)
+        batch, humans = others.shape[0], others.shape[1]
+        v_pref = float(own[0, 7])
+        radius = float(own[0, 4])
+        if not (np.all(own[:, 7] == v_pref) and np.all(own[:, 4] == radius)):
+            raise ValueError("scores_batch() takes the observations of one agent kind (one v_pref "
+                             "and radius)")  # fmt: skip
+        action_sets = [self._actions(row) for row in own] if self.constrained else None
+        if action_sets is None:
+            actions = self._actions(own[0])
+            velocities = np.broadcast_to(actions.velocities, (batch, *actions.velocities.shape))
+            moving = np.broadcast_to(actions.moving, (batch, len(actions.moving)))
+        else:
+            actions = action_sets[0]
+            velocities = np.stack([a.velocities for a in action_sets])
+            moving = np.stack([a.moving for a in action_sets])
+        dt = self.time_step
+        unicycle = self.kinematics == "unicycle"
+        others_position = others[..., 0:2].view(np.complex128)[..., 0]  # (B, H)
+        if self.human_model == "constant_velocity":
+            others_moving = others[..., 2:4].view(np.complex128)[..., 0]
+        else:
+            others_moving = as_complex(self._predict_orca_batch(world_states, agent_index, batch))
+        position = own[:, 0:2].view(np.complex128)  # (B, 1)
+        outcome = step_outcome(
+            moving,
+            position,
+            own[:, 5:7].view(np.complex128),
+            radius,
+            v_pref,
+            others_position[:, None, :],
+            others_moving[:, None, :],
+            others[:, None, :, 4],
+            time_step=dt,
+            reward=self.reward,
+        )
+        moving_column = moving[..., None]  # (B, 81, 1)
+        if unicycle:
+            theta = np.where(moving_column != 0, np.angle(moving_column), own[:, 8, None, None])
+        else:
+            theta = 0.0
+        moved = advance(others_position, others_moving, dt)
+        to_goal = own[:, 5:7].view(np.complex128) - outcome.position  # (B, 81)
+        rotated = rotated_state(
+            position=outcome.position[..., None],
+            velocity=moving_column,
+            radius=radius,
+            to_goal=to_goal[..., None],
+            v_pref=v_pref,
+            theta=theta,
+            other_position=moved[:, None, :],
+            other_velocity=others_moving[:, None, :],
+            other_radius=others[:, None, :, 4],
+            unicycle=unicycle,
+        )
+        count = moving.shape[1]
+        values = self._values_batch(
+            torch.from_numpy(rotated.reshape(-1, ROTATED_SIZE)), count * humans
+        )
+        values = values.reshape(batch, count, humans)
+        value = values[..., 0] if humans == 1 else _min(values, axis=2)
+        discounted = np.multiply(value, actions.discount, dtype=np.float64)
+        general = outcome.reward + discounted * ~outcome.done  # a final step scores r alone
+        quiet = StepWork.unbuffered().quiet_terms(dt, self.reward)
+        if quiet is None:
+            return velocities, general
+        # the rows whose every candidate is quiet score as scores() does for them
+        calm = ~outcome.reached_goal.any(axis=1) & (
+            _min(outcome.d_min, axis=1) >= self.reward.discomfort_dist
+        )
+        return velocities, np.where(calm[:, None], quiet.total + discounted, general)
+
+    def _predict_orca_batch(
+        self, world_states: np.ndarray | None, agent_index: int, batch: int
+    ) -> np.ndarray:
+        """:meth:`predict_others` with ``human_model="orca"`` for ``B`` worlds, ``(B, H, 2)``."""
+        if world_states is None:
+            raise ValueError("human_model='orca' needs each row's world_state (B, A, 9)")
+        states = np.asarray(world_states, dtype=np.float64)
+        if states.ndim != 3 or len(states) != batch:
+            raise ValueError(f"world_states must be (B={batch}, A, 9), got {states.shape}")
+        agents = states.shape[1]
+        observations = states.reshape(batch, -1).take(observation_index(agents), axis=1)
+        observations = observations.astype(np.float32).reshape(batch, agents, -1)
+        their = np.delete(observations, agent_index, axis=1)
+        assert self.orca is not None
+        replies = self.orca.act_batch(their.reshape(-1, their.shape[-1]))
+        return replies.astype(np.float64).reshape(batch, agents - 1, 2)
+
+    def _values_batch(self, rotated: torch.Tensor, rows: int) -> np.ndarray:
+        """Values ``(N,)`` float32 of rotated states ``(N, 13)``, ``N = B x rows``, with the bits
+        of :func:`_forward` on each block of ``rows`` (see :meth:`scores_batch`)."""
+        views = self.network.__dict__.get("_detached")
+        if views is None:
+            views = [
+                (layer.weight.detach().t(), layer.bias.detach()) for layer in self.network.linears
+            ]
+            self.network.__dict__["_detached"] = views
+        hidden = rotated
+        for weight_t, bias in views[:-1]:
+            hidden = torch.addmm(bias, hidden, weight_t).relu_()
+        weight_t, bias = views[-1]
+        block_in = torch.empty(rows, weight_t.shape[0])
+        block_out = torch.empty(rows, 1)
+        values = np.empty(len(hidden), dtype=np.float32)
+        for start in range(0, len(hidden), rows):
+            block_in.copy_(hidden[start : start + rows])
+            torch.addmm(bias, block_in, weight_t, out=block_out)
+            values[start : start + rows] = block_out.numpy()[:, 0]
+        return values
 
     def reset(self) -> None:
         """Nothing to reset between episodes (the policy is memoryless)."""

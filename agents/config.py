@@ -19,6 +19,7 @@ from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.presets import check_preset
 from crowdnav_pz.agents.rotation import ROTATED_SIZE
 from crowdnav_pz.config import human_name
+from crowdnav_pz.numbers import check_int
 
 if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
     from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
@@ -31,6 +32,8 @@ _DEFAULT_OMITTED: dict[str, Any] = {
     "il_scenario": "same",
     "value_target": "td",
     "preset": "paper",
+    "eval_every": 25,
+    "eval_episodes": 100,
 }
 """Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
 a run that does not use them hold exactly the core settings."""
@@ -49,6 +52,13 @@ PHASE_IL = 1
 PHASE_RL = 2
 PHASE_TEST = 3
 """The phases of a learning, as they enter :func:`episode_seed` (and a checkpoint's ``phase``)."""
+PHASE_EVAL = 4
+"""The greedy evaluations during training (:func:`eval_seeds`), as they enter
+:func:`episode_seed` (never a checkpoint's ``phase``)."""
+MAX_EVAL_EPISODES = 100_000
+"""Largest ``eval_episodes``."""
+MAX_EVAL_EVERY = 10**9
+"""Largest ``eval_every`` (RL episodes)."""
 
 
 @dataclass(frozen=True)
@@ -113,6 +123,11 @@ class TrainConfig:
     """Options of the shaping method, every one recorded (the shaper is built from them)."""
     checkpoint_every: int = 20
     """RL episodes between checkpoints (>= 1)."""
+    eval_every: int = 25
+    """RL episodes between greedy evaluations during training (0: none; also after imitation,
+    at episode 0, and at the end), written to eval.csv."""
+    eval_episodes: int = 100
+    """Held-out scenarios of each evaluation during training (1 .. 100000)."""
     world: CrowdNavConfig = field(default_factory=CrowdNavConfig)
     """The environment."""
 
@@ -131,6 +146,8 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+        check_int("eval_every", self.eval_every, 0, MAX_EVAL_EVERY, unit="RL episodes")
+        check_int("eval_episodes", self.eval_episodes, 1, MAX_EVAL_EPISODES, unit="scenarios")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
         if isinstance(self.world, CrowdNavConfig):
@@ -202,6 +219,14 @@ class TrainConfig:
             return end
         return start + (end - start) / decay * episode
 
+    def eval_points(self) -> tuple[int, ...]:
+        """The RL episodes done at each evaluation during training: 0, K, 2K, ... and
+        ``episodes`` (empty when ``eval_every`` is 0)."""
+        if self.eval_every == 0:
+            return ()
+        points = range(0, self.episodes + 1, self.eval_every)
+        return (*points, *(() if self.episodes in points else (self.episodes,)))
+
     @property
     def il_world(self) -> CrowdNavConfig:
         """The world of the imitation episodes: :attr:`world`, in ``il_scenario`` unless
@@ -230,7 +255,7 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
         of :data:`_DEFAULT_OMITTED` (``human_shaping``, ``il_scenario``, ``value_target``,
-        ``preset``) are left out at their default."""
+        ``preset``, ``eval_every``, ``eval_episodes``) are left out at their default."""
         data = dataclasses.asdict(self)
         for name, default in _DEFAULT_OMITTED.items():
             if data[name] == default:
@@ -265,6 +290,32 @@ class TrainConfig:
 def episode_seed(seed: int, phase: int, episode: int) -> int:
     """The env seed of one episode, derived from the run's seed; independent of history."""
     return int(np.random.SeedSequence([seed, phase, episode]).generate_state(1)[0])
+
+
+def eval_seeds(config: TrainConfig) -> list[int]:
+    """The env seeds of the ``eval_episodes`` held-out scenarios of every evaluation during
+    training: ``episode_seed(seed, PHASE_EVAL, k)`` for ``k = 0, 1, ...``, skipping any that
+    equals a seed of the run's imitation, RL or test episodes (or an earlier evaluation seed),
+    so that the sets are disjoint. The same at every evaluation point, and for every method
+    trained with the same seed and budgets (paired)."""
+    taken = {
+        episode_seed(config.seed, phase, k)
+        for phase, count in (
+            (PHASE_IL, config.il_episodes),
+            (PHASE_RL, config.episodes),
+            (PHASE_TEST, config.test_episodes),
+        )
+        for k in range(count)
+    }
+    seeds: list[int] = []
+    k = 0
+    while len(seeds) < config.eval_episodes:
+        candidate = episode_seed(config.seed, PHASE_EVAL, k)
+        k += 1
+        if candidate not in taken:
+            taken.add(candidate)
+            seeds.append(candidate)
+    return seeds
 
 
 def seed_of(*entropy: int) -> int:

@@ -1,5 +1,13 @@
 """Greedy evaluation of a trained policy and the metrics of its episodes (the paper's, as
-:func:`~crowdnav_pz.agents.episodes.summarise` defines them)."""
+:func:`~crowdnav_pz.agents.episodes.summarise` defines them).
+
+:func:`evaluate_policy` plays the test episodes one after the other (the final test of a
+learning, ``crowdnav-pz evaluate``); :func:`evaluate_batched` plays a list of episodes in
+lockstep in the native vector env (the evaluations during training), every live world's robot
+decided by one :meth:`~crowdnav_pz.agents.cadrl.CADRLPolicy.act_batch` and every fixed human of
+every world by one ``act_batch`` of the humans' policy per step. Both give the same episodes,
+bit for bit (tested).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_pz import parallel_env
+from crowdnav_pz import OUTCOMES, parallel_env
 from crowdnav_pz.agents.cadrl import CADRLPolicy
 from crowdnav_pz.agents.config import PHASE_TEST, TrainConfig, episode_seed, human_policy
 from crowdnav_pz.agents.episodes import (
@@ -15,6 +23,7 @@ from crowdnav_pz.agents.episodes import (
     AgentActor,
     Episode,
     EpisodeCache,
+    HumanPolicy,
     discounted,
     play_episode,
     summarise,
@@ -23,6 +32,7 @@ from crowdnav_pz.agents.linear import LinearPolicy
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.progress import progress_bar
 from crowdnav_pz.files.faults import fault_point
+from crowdnav_pz.vector import CrowdNavVectorEnv
 
 
 def evaluate_policy(
@@ -73,6 +83,119 @@ def evaluate_policy(
     if actors:
         metrics["humans"] = human_metrics(played, config.human_step_discount)
     return metrics
+
+
+def evaluate_batched(
+    policy: CADRLPolicy,
+    config: TrainConfig,
+    seeds: list[int],
+    humans: HumanPolicy | None = None,
+    *,
+    learned: dict[str, CADRLPolicy] | None = None,
+) -> dict[str, Any]:
+    """The metrics of :func:`evaluate_policy` over the greedy episodes from ``seeds`` (one
+    episode each), played in lockstep by :func:`play_batch`.
+
+    An episode is a function of its start state (greedy, frozen policies; see
+    :func:`evaluate_policy`): seeds whose starts are equal are played once and counted for each
+    (in the paper's fixed world every seed gives the one start). No learning, no exploration,
+    no random number drawn: nothing of a learning it runs in changes.
+    """
+    if not seeds:
+        raise ValueError("evaluate_batched() needs at least one seed")
+    humans = humans if humans is not None else human_policy(config)
+    probe = CrowdNavVectorEnv(len(seeds), config.world)
+    probe.reset(seed=list(seeds))
+    starts = probe.world_state.reshape(len(seeds), -1)
+    index_of: dict[bytes, int] = {}
+    distinct: list[int] = []  # the first seed of each distinct start
+    played_as: list[int] = []  # seed k's episode: distinct[played_as[k]]'s
+    for seed, start in zip(seeds, starts, strict=True):
+        key = start.tobytes()
+        if key not in index_of:
+            index_of[key] = len(distinct)
+            distinct.append(seed)
+        played_as.append(index_of[key])
+    episodes = play_batch(policy, config, distinct, humans, learned=learned or {})
+    played = [episodes[index] for index in played_as]
+    return summarise(
+        played, config.step_discount, config.world.time_step, config.world.reward.discomfort_dist
+    )
+
+
+def play_batch(
+    policy: CADRLPolicy,
+    config: TrainConfig,
+    seeds: list[int],
+    humans: HumanPolicy,
+    *,
+    learned: dict[str, CADRLPolicy],
+) -> list[Episode]:
+    """The greedy episodes from ``seeds``, played in lockstep: world ``i`` of a
+    :class:`~crowdnav_pz.vector.CrowdNavVectorEnv` is reset with ``seeds[i]`` and stepped until
+    its robot's episode ends; each step decides the robots of all running worlds in one
+    :meth:`~crowdnav_pz.agents.cadrl.CADRLPolicy.act_batch`, every walking fixed human in one
+    ``humans.act_batch`` and each learned human (by name, greedy) in one ``act_batch`` across
+    worlds. Episode ``i`` equals ``play_episode(env, greedy robot, humans, seeds[i])`` bit for
+    bit (its humans are not tracked: :attr:`Episode.humans` is empty)."""
+    env = CrowdNavVectorEnv(len(seeds), config.world)
+    observations, infos = env.reset(seed=list(seeds))
+    count, agents = len(seeds), env.num_agents
+    needs_state = policy.human_model == "orca" or any(
+        p.human_model == "orca" for p in learned.values()
+    )
+    learned_index = {1 + int(name.rsplit("_", 1)[1]): learned[name] for name in sorted(learned)}
+    fixed_humans = np.array([a not in learned_index for a in range(1, agents)], dtype=bool)
+    running = np.ones(count, dtype=bool)
+    seen: list[list[np.ndarray]] = [[] for _ in range(count)]
+    rewards: list[list[float]] = [[] for _ in range(count)]
+    d_min: list[list[float]] = [[] for _ in range(count)]
+    outcomes: list[str] = [""] * count
+    final: list[np.ndarray | None] = [None] * count
+    actions = np.zeros((count, agents, 2))
+    while running.any():
+        live = np.flatnonzero(running)
+        states = env.world_state[live] if needs_state else None
+        actions[:] = 0.0
+        robot_observations = observations[live, 0]
+        actions[live, 0] = policy.act_batch(robot_observations, states)
+        if agents > 1:
+            walking = infos["live"][live, 1:]  # humans not parked at their goal
+            which = walking & fixed_humans
+            if which.any():
+                rows, columns = np.nonzero(which)
+                replies = humans.act_batch(observations[live[rows], 1 + columns])
+                actions[live[rows], 1 + columns] = replies
+            for agent, human in learned_index.items():
+                acting = np.flatnonzero(walking[:, agent - 1])
+                if len(acting):
+                    actions[live[acting], agent] = human.act_batch(
+                        observations[live[acting], agent],
+                        None if states is None else states[acting],
+                        agent_index=agent,
+                    )
+        for world in live.tolist():
+            seen[world].append(observations[world, 0])
+        observations, step_rewards, _, _, infos = env.step(actions)
+        for world in live.tolist():
+            rewards[world].append(float(step_rewards[world, 0]))
+            d_min[world].append(float(infos["d_min"][world, 0]))
+            outcome = int(infos["outcome"][world])
+            if outcome >= 0:
+                outcomes[world] = OUTCOMES[outcome]
+                final[world] = observations[world, 0].copy()
+                running[world] = False
+    return [
+        Episode(
+            observations=np.stack(seen[world]),
+            final_observation=final[world],
+            rewards=np.array(rewards[world]),
+            shaping=np.zeros(len(rewards[world])),
+            d_min=np.array(d_min[world]),
+            outcome=outcomes[world],
+        )
+        for world in range(count)
+    ]
 
 
 def greedy_actors(policies: dict[str, CADRLPolicy]) -> dict[str, AgentActor]:

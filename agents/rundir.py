@@ -6,19 +6,23 @@ file                holds
 config.json         every setting (``{"crowdnav_pz_version", "train"}``) with a sha256 checksum
 episodes.csv        one row per RL episode (:data:`CSV_COLUMNS`, then the learned humans');
                     an append-only log, synced before each checkpoint
+eval.csv            one row per greedy evaluation during training (:data:`EVAL_COLUMNS`), at
+                    RL episodes 0, K, 2K, ... and the last; append-only like episodes.csv
+                    (absent with ``eval_every=0``)
 checkpoint.pt       everything to continue exactly (format :data:`CHECKPOINT_FORMAT`): phase,
                     episode, networks, optimiser, replay memory, generator, the CSV rows as
-                    text, shaper state, the learned humans' learners
+                    text (and eval.csv's), shaper state, the learned humans' learners
 model.pt            the final value network (state dict)
 model_human_<i>.pt  learned human ``i``'s final value network
 evaluation.json     the greedy test metrics, with a checksum
 ==================  =========================================================================
 
-Every file but ``episodes.csv`` is written atomically (:mod:`crowdnav_pz.files.atomic`).
+Every file but ``episodes.csv`` and ``eval.csv`` is written atomically
+(:mod:`crowdnav_pz.files.atomic`).
 Reading checks integrity and names the file on any problem: JSON files carry a checksum
 (:mod:`crowdnav_pz.files.checked_json`), torch files are zip archives whose every member's
-CRC-32 is checked before ``torch.load`` (weights only), ``episodes.csv`` must begin with exactly
-the rows its checkpoint records.
+CRC-32 is checked before ``torch.load`` (weights only), ``episodes.csv`` and ``eval.csv`` must
+begin with exactly the rows their checkpoint records.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ EPISODES_FILE = "episodes.csv"
 CHECKPOINT_FILE = "checkpoint.pt"
 MODEL_FILE = "model.pt"
 EVALUATION_FILE = "evaluation.json"
+EVAL_FILE = "eval.csv"
 RUN_FILES: tuple[str, ...] = (CONFIG_FILE, EPISODES_FILE, CHECKPOINT_FILE, MODEL_FILE,
                               EVALUATION_FILE)  # fmt: skip
 """A run's files (without the learned humans' models, :func:`human_model_file`)."""
@@ -68,6 +73,22 @@ CSV_COLUMNS: tuple[str, ...] = (
 """Columns of ``episodes.csv``: ``return`` is the unshaped discounted total reward;
 ``shaping_return`` the sum of the shaping terms F, ``subgoals`` the subgoals achieved and
 ``potentials`` the shaper's potential table after the episode (JSON; empty without shaping)."""
+EVAL_COLUMNS: tuple[str, ...] = (
+    "episode",
+    "env_steps",
+    "success",
+    "collision",
+    "timeout",
+    "nav_time",
+    "nav_time_success",
+    "total_reward",
+)
+"""Columns of ``eval.csv``, one row per evaluation during training: ``episode`` the RL
+episodes done, ``env_steps`` the RL environment steps done (the sum of ``episodes.csv``'s
+``steps``; imitation's not counted), then over the ``eval_episodes`` greedy episodes: the
+shares of ``success``, ``collision`` and ``timeout``, ``nav_time`` the mean episode length
+(s, a timeout counts the whole time limit, as the paper), ``nav_time_success`` the mean over
+successes (empty without one), ``total_reward`` the mean discounted unshaped return."""
 CHECKPOINT_FORMAT = 2
 """Version of ``checkpoint.pt``'s layout (2: the episode rows as CSV text)."""
 
@@ -160,6 +181,23 @@ def episode_row(
     }
 
 
+def eval_row(episode: int, env_steps: int, metrics: dict[str, Any]) -> dict[str, str]:
+    """The ``eval.csv`` row (:data:`EVAL_COLUMNS`) of an evaluation after ``episode`` RL episodes
+    and ``env_steps`` RL env steps, from :func:`~crowdnav_pz.agents.episodes.summarise`'s
+    ``metrics``."""
+    success_time = metrics["navigation_time_success"]
+    return {
+        "episode": str(episode),
+        "env_steps": str(env_steps),
+        "success": repr(metrics["success_rate"]),
+        "collision": repr(metrics["collision_rate"]),
+        "timeout": repr(metrics["timeout_rate"]),
+        "nav_time": repr(metrics["navigation_time"]),
+        "nav_time_success": "" if success_time is None else repr(success_time),
+        "total_reward": repr(metrics["total_reward"]),
+    }
+
+
 def csv_text(columns: Sequence[str], rows: Sequence[dict[str, str]], *, header: bool = True) -> str:
     """``episodes.csv`` holding ``rows`` under the header ``columns`` (``header=False``: the
     rows only, to append)."""
@@ -181,13 +219,19 @@ def parse_rows(text: str, source: Path) -> list[dict[str, str]]:
 
 
 def check_episodes_csv(
-    path: Path, columns: Sequence[str], rows: Sequence[dict[str, str]], checkpoint: Path
+    path: Path,
+    columns: Sequence[str],
+    rows: Sequence[dict[str, str]],
+    checkpoint: Path,
+    *,
+    numbered: bool = True,
 ) -> None:
-    """Refuse, with a ``ValueError`` naming ``path``, an ``episodes.csv`` that does not begin
-    with exactly the ``rows`` that ``checkpoint`` records.
+    """Refuse, with a ``ValueError`` naming ``path``, an ``episodes.csv`` (or ``eval.csv``) that
+    does not begin with exactly the ``rows`` that ``checkpoint`` records.
 
     After them it may hold whole rows of the episodes after the checkpoint (a resume replays
-    and rewrites those) and a cut-off last line. A missing file is fine: the resume rewrites it
+    and rewrites those; ``numbered``: each row's first field is its episode, counting on from
+    the recorded rows) and a cut-off last line. A missing file is fine: the resume rewrites it
     from the checkpoint. The file is never changed here.
     """
     if not path.exists():
@@ -218,9 +262,10 @@ def check_episodes_csv(
         ) from None
     for offset, line in enumerate(parsed):
         episode = str(len(rows) + offset)
-        if len(line) != len(columns) or line[0] != episode:
+        if len(line) != len(columns) or (numbered and line[0] != episode):
+            what = f"the row of episode {episode}" if numbered else "a whole row"
             raise ValueError(
-                f"{path}: line {len(rows) + offset + 2} is not the row of episode {episode} "
+                f"{path}: line {len(rows) + offset + 2} is not {what} "
                 f"(the file is damaged or edited); {remedy}"
             )
 
@@ -237,6 +282,25 @@ def read_episodes(run_dir: Path) -> list[dict[str, str]]:
     rows = parse_rows(read_torch(checkpoint, check_checkpoint)["rows"], checkpoint)
     check_episodes_csv(path, columns, rows, checkpoint)
     if path.stat().st_size != len(csv_text(columns, rows).encode("utf-8")):
+        raise ValueError(
+            f"{path}: holds rows after the {len(rows)} recorded in {checkpoint}: the run is not "
+            "finished, or the file was edited"
+        )
+    return rows
+
+
+def read_eval_csv(run_dir: Path) -> list[dict[str, str]]:
+    """The rows of a finished run's ``eval.csv`` (:data:`EVAL_COLUMNS`), checked against its
+    ``checkpoint.pt`` (which records every row): a ``ValueError`` naming the file on any
+    difference, or when the run has no evaluations during training."""
+    run_dir = Path(run_dir)
+    path, checkpoint = run_dir / EVAL_FILE, run_dir / CHECKPOINT_FILE
+    if not path.exists():
+        raise ValueError(f"{path}: no such file (a run with eval_every=0 has none)")
+    load_run_config(run_dir)  # a run directory, its settings checked
+    rows = parse_rows(read_torch(checkpoint, check_checkpoint).get("evaluations", ""), checkpoint)
+    check_episodes_csv(path, EVAL_COLUMNS, rows, checkpoint, numbered=False)
+    if path.stat().st_size != len(csv_text(EVAL_COLUMNS, rows).encode("utf-8")):
         raise ValueError(
             f"{path}: holds rows after the {len(rows)} recorded in {checkpoint}: the run is not "
             "finished, or the file was edited"
@@ -266,6 +330,8 @@ def check_checkpoint(data: Any) -> str | None:
         )
     if not isinstance(data["rows"], str):
         return "its episode rows are not CSV text"
+    if not isinstance(data.get("evaluations", ""), str):
+        return "its evaluation rows are not CSV text"
     return None
 
 

@@ -19,6 +19,16 @@ CrowdNav's procedure as the paper ran it:
 3. **Evaluation**: ``test_episodes`` greedy episodes, no learning
    (:func:`crowdnav_pz.agents.evaluation.evaluate_policy`).
 
+**Evaluation during training** (``eval_every`` K > 0, the default 25): after imitation (RL
+episode 0), after every K-th RL episode and after the last, the greedy robot plays the
+``eval_episodes`` held-out scenarios of :func:`~crowdnav_pz.agents.config.eval_seeds` (the same
+ones at every point; seeds of phase ``PHASE_EVAL``, none equal to a training or test seed) in
+lockstep (:func:`~crowdnav_pz.agents.evaluation.evaluate_batched`), no learning, no
+exploration, learned humans greedy; one row per point goes to ``eval.csv``
+(:data:`~crowdnav_pz.agents.rundir.EVAL_COLUMNS`), appended before the checkpoint that records
+it. It uses its own policy objects on the learners' networks, its own env and no random
+number: ``episodes.csv`` and ``model.pt`` are the same bytes with it on or off (tested).
+
 Each learning agent owns a :class:`~crowdnav_pz.agents.learner.Learner` (network, target,
 optimiser, replay memory, generator, shaper); the :class:`Trainer` plays the episodes and
 hands each learner its own part of them. The files it writes, and the checks made when they
@@ -98,7 +108,10 @@ from crowdnav_pz.agents.config import (
     PHASE_RL,
     TrainConfig,
     episode_seed,
+    eval_seeds,
     human_policy,
+    make_human_policy,
+    make_policy,
 )
 from crowdnav_pz.agents.episodes import (
     AgentActor,
@@ -109,7 +122,7 @@ from crowdnav_pz.agents.episodes import (
     play_episode,
     replay_to_shaper,
 )
-from crowdnav_pz.agents.evaluation import evaluate_policy
+from crowdnav_pz.agents.evaluation import evaluate_batched, evaluate_policy
 from crowdnav_pz.agents.learner import Learner
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.progress import progress_bar
@@ -118,6 +131,8 @@ from crowdnav_pz.agents.rundir import (
     CHECKPOINT_FORMAT,
     CONFIG_FILE,
     EPISODES_FILE,
+    EVAL_COLUMNS,
+    EVAL_FILE,
     EVALUATION_FILE,
     MODEL_FILE,
     RUN_FILES,
@@ -126,6 +141,7 @@ from crowdnav_pz.agents.rundir import (
     csv_columns,
     csv_text,
     episode_row,
+    eval_row,
     human_model_file,
     human_row,
     one_line,
@@ -207,6 +223,10 @@ class Trainer:
         if config.shaping_options.get("shape_lookahead"):
             self.policy.lookahead_shaping = self.shaper.lookahead_shaping
         self.rows: list[dict[str, str]] = []
+        self.eval_rows: list[dict[str, str]] = []
+        """The rows of ``eval.csv`` so far (evaluations during training)."""
+        self._evaluation: tuple[Any, list[int], Any, dict[str, Any]] | None = None
+        """What the evaluations during training play with (built at the first)."""
         self.phase = 0
         self._stop_requested = False
 
@@ -215,6 +235,7 @@ class Trainer:
     def paths(self) -> dict[str, Path]:
         """The run directory's files."""
         names = RUN_FILES + tuple(human_model_file(i) for i in range(len(self.human_learners)))
+        names += (EVAL_FILE,) if self.config.eval_every else ()
         return {name: self.out / name for name in names}
 
     def _prepare_directory(self, resume: bool) -> None:
@@ -246,9 +267,10 @@ class Trainer:
 
     # ------------------------------------------------------------------ checkpoint
     def _checkpoint(self, episode: int) -> None:
-        csv_path = self.paths[EPISODES_FILE]
-        if csv_path.exists():  # on disk before the checkpoint that records its rows
-            sync(csv_path)
+        for name in (EPISODES_FILE, EVAL_FILE):  # on disk before the checkpoint records their rows
+            csv_path = self.paths.get(name)
+            if csv_path is not None and csv_path.exists():
+                sync(csv_path)
         robot = self.robot.state_dict()
         write_torch(
             self.paths[CHECKPOINT_FILE],
@@ -260,6 +282,11 @@ class Trainer:
                 # as text: a list of dicts pickles to other bytes after a resume (shared strings)
                 "rows": csv_text(self.csv_columns, self.rows),
                 "shaper": robot["shaper"],
+                **(
+                    {"evaluations": csv_text(EVAL_COLUMNS, self.eval_rows)}
+                    if self.config.eval_every
+                    else {}
+                ),
                 **(
                     {"humans": [h.state_dict() for h in self.human_learners]}
                     if self.human_learners
@@ -281,6 +308,11 @@ class Trainer:
         self.robot.rng.bit_generator.state = state["rng"]
         self.rows = parse_rows(state["rows"], path)
         check_episodes_csv(self.paths[EPISODES_FILE], self.csv_columns, self.rows, path)
+        if self.config.eval_every:  # a checkpoint of an earlier version records none
+            self.eval_rows = parse_rows(state.get("evaluations", ""), path)
+            check_episodes_csv(
+                self.paths[EVAL_FILE], EVAL_COLUMNS, self.eval_rows, path, numbered=False
+            )
         try:
             self.shaper.load_state_dict(state["shaper"])
         except (KeyError, TypeError, ValueError) as error:
@@ -304,6 +336,9 @@ class Trainer:
     def _write_csv(self) -> None:
         with atomic_open(self.paths[EPISODES_FILE]) as handle:
             handle.write(csv_text(self.csv_columns, self.rows))
+        if self.config.eval_every:
+            with atomic_open(self.paths[EVAL_FILE]) as handle:
+                handle.write(csv_text(EVAL_COLUMNS, self.eval_rows))
 
     # ------------------------------------------------------------------ phases
     def run(self, resume: bool = False) -> dict[str, Any]:
@@ -384,8 +419,12 @@ class Trainer:
             for learner in (self.robot, *self.human_learners):
                 learner.start_reinforcement()
             self.rows = []
+            self.eval_rows = []
         self.robot.sgd.learning_rate = config.rl_learning_rate
         self._write_csv()  # exactly the rows up to the checkpoint
+        points = set(config.eval_points())
+        if start == 0 and 0 in points:
+            self.evaluate_during_training(0)
         bar = progress_bar(
             range(start, config.episodes),
             self.progress,
@@ -427,6 +466,8 @@ class Trainer:
             fault_point("rl.episode")
             self.rows.append(row)
             append_text(self.paths[EPISODES_FILE], csv_text(self.csv_columns, [row], header=False))
+            if episode + 1 in points:
+                self.evaluate_during_training(episode + 1)
             successes = [*successes[-99:], played.outcome == "success"]
             if hasattr(bar, "set_postfix"):
                 bar.set_postfix(
@@ -465,6 +506,24 @@ class Trainer:
                 env.annotate(**values, value=policy.last_value)
 
             return play_episode(env, robot, self.humans, seed, self.shaper, annotate, **extra)
+
+    def evaluate_during_training(self, episode: int) -> dict[str, str]:
+        """The greedy evaluation after ``episode`` RL episodes (see the module docstring):
+        its row is appended to ``eval.csv`` and :attr:`eval_rows`, and returned."""
+        config = self.config
+        if self._evaluation is None:
+            policy = make_policy(config, self.robot.network)  # its own caches, same weights
+            policy.lookahead_shaping = self.policy.lookahead_shaping  # as the final test
+            learned = {h.name: make_human_policy(config, h.network) for h in self.human_learners}
+            self._evaluation = (policy, eval_seeds(config), human_policy(config), learned)
+        policy, seeds, humans, learned = self._evaluation
+        fault_point("evaluation.point")
+        metrics = evaluate_batched(policy, config, seeds, humans, learned=learned)
+        env_steps = sum(int(row["steps"]) for row in self.rows)
+        row = eval_row(episode, env_steps, metrics)
+        self.eval_rows.append(row)
+        append_text(self.paths[EVAL_FILE], csv_text(EVAL_COLUMNS, [row], header=False))
+        return row
 
     def test(self, episodes: int | None = None) -> dict[str, Any]:
         """Greedy evaluation episodes, no learning; the paper's metrics (and the humans')."""

@@ -47,6 +47,8 @@ TRAIN_COUNTS: tuple[str, ...] = (
     "target_update",
     "checkpoint_every",
     "capacity",
+    "eval_every",
+    "eval_episodes",
 )
 """The integer settings of :class:`TrainConfig` offered as ``--<field>``."""
 TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
