@@ -1,0 +1,341 @@
+"""Sample efficiency of learnings, from their evaluation curves, and aggregates with honest
+intervals (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice").
+
+A learning's evaluation curve is its ``eval.csv``: the greedy success rate on the same held-out
+scenarios after ``0, K, 2K, ...`` RL episodes and after the last (:mod:`crowdnav_pz.agents.train`).
+From it, per learning (:func:`learning_scores`):
+
+* ``auc``: the area under the success curve over ``[0, budget]`` RL episodes (trapezoids between
+  evaluation points), divided by ``budget``: in ``[0, 1]``, 1 for a learning that succeeds
+  everywhere from the start;
+* ``reach_0.5`` and ``reach_0.9``: the first evaluation point (RL episodes) whose success is at
+  least 0.5 (0.9); a learning that never gets there is *censored*: its value is ``budget`` and
+  ``censored`` says so;
+* ``final``: the success at the last point.
+
+Across learnings, for a score array ``(runs, tasks)`` (tasks: worlds), the estimators of
+rliable (tested against it): the mean, the median, the interquartile mean (:func:`iqm`, the mean
+of the middle 50 % of all runs and tasks) and the optimality gap (:func:`optimality_gap`, the
+mean shortfall from ``gamma = 1``), each with a 95 % stratified bootstrap interval
+(:func:`interval_estimates`: runs resampled with replacement within each task, percentile
+interval); the probability of improvement ``P(X > Y)`` (:func:`probability_of_improvement`,
+Mann-Whitney's U / (n m) per task, ties counting one half, averaged over tasks) with the interval
+of X and Y resampled independently; performance profiles (:func:`performance_profile`: the share
+of runs whose score exceeds each threshold ``tau``). For paired seeds,
+:func:`minimal_detectable_effect` says which mean paired difference a two-sided paired t-test
+at 5 % would detect with 80 % power given the observed spread.
+
+Every random draw comes from a ``numpy.random.Generator`` the caller seeds; nothing here reads
+files but :func:`read_eval_curve`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from crowdnav_pz.agents.rundir import read_eval_csv
+
+REACH_LEVELS: tuple[float, ...] = (0.5, 0.9)
+"""The success levels of :attr:`LearningScores.reach`."""
+CONFIDENCE = 0.95
+"""Coverage of the bootstrap intervals."""
+BOOTSTRAP_REPS = 20_000
+"""Bootstrap resamples of :func:`interval_estimates` (rliable's default is 50 000)."""
+
+
+@dataclass(frozen=True)
+class EvalCurve:
+    """One learning's evaluation curve."""
+
+    episodes: np.ndarray
+    """RL episodes done at each evaluation point ``(P,)``, increasing, from 0."""
+    success: np.ndarray
+    """Greedy success rate at each point ``(P,)``, in ``[0, 1]``."""
+
+
+@dataclass(frozen=True)
+class LearningScores:
+    """What one learning's evaluation curve says about its sample efficiency."""
+
+    auc: float
+    """Area under the success curve over ``[0, budget]``, divided by ``budget`` (in [0, 1])."""
+    reach: dict[float, int]
+    """Per level of :data:`REACH_LEVELS`: the first RL episode count whose success reaches it
+    (``budget`` when none does)."""
+    censored: dict[float, bool]
+    """Per level: True when the learning never reached it (its ``reach`` is the budget)."""
+    final: float
+    """Success at the last evaluation point."""
+    budget: int
+    """RL episodes of the learning (the last evaluation point)."""
+
+
+def check_curve(episodes: np.ndarray, success: np.ndarray) -> EvalCurve:
+    """An :class:`EvalCurve` of ``episodes`` and ``success`` ``(P,)``, or a ``ValueError``
+    naming what is wrong (not from 0, not increasing, success outside [0, 1], lengths)."""
+    episodes = np.asarray(episodes, dtype=np.int64)
+    success = np.asarray(success, dtype=np.float64)
+    if episodes.ndim != 1 or episodes.shape != success.shape or len(episodes) < 2:
+        raise ValueError(
+            f"an evaluation curve needs >= 2 points of (episode, success), got shapes "
+            f"{episodes.shape} and {success.shape}"
+        )
+    if episodes[0] != 0 or np.any(np.diff(episodes) <= 0):
+        raise ValueError(f"evaluation episodes must start at 0 and increase, got {episodes}")
+    if not np.all(np.isfinite(success)) or np.any((success < 0) | (success > 1)):
+        raise ValueError(f"success rates must lie in [0, 1], got {success}")
+    return EvalCurve(episodes, success)
+
+
+def read_eval_curve(run_dir: Path) -> EvalCurve:
+    """The evaluation curve of a finished run directory (its ``eval.csv``, checked)."""
+    rows = read_eval_csv(Path(run_dir))
+    return check_curve(
+        np.array([int(r["episode"]) for r in rows]), np.array([float(r["success"]) for r in rows])
+    )
+
+
+def learning_scores(curve: EvalCurve, levels: Sequence[float] = REACH_LEVELS) -> LearningScores:
+    """:class:`LearningScores` of one evaluation curve."""
+    episodes, success = curve.episodes, curve.success
+    budget = int(episodes[-1])
+    widths = np.diff(episodes).astype(np.float64)
+    auc = float(np.sum(widths * (success[1:] + success[:-1]) / 2.0) / budget)
+    reach: dict[float, int] = {}
+    censored: dict[float, bool] = {}
+    for level in levels:
+        hits = np.flatnonzero(success >= level)
+        censored[level] = len(hits) == 0
+        reach[level] = budget if censored[level] else int(episodes[hits[0]])
+    return LearningScores(auc, reach, censored, float(success[-1]), budget)
+
+
+# ---------------------------------------------------------------------- aggregate estimators
+def _scores(scores: np.ndarray) -> np.ndarray:
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.ndim == 1:
+        scores = scores[:, None]
+    if scores.ndim != 2 or scores.shape[0] < 1 or scores.shape[1] < 1:
+        raise ValueError(f"scores must be (runs, tasks) with >= 1 of each, got {scores.shape}")
+    if not np.all(np.isfinite(scores)):
+        raise ValueError("scores must be finite")
+    return scores
+
+
+def mean(scores: np.ndarray) -> float:
+    """The mean over runs of each task's scores, averaged over tasks ``(runs, tasks)``."""
+    return float(np.mean(np.mean(_scores(scores), axis=0)))
+
+
+def median(scores: np.ndarray) -> float:
+    """The median over tasks of each task's mean score over runs (rliable's median)."""
+    return float(np.median(np.mean(_scores(scores), axis=0)))
+
+
+def iqm(scores: np.ndarray) -> float:
+    """The interquartile mean of all runs and tasks: the mean after dropping the lowest and
+    the highest ``floor(N / 4)`` of the ``N`` scores."""
+    flat = np.sort(_scores(scores), axis=None)
+    cut = int(0.25 * flat.size)
+    return float(np.mean(flat[cut : flat.size - cut]))
+
+
+def optimality_gap(scores: np.ndarray, gamma: float = 1.0) -> float:
+    """``gamma - mean(min(score, gamma))`` over all runs and tasks: how far below ``gamma``."""
+    return float(gamma - np.mean(np.minimum(_scores(scores), gamma)))
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """``P(X > Y)`` (ties count one half) averaged over tasks, X's and Y's runs ``(runs,
+    tasks)`` unpaired (rliable's: Mann-Whitney's U / (n m) per task)."""
+    x, y = _scores(x), _scores(y)
+    if x.shape[1] != y.shape[1]:
+        raise ValueError(f"x and y need the same tasks, got {x.shape[1]} and {y.shape[1]}")
+    per_task = []
+    for task in range(x.shape[1]):
+        a, b = x[:, task][:, None], y[:, task][None, :]
+        per_task.append(float(np.mean((a > b) + 0.5 * (a == b))))
+    return float(np.mean(per_task))
+
+
+AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {
+    "mean": mean,
+    "median": median,
+    "iqm": iqm,
+    "optimality_gap": optimality_gap,
+}
+"""The aggregate estimators of :func:`interval_estimates`, by name."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate with its bootstrap interval."""
+
+    value: float
+    low: float
+    high: float
+
+    def to_dict(self) -> dict[str, float]:
+        """JSON-ready."""
+        return {"value": self.value, "low": self.low, "high": self.high}
+
+
+def _resample(scores: np.ndarray, rng: np.random.Generator, reps: int) -> np.ndarray:
+    """``reps`` stratified resamples ``(reps, runs, tasks)``: within each task, runs drawn with
+    replacement."""
+    runs, tasks = scores.shape
+    picks = rng.integers(0, runs, size=(reps, runs, tasks))
+    return np.take_along_axis(np.broadcast_to(scores, (reps, runs, tasks)), picks, axis=1)
+
+
+def _interval(values: np.ndarray, confidence: float) -> tuple[float, float]:
+    tail = (1.0 - confidence) / 2.0
+    low, high = np.percentile(values, [100 * tail, 100 * (1 - tail)])
+    return float(low), float(high)
+
+
+def interval_estimates(
+    scores: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    reps: int = BOOTSTRAP_REPS,
+    confidence: float = CONFIDENCE,
+) -> dict[str, Estimate]:
+    """Every estimator of :data:`AGGREGATES` on ``scores`` ``(runs, tasks)`` with its
+    stratified percentile bootstrap interval (``reps`` resamples from ``rng``)."""
+    scores = _scores(scores)
+    samples = _resample(scores, rng, reps)
+    out = {}
+    for name, function in AGGREGATES.items():
+        boot = np.array([function(sample) for sample in samples])
+        out[name] = Estimate(function(scores), *_interval(boot, confidence))
+    return out
+
+
+def improvement_estimate(
+    x: np.ndarray,
+    y: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    reps: int = BOOTSTRAP_REPS,
+    confidence: float = CONFIDENCE,
+) -> Estimate:
+    """:func:`probability_of_improvement` of X over Y with its interval (X's and Y's runs
+    resampled independently, within each task)."""
+    x, y = _scores(x), _scores(y)
+    xs, ys = _resample(x, rng, reps), _resample(y, rng, reps)
+    boot = np.array([probability_of_improvement(a, b) for a, b in zip(xs, ys, strict=True)])
+    return Estimate(probability_of_improvement(x, y), *_interval(boot, confidence))
+
+
+def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """The share of all runs and tasks whose score exceeds each ``tau`` ``(T,)``."""
+    flat = _scores(scores).reshape(-1)
+    taus = np.asarray(taus, dtype=np.float64)
+    return (flat[None, :] > taus[:, None]).mean(axis=1)
+
+
+def performance_profile_band(
+    scores: np.ndarray,
+    taus: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    reps: int = BOOTSTRAP_REPS,
+    confidence: float = CONFIDENCE,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`performance_profile` with its pointwise stratified bootstrap band: ``(profile,
+    low, high)``, each ``(T,)``."""
+    scores = _scores(scores)
+    samples = _resample(scores, rng, reps).reshape(reps, -1)
+    taus = np.asarray(taus, dtype=np.float64)
+    boot = (samples[:, None, :] > taus[None, :, None]).mean(axis=2)  # (reps, T)
+    tail = (1.0 - confidence) / 2.0
+    low, high = np.percentile(boot, [100 * tail, 100 * (1 - tail)], axis=0)
+    return performance_profile(scores, taus), low, high
+
+
+# ---------------------------------------------------------------------- power
+def student_t_cdf(t: float, df: int) -> float:
+    """``P(T <= t)`` for Student's t with an integer ``df >= 1`` (the closed forms of Abramowitz
+    and Stegun 26.7.3-4: finite sums in ``cos(theta)``, ``theta = atan(t / sqrt(df))``)."""
+    theta = math.atan(abs(t) / math.sqrt(df))
+    cosine, sine = math.cos(theta), math.sin(theta)
+    if df % 2:  # odd: (2 / pi) (theta + sin cos (1 + 2/3 cos^2 + ... ))
+        term, total = 1.0, 1.0 if df > 1 else 0.0
+        for k in range(1, (df - 1) // 2):
+            term *= (2 * k) / (2 * k + 1) * cosine**2
+            total += term
+        inside = 2 / math.pi * (theta + (sine * cosine * total if df > 1 else 0.0))
+    else:  # even: sin (1 + 1/2 cos^2 + 1*3/(2*4) cos^4 + ...)
+        term, total = 1.0, 1.0
+        for k in range(1, df // 2):
+            term *= (2 * k - 1) / (2 * k) * cosine**2
+            total += term
+        inside = sine * total
+    return 0.5 + (0.5 * inside if t >= 0 else -0.5 * inside)
+
+
+def student_t_quantile(p: float, df: int) -> float:
+    """The ``p`` quantile of Student's t with ``df`` degrees of freedom, by bisection of
+    :func:`student_t_cdf` (exact to about 1e-12)."""
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"p={p} must lie in (0, 1)")
+    if isinstance(df, bool) or not isinstance(df, int) or df < 1:
+        raise ValueError(f"df={df!r} must be an integer >= 1")
+    if df == 1:
+        return math.tan(math.pi * (p - 0.5))
+    low, high = -1.0, 1.0
+    while student_t_cdf(low, df) > p:
+        low *= 2
+    while student_t_cdf(high, df) < p:
+        high *= 2
+    for _ in range(200):
+        middle = (low + high) / 2
+        if student_t_cdf(middle, df) < p:
+            low = middle
+        else:
+            high = middle
+        if high - low < 1e-13 * max(1.0, abs(middle)):
+            break
+    return (low + high) / 2
+
+
+def minimal_detectable_effect(
+    differences: Sequence[float], *, alpha: float = 0.05, power: float = 0.8
+) -> float:
+    """The mean paired difference that a two-sided paired t-test at ``alpha`` detects with
+    probability ``power``, given the spread of the observed ``differences`` ``(n,)``:
+    ``(t(1 - alpha / 2, n - 1) + t(power, n - 1)) * sd / sqrt(n)`` (the usual approximation;
+    NaN below 2 differences)."""
+    values = np.asarray(differences, dtype=np.float64)
+    n = len(values)
+    if n < 2:
+        return float("nan")
+    sd = float(np.std(values, ddof=1))
+    df = n - 1
+    return (student_t_quantile(1 - alpha / 2, df) + student_t_quantile(power, df)) * sd / math.sqrt(
+        n
+    )
+
+
+def scores_table(
+    scores: Mapping[str, Sequence[LearningScores]],
+) -> dict[str, dict[str, np.ndarray]]:
+    """Per method, the per-learning score arrays ``(runs,)``: ``auc``, ``final``, and
+    ``reach_<level>`` (RL episodes, censored ones at the budget)."""
+    table: dict[str, dict[str, np.ndarray]] = {}
+    for method, learnings in scores.items():
+        columns = {
+            "auc": np.array([s.auc for s in learnings]),
+            "final": np.array([s.final for s in learnings]),
+        }
+        for level in REACH_LEVELS:
+            columns[f"reach_{level}"] = np.array([s.reach[level] for s in learnings], dtype=float)
+            columns[f"censored_{level}"] = np.array([s.censored[level] for s in learnings])
+        table[method] = columns
+    return table

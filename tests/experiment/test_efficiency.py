@@ -1,0 +1,172 @@
+"""Sample-efficiency scores and aggregates: hand-computed cases, and rliable and scipy /
+statsmodels as oracles (test dependencies, never imported by the package)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from rliable import library as rly
+from rliable import metrics
+from scipy import stats
+from statsmodels.stats.power import TTestPower
+
+from crowdnav_pz.experiment.efficiency import (
+    check_curve,
+    improvement_estimate,
+    interval_estimates,
+    iqm,
+    learning_scores,
+    mean,
+    median,
+    minimal_detectable_effect,
+    optimality_gap,
+    performance_profile,
+    performance_profile_band,
+    probability_of_improvement,
+    student_t_cdf,
+    student_t_quantile,
+)
+
+
+def test_learning_scores_by_hand() -> None:
+    curve = check_curve(np.array([0, 25, 50, 75, 100]), np.array([0.0, 0.2, 0.6, 0.9, 1.0]))
+    scores = learning_scores(curve)
+    # trapezoids: 25 (0 + .2) / 2 + 25 (.2 + .6) / 2 + 25 (.6 + .9) / 2 + 25 (.9 + 1) / 2 = 55
+    assert scores.auc == pytest.approx(0.55, abs=1e-15)
+    assert scores.reach == {0.5: 50, 0.9: 75} and scores.censored == {0.5: False, 0.9: False}
+    assert scores.final == 1.0 and scores.budget == 100
+
+
+def test_an_uneven_last_interval_and_censoring() -> None:
+    curve = check_curve(np.array([0, 25, 50, 60]), np.array([0.1, 0.3, 0.5, 0.4]))
+    scores = learning_scores(curve)
+    expected = (25 * 0.4 / 2 + 25 * 0.8 / 2 + 10 * 0.9 / 2) / 60
+    assert scores.auc == pytest.approx(expected, abs=1e-15)
+    assert scores.reach == {0.5: 50, 0.9: 60} and scores.censored == {0.5: False, 0.9: True}
+    assert scores.final == 0.4
+    flat = learning_scores(check_curve(np.array([0, 10]), np.array([1.0, 1.0])))
+    assert flat.auc == 1.0 and flat.reach == {0.5: 0, 0.9: 0}
+
+
+@pytest.mark.parametrize(
+    ("episodes", "success", "message"),
+    [
+        ([0], [0.5], ">= 2 points"),
+        ([0, 10], [0.5], ">= 2 points"),
+        ([5, 10], [0.5, 0.6], "start at 0"),
+        ([0, 10, 10], [0.5, 0.6, 0.7], "increase"),
+        ([0, 10], [0.5, 1.5], r"\[0, 1\]"),
+        ([0, 10], [0.5, float("nan")], r"\[0, 1\]"),
+    ],
+)
+def test_bad_curves_are_refused(episodes: list, success: list, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        check_curve(np.array(episodes), np.array(success))
+
+
+@pytest.fixture
+def scores() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(7)
+    dta = np.clip(rng.normal(0.6, 0.2, size=(12, 3)), 0, 1)
+    cadrl = np.clip(rng.normal(0.5, 0.25, size=(12, 3)), 0, 1)
+    cadrl[0, 0] = dta[0, 0]  # a tie across methods
+    return {"dta": dta, "cadrl": cadrl}
+
+
+def test_point_estimates_equal_rliables(scores: dict[str, np.ndarray]) -> None:
+    for x in scores.values():
+        assert mean(x) == pytest.approx(metrics.aggregate_mean(x), abs=1e-12)
+        assert median(x) == pytest.approx(metrics.aggregate_median(x), abs=1e-12)
+        assert iqm(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
+        assert optimality_gap(x) == pytest.approx(metrics.aggregate_optimality_gap(x), abs=1e-12)
+        taus = np.linspace(0, 1, 21)
+        expected = rly.create_performance_profile({"x": x}, taus, reps=50)[0]["x"]
+        np.testing.assert_allclose(performance_profile(x, taus), expected, atol=1e-12)
+    ours = probability_of_improvement(scores["dta"], scores["cadrl"])
+    theirs = metrics.probability_of_improvement(scores["dta"], scores["cadrl"])
+    assert ours == pytest.approx(theirs, abs=1e-12)
+    assert probability_of_improvement(scores["dta"], scores["dta"]) == 0.5
+
+
+def test_iqm_of_a_small_case_by_hand() -> None:
+    # 8 scores: drop the 2 lowest and 2 highest, mean of 3, 4, 5, 6
+    assert iqm(np.array([[1, 2, 3, 4], [5, 6, 7, 8]]).T.reshape(4, 2)) == 4.5
+    assert optimality_gap(np.array([[0.5], [1.5]])) == 0.25  # 1 - mean(0.5, 1)
+
+
+def test_intervals_agree_with_rliables_stratified_bootstrap(scores: dict) -> None:
+    x = scores["dta"]
+    ours = interval_estimates(x, np.random.default_rng(0), reps=20_000)
+    functions = {
+        "mean": metrics.aggregate_mean,
+        "median": metrics.aggregate_median,
+        "iqm": metrics.aggregate_iqm,
+        "optimality_gap": metrics.aggregate_optimality_gap,
+    }
+    for name, function in functions.items():
+        point, interval = rly.get_interval_estimates(
+            {"x": x},
+            lambda s, f=function: np.array([f(s)]),
+            reps=20_000,
+            random_state=np.random.RandomState(1),
+        )
+        assert ours[name].value == pytest.approx(point["x"][0], abs=1e-12)
+        # two bootstraps of 20 000 resamples: their percentiles agree to Monte-Carlo noise
+        assert ours[name].low == pytest.approx(interval["x"][0][0], abs=0.01), name
+        assert ours[name].high == pytest.approx(interval["x"][1][0], abs=0.01), name
+        assert ours[name].low <= ours[name].value <= ours[name].high
+
+
+def test_improvement_interval_agrees_with_rliable(scores: dict) -> None:
+    ours = improvement_estimate(scores["dta"], scores["cadrl"], np.random.default_rng(0), reps=4000)
+    point, interval = rly.get_interval_estimates(
+        {"p": [scores["dta"], scores["cadrl"]]},
+        lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
+        reps=4000,
+        random_state=np.random.RandomState(1),
+    )
+    assert ours.value == pytest.approx(point["p"][0], abs=1e-12)
+    assert ours.low == pytest.approx(interval["p"][0][0], abs=0.02)
+    assert ours.high == pytest.approx(interval["p"][1][0], abs=0.02)
+
+
+def test_profile_band_contains_the_profile_and_is_seeded(scores: dict) -> None:
+    taus = np.linspace(0, 1, 11)
+    profile, low, high = performance_profile_band(scores["dta"], taus, np.random.default_rng(3))
+    assert np.all(low <= profile + 1e-12) and np.all(profile <= high + 1e-12)
+    again = performance_profile_band(scores["dta"], taus, np.random.default_rng(3))
+    np.testing.assert_array_equal(again[1], low)
+    assert profile[0] == np.mean(scores["dta"] > 0) and profile[-1] == 0.0
+
+
+@pytest.mark.parametrize("df", [1, 2, 3, 4, 5, 9, 10, 49, 200])
+def test_student_t_equals_scipy(df: int) -> None:
+    for p in (0.001, 0.2, 0.5, 0.8, 0.975, 0.999):
+        assert student_t_quantile(p, df) == pytest.approx(stats.t.ppf(p, df), abs=1e-9)
+    for t in (-4.0, -1.0, 0.0, 0.3, 2.0, 10.0):
+        assert student_t_cdf(t, df) == pytest.approx(stats.t.cdf(t, df), abs=1e-12)
+
+
+@pytest.mark.parametrize("n", [10, 20, 50, 100])
+def test_minimal_detectable_effect_is_near_the_exact_power_solution(n: int) -> None:
+    differences = np.random.default_rng(n).normal(0.1, 0.3, size=n)
+    sd = np.std(differences, ddof=1)
+    ours = minimal_detectable_effect(differences)
+    expected = (stats.t.ppf(0.975, n - 1) + stats.t.ppf(0.8, n - 1)) * sd / math.sqrt(n)
+    assert ours == pytest.approx(expected, rel=1e-9)
+    exact = TTestPower().solve_power(nobs=n, alpha=0.05, power=0.8, alternative="two-sided") * sd
+    assert ours == pytest.approx(exact, rel=0.03)  # the approximation, against noncentral t
+    assert math.isnan(minimal_detectable_effect([0.2]))
+
+
+def test_bad_inputs_are_refused() -> None:
+    with pytest.raises(ValueError, match="finite"):
+        mean(np.array([[np.nan]]))
+    with pytest.raises(ValueError, match="same tasks"):
+        probability_of_improvement(np.zeros((3, 2)), np.zeros((3, 1)))
+    with pytest.raises(ValueError, match=r"p=1.0 must lie in \(0, 1\)"):
+        student_t_quantile(1.0, 3)
+    with pytest.raises(ValueError, match="df=0"):
+        student_t_quantile(0.5, 0)
