@@ -318,8 +318,8 @@ def minimal_detectable_effect(
         return float("nan")
     sd = float(np.std(values, ddof=1))
     df = n - 1
-    return (student_t_quantile(1 - alpha / 2, df) + student_t_quantile(power, df)) * sd / math.sqrt(
-        n
+    return (
+        (student_t_quantile(1 - alpha / 2, df) + student_t_quantile(power, df)) * sd / math.sqrt(n)
     )
 
 
@@ -339,3 +339,95 @@ def scores_table(
             columns[f"censored_{level}"] = np.array([s.censored[level] for s in learnings])
         table[method] = columns
     return table
+
+
+# ---------------------------------------------------------------------- a report
+EFFICIENCY_METRICS: tuple[tuple[str, bool], ...] = (
+    ("auc", True),
+    ("final", True),
+    ("reach_0.5", False),
+    ("reach_0.9", False),
+)
+"""The per-learning scores compared, and whether higher is better (the reach episodes: lower;
+a censored learning counts as its budget, which never favours a method for failing)."""
+
+
+def efficiency_report(
+    curves: Mapping[str, Sequence[EvalCurve]],
+    *,
+    seed: int = 0,
+    reps: int = BOOTSTRAP_REPS,
+) -> dict[str, object]:
+    """Every method's scores and aggregates, and every ordered pair of methods compared, as
+    JSON-ready data, from each method's evaluation curves (learning ``i`` of every method
+    has seed ``i``: pairs are formed over the seeds both have).
+
+    Per method and metric of :data:`EFFICIENCY_METRICS`: the per-learning values, the
+    censored count (reach metrics), and :func:`interval_estimates` (scores divided by the
+    budget for the reach metrics, so that all lie in [0, 1]). Per pair (A, B) and metric: the
+    probability of improvement of A over B with its interval (for the reach metrics, of the
+    negated episodes: P(A reaches sooner)), the mean paired difference, the exact or sampled
+    sign-flip p-value (:func:`~crowdnav_pz.experiment.comparisons.sign_flip_p_value`) and the
+    minimal detectable effect at 80 % power. Draws come from ``numpy.random.default_rng(seed)``.
+    """
+    from crowdnav_pz.experiment.comparisons import sign_flip_p_value
+
+    rng = np.random.default_rng(seed)
+    table = scores_table(
+        {
+            method: [learning_scores(c) for c in method_curves]
+            for method, method_curves in curves.items()
+        }
+    )
+    budgets = {
+        method: [int(c.episodes[-1]) for c in method_curves]
+        for method, method_curves in curves.items()
+    }
+    methods: dict[str, object] = {}
+    for method, columns in table.items():
+        entry: dict[str, object] = {"learnings": len(columns["auc"])}
+        for metric, _ in EFFICIENCY_METRICS:
+            values = columns[metric]
+            scaled = values / np.array(budgets[method]) if metric.startswith("reach") else values
+            estimates = interval_estimates(scaled, rng, reps=reps)
+            entry[metric] = {
+                "values": values.tolist(),
+                **(
+                    {"censored": int(columns[f"censored_{metric[6:]}"].sum())}
+                    if metric.startswith("reach")
+                    else {}
+                ),
+                **{name: estimate.to_dict() for name, estimate in estimates.items()},
+            }
+        methods[method] = entry
+    pairs = []
+    names = list(table)
+    for a in names:
+        for b in names:
+            if a == b:
+                continue
+            shared = min(len(table[a]["auc"]), len(table[b]["auc"]))
+            for metric, higher in EFFICIENCY_METRICS:
+                x, y = table[a][metric][:shared], table[b][metric][:shared]
+                sign = 1.0 if higher else -1.0
+                improvement = improvement_estimate(sign * x, sign * y, rng, reps=reps)
+                differences = x - y
+                pairs.append(
+                    {
+                        "a": a,
+                        "b": b,
+                        "metric": metric,
+                        "seeds": shared,
+                        "mean_difference": float(differences.mean()),
+                        "p_value": sign_flip_p_value(differences),
+                        "minimal_detectable_effect": minimal_detectable_effect(differences),
+                        "probability_of_improvement": improvement.to_dict(),
+                    }
+                )
+    return {
+        "confidence": CONFIDENCE,
+        "reps": reps,
+        "seed": seed,
+        "methods": methods,
+        "pairs": pairs,
+    }

@@ -13,7 +13,9 @@ from scipy import stats
 from statsmodels.stats.power import TTestPower
 
 from crowdnav_pz.experiment.efficiency import (
+    EvalCurve,
     check_curve,
+    efficiency_report,
     improvement_estimate,
     interval_estimates,
     iqm,
@@ -170,3 +172,34 @@ def test_bad_inputs_are_refused() -> None:
         student_t_quantile(1.0, 3)
     with pytest.raises(ValueError, match="df=0"):
         student_t_quantile(0.5, 0)
+
+
+def _curve(success: list[float], every: int = 25) -> EvalCurve:
+    return check_curve(np.arange(len(success)) * every, np.array(success))
+
+
+def test_the_report_compares_methods_paired_by_seed() -> None:
+    rng = np.random.default_rng(2)
+    fast, slow = [], []
+    for _ in range(12):
+        ramp = np.clip(np.linspace(0, 1.2, 9) + rng.normal(0, 0.05, 9), 0, 1)
+        fast.append(_curve(list(ramp)))
+        slow.append(_curve([0.0, *ramp[:-2], 0.4]))  # one point later; never 0.9 at the end
+    slow[0] = _curve([0.0] * 9)  # never reaches 0.5: censored
+    report = efficiency_report({"dta": fast, "none": slow}, reps=500)
+    methods = report["methods"]
+    assert methods["none"]["reach_0.5"]["censored"] == 1
+    assert methods["none"]["reach_0.5"]["values"][0] == 200.0  # the budget
+    assert methods["dta"]["auc"]["values"] == [learning_scores(c).auc for c in fast]
+    auc = methods["dta"]["auc"]
+    assert auc["mean"]["low"] <= auc["mean"]["value"] <= auc["mean"]["high"]
+    pair = next(
+        p for p in report["pairs"] if (p["a"], p["b"], p["metric"]) == ("dta", "none", "auc")
+    )
+    assert pair["seeds"] == 12 and pair["mean_difference"] > 0
+    assert pair["p_value"] < 0.01 and pair["probability_of_improvement"]["value"] > 0.7
+    reach = next(
+        p for p in report["pairs"] if (p["a"], p["b"], p["metric"]) == ("dta", "none", "reach_0.5")
+    )
+    assert reach["mean_difference"] < 0 and reach["probability_of_improvement"]["value"] > 0.5
+    assert report == efficiency_report({"dta": fast, "none": slow}, reps=500)  # seeded
