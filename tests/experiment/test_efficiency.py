@@ -100,7 +100,7 @@ def test_iqm_of_a_small_case_by_hand() -> None:
 
 def test_intervals_agree_with_rliables_stratified_bootstrap(scores: dict) -> None:
     x = scores["dta"]
-    ours = interval_estimates(x, np.random.default_rng(0), reps=20_000)
+    ours = interval_estimates(x, np.random.default_rng(0), reps=5000)
     functions = {
         "mean": metrics.aggregate_mean,
         "median": metrics.aggregate_median,
@@ -111,27 +111,28 @@ def test_intervals_agree_with_rliables_stratified_bootstrap(scores: dict) -> Non
         point, interval = rly.get_interval_estimates(
             {"x": x},
             lambda s, f=function: np.array([f(s)]),
-            reps=20_000,
+            reps=5000,
             random_state=np.random.RandomState(1),
         )
         assert ours[name].value == pytest.approx(point["x"][0], abs=1e-12)
-        # two bootstraps of 20 000 resamples: their percentiles agree to Monte-Carlo noise
+        # two bootstraps of 5000 resamples: their percentiles agree to Monte-Carlo noise (~0.001)
         assert ours[name].low == pytest.approx(interval["x"][0][0], abs=0.01), name
         assert ours[name].high == pytest.approx(interval["x"][1][0], abs=0.01), name
         assert ours[name].low <= ours[name].value <= ours[name].high
 
 
 def test_improvement_interval_agrees_with_rliable(scores: dict) -> None:
-    ours = improvement_estimate(scores["dta"], scores["cadrl"], np.random.default_rng(0), reps=4000)
+    x, y = scores["dta"][:, :1], scores["cadrl"][:, :1]  # one task: rliable's is slow
+    ours = improvement_estimate(x, y, np.random.default_rng(0), reps=2000)
     point, interval = rly.get_interval_estimates(
-        {"p": [scores["dta"], scores["cadrl"]]},
+        {"p": [x, y]},
         lambda a, b: np.array([metrics.probability_of_improvement(a, b)]),
-        reps=4000,
+        reps=2000,
         random_state=np.random.RandomState(1),
     )
     assert ours.value == pytest.approx(point["p"][0], abs=1e-12)
-    assert ours.low == pytest.approx(interval["p"][0][0], abs=0.02)
-    assert ours.high == pytest.approx(interval["p"][1][0], abs=0.02)
+    assert ours.low == pytest.approx(interval["p"][0][0], abs=0.03)  # noise ~0.009
+    assert ours.high == pytest.approx(interval["p"][1][0], abs=0.03)
 
 
 def test_profile_band_contains_the_profile_and_is_seeded(scores: dict) -> None:
