@@ -248,5 +248,8 @@ def reproduce_main(namespace: argparse.Namespace) -> int:
         return 1
     print(table_markdown(result), end="")
     print(comparisons_text(result), end="")
-    print(f"experiment directory: {args.out} ({', '.join(OUTPUT_FILES)})")
+    from crowdnav_pz.experiment.efficiency_report import EFFICIENCY_FILES
+
+    written = [*OUTPUT_FILES, *(n for n in EFFICIENCY_FILES if (args.out / n).exists())]
+    print(f"experiment directory: {args.out} ({', '.join(written)})")
     return 0

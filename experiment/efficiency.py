@@ -127,27 +127,51 @@ def _scores(scores: np.ndarray) -> np.ndarray:
     return scores
 
 
+def _batch_mean(samples: np.ndarray) -> np.ndarray:
+    return samples.mean(axis=1).mean(axis=1)
+
+
+def _batch_median(samples: np.ndarray) -> np.ndarray:
+    return np.median(samples.mean(axis=1), axis=1)
+
+
+def _batch_iqm(samples: np.ndarray) -> np.ndarray:
+    flat = np.sort(samples.reshape(len(samples), -1), axis=1)
+    cut = int(0.25 * flat.shape[1])
+    return flat[:, cut : flat.shape[1] - cut].mean(axis=1)
+
+
+def _batch_optimality_gap(samples: np.ndarray, gamma: float = 1.0) -> np.ndarray:
+    return gamma - np.minimum(samples, gamma).reshape(len(samples), -1).mean(axis=1)
+
+
+def _batch_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """:func:`probability_of_improvement` of each pair of resamples ``(reps, n, tasks)`` and
+    ``(reps, m, tasks)``: ``(reps,)``."""
+    a, b = x[:, :, None, :], y[:, None, :, :]
+    wins = (a > b).mean(axis=(1, 2)) + 0.5 * (a == b).mean(axis=(1, 2))  # (reps, tasks)
+    return wins.mean(axis=1)
+
+
 def mean(scores: np.ndarray) -> float:
     """The mean over runs of each task's scores, averaged over tasks ``(runs, tasks)``."""
-    return float(np.mean(np.mean(_scores(scores), axis=0)))
+    return float(_batch_mean(_scores(scores)[None])[0])
 
 
 def median(scores: np.ndarray) -> float:
     """The median over tasks of each task's mean score over runs (rliable's median)."""
-    return float(np.median(np.mean(_scores(scores), axis=0)))
+    return float(_batch_median(_scores(scores)[None])[0])
 
 
 def iqm(scores: np.ndarray) -> float:
     """The interquartile mean of all runs and tasks: the mean after dropping the lowest and
     the highest ``floor(N / 4)`` of the ``N`` scores."""
-    flat = np.sort(_scores(scores), axis=None)
-    cut = int(0.25 * flat.size)
-    return float(np.mean(flat[cut : flat.size - cut]))
+    return float(_batch_iqm(_scores(scores)[None])[0])
 
 
 def optimality_gap(scores: np.ndarray, gamma: float = 1.0) -> float:
     """``gamma - mean(min(score, gamma))`` over all runs and tasks: how far below ``gamma``."""
-    return float(gamma - np.mean(np.minimum(_scores(scores), gamma)))
+    return float(_batch_optimality_gap(_scores(scores)[None], gamma)[0])
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
@@ -156,20 +180,17 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     x, y = _scores(x), _scores(y)
     if x.shape[1] != y.shape[1]:
         raise ValueError(f"x and y need the same tasks, got {x.shape[1]} and {y.shape[1]}")
-    per_task = []
-    for task in range(x.shape[1]):
-        a, b = x[:, task][:, None], y[:, task][None, :]
-        per_task.append(float(np.mean((a > b) + 0.5 * (a == b))))
-    return float(np.mean(per_task))
+    return float(_batch_improvement(x[None], y[None])[0])
 
 
-AGGREGATES: dict[str, Callable[[np.ndarray], float]] = {
-    "mean": mean,
-    "median": median,
-    "iqm": iqm,
-    "optimality_gap": optimality_gap,
+AGGREGATES: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "mean": _batch_mean,
+    "median": _batch_median,
+    "iqm": _batch_iqm,
+    "optimality_gap": _batch_optimality_gap,
 }
-"""The aggregate estimators of :func:`interval_estimates`, by name."""
+"""The aggregate estimators of :func:`interval_estimates`, by name: each maps resamples
+``(reps, runs, tasks)`` to ``(reps,)`` (the public functions are the one-sample case)."""
 
 
 @dataclass(frozen=True)
@@ -210,11 +231,10 @@ def interval_estimates(
     stratified percentile bootstrap interval (``reps`` resamples from ``rng``)."""
     scores = _scores(scores)
     samples = _resample(scores, rng, reps)
-    out = {}
-    for name, function in AGGREGATES.items():
-        boot = np.array([function(sample) for sample in samples])
-        out[name] = Estimate(function(scores), *_interval(boot, confidence))
-    return out
+    return {
+        name: Estimate(float(batch(scores[None])[0]), *_interval(batch(samples), confidence))
+        for name, batch in AGGREGATES.items()
+    }
 
 
 def improvement_estimate(
@@ -227,10 +247,10 @@ def improvement_estimate(
 ) -> Estimate:
     """:func:`probability_of_improvement` of X over Y with its interval (X's and Y's runs
     resampled independently, within each task)."""
+    point = probability_of_improvement(x, y)  # checks the shapes
     x, y = _scores(x), _scores(y)
-    xs, ys = _resample(x, rng, reps), _resample(y, rng, reps)
-    boot = np.array([probability_of_improvement(a, b) for a, b in zip(xs, ys, strict=True)])
-    return Estimate(probability_of_improvement(x, y), *_interval(boot, confidence))
+    boot = _batch_improvement(_resample(x, rng, reps), _resample(y, rng, reps))
+    return Estimate(point, *_interval(boot, confidence))
 
 
 def performance_profile(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:

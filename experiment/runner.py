@@ -28,6 +28,7 @@ from crowdnav_pz.experiment.backends import (
     learnings,
     make_backend,
 )
+from crowdnav_pz.experiment.efficiency_report import read_curves, write_efficiency
 from crowdnav_pz.experiment.plan import ReproduceArgs, experiment_record
 from crowdnav_pz.experiment.reports import write_outputs
 from crowdnav_pz.experiment.statistics import Aggregate, aggregate
@@ -72,4 +73,7 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     result = aggregate(runs, args.window, args.threshold, experiment.is_paper_world, labels)
     result = dataclasses.replace(result, preset=experiment.preset)
     write_outputs(result, args.out)
+    curves = read_curves(runs)  # None when a learning ran without evaluations (eval_every=0)
+    if curves is not None:
+        write_efficiency(curves, args.out, labels)
     return report, result

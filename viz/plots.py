@@ -43,8 +43,24 @@ class CurveBand:
     """Half-width of the band, same length; NaN where undefined (no band drawn there)."""
     linestyle: str = "-"
     """The line's matplotlib style (``"--"`` for a line that may lie on top of another)."""
+    low: np.ndarray | None = None
+    """The band's lower edge, when it is an interval rather than mean +- standard error
+    (``high`` too); same length."""
+    high: np.ndarray | None = None
+    """The band's upper edge (with ``low``)."""
+
+    @classmethod
+    def interval(
+        cls, label: str, x: np.ndarray, y: np.ndarray, low: np.ndarray, high: np.ndarray
+    ) -> CurveBand:
+        """A line ``y`` over ``x`` with the band ``[low, high]`` (e.g. a bootstrap interval)."""
+        return cls(label, x, y, np.full(len(y), np.nan), low=low, high=high)
 
     def __post_init__(self) -> None:
+        if (self.low is None) != (self.high is None) or (
+            self.low is not None and not len(self.low) == len(self.high) == len(self.mean)
+        ):
+            raise ValueError(f"curve {self.label!r}: low and high go together, one per point")
         lengths = {len(self.episodes), len(self.mean), len(self.standard_error)}
         if len(lengths) != 1:
             raise ValueError(
@@ -98,6 +114,8 @@ def plot_curves(
         axes.plot(
             episodes, mean, color=color, linewidth=1.5, linestyle=band.linestyle, label=band.label
         )
+        if band.low is not None and band.high is not None:
+            axes.fill_between(episodes, band.low, band.high, color=color, alpha=0.25, linewidth=0)
         finite = np.isfinite(error)
         if finite.any():
             axes.fill_between(

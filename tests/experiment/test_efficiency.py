@@ -204,3 +204,25 @@ def test_the_report_compares_methods_paired_by_seed() -> None:
     )
     assert reach["mean_difference"] < 0 and reach["probability_of_improvement"]["value"] > 0.5
     assert report == efficiency_report({"dta": fast, "none": slow}, reps=500)  # seeded
+
+
+def test_an_interval_band_is_drawn_between_its_edges(tmp_path) -> None:
+    from PIL import Image
+
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves
+
+    x = np.linspace(0, 1, 11)
+    band = CurveBand.interval("m", x, np.full(11, 0.5), np.full(11, 0.2), np.full(11, 0.8))
+    narrow = CurveBand.interval("m", x, np.full(11, 0.5), np.full(11, 0.5), np.full(11, 0.5))
+    wide_png, narrow_png = tmp_path / "wide.png", tmp_path / "narrow.png"
+    plot_curves(wide_png, [band], ylabel="y")
+    plot_curves(narrow_png, [narrow], ylabel="y")
+
+    def blue(path) -> int:  # pixels of the first colour (C0, blue), the band's at alpha 0.25
+        image = np.asarray(Image.open(path).convert("RGB")).astype(int)
+        return int((image[..., 2] - image[..., 0] > 25).sum())
+
+    shaded = [blue(wide_png), blue(narrow_png)]
+    assert shaded[0] > 2 * shaded[1]  # the band's colour fills the interval
+    with pytest.raises(ValueError, match="low and high go together"):
+        CurveBand("m", x, x, x, low=x)

@@ -29,6 +29,7 @@ from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments
 from crowdnav_pz.experiment.backends import RayBackend
+from crowdnav_pz.experiment.efficiency import learning_scores, read_eval_curve
 from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS
 from crowdnav_pz.experiment.plan import QUICK, ExperimentConfig, ReproduceArgs
@@ -48,7 +49,7 @@ from crowdnav_pz.experiment.statistics import (
     mean_and_standard_error,
     running_mean,
 )
-from crowdnav_pz.files.checked_json import write_json
+from crowdnav_pz.files.checked_json import read_json, write_json
 from crowdnav_pz.viz.plots import PNG_SIGNATURE
 
 BUDGET = {"il_episodes": 5, "episodes": 6, "test_episodes": 2}
@@ -85,6 +86,21 @@ def experiment(tmp_path_factory) -> Path:
 
 
 # ---------------------------------------------------------------------- end to end
+def test_the_efficiency_files_come_from_every_learnings_eval_csv(experiment):
+    for name in ("curves_eval_success.png", "profiles_auc.png"):
+        assert (experiment / name).read_bytes()[:8] == PNG_SIGNATURE
+    report = read_json(experiment / "efficiency.json")
+    assert sorted(report["methods"]) == sorted(PAPER_METHODS)  # a checked JSON sorts its keys
+    for method in PAPER_METHODS:
+        runs = [experiment / "runs" / f"{method}_seed{s}" for s in (0, 1)]
+        aucs = [learning_scores(read_eval_curve(run)).auc for run in runs]
+        assert report["methods"][method]["auc"]["values"] == aucs
+        assert report["methods"][method]["learnings"] == 2
+    assert len(report["pairs"]) == 3 * 2 * 4  # ordered pairs x metrics
+    text = (experiment / "efficiency.md").read_text()
+    assert "| CADRL+DTA | 2 |" in text and "P(A > B)" in text
+
+
 def test_end_to_end_writes_every_output(experiment, capsys):
     for name in (*OUTPUT_FILES, "experiment.json"):
         assert (experiment / name).is_file(), name
