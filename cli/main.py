@@ -14,7 +14,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from crowdnav_pz.cli import diagnose, record, reproduce, rollout, train
+from crowdnav_pz.cli import diagnose, record, reproduce, rollout, screen, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
         commands.add_parser("evaluate", help="greedy test episodes of a trained run")
     )
     reproduce.add_parser(commands)
+    screen.add_parser(commands)
     record.add_record_arguments(
         commands.add_parser(
             "record",
@@ -129,6 +130,7 @@ def _run(argv: Sequence[str] | None) -> int:
         "view": record.view_main,
         "diagnose": diagnose.diagnose_main,
         "reproduce": reproduce.reproduce_main,
+        "screen": screen.screen_main,
     }
     try:
         return handlers[namespace.command](namespace)
