@@ -10,8 +10,11 @@ target is never touched before the rename.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import signal
+import subprocess
 import sys
 import uuid
 import warnings
@@ -24,7 +27,10 @@ from typing import Any
 import rerun as rr
 
 from crowdnav_pz.files.faults import fault_point
+from crowdnav_pz.numbers import REALS, check_int
 from crowdnav_pz.viz.blueprint import EPISODES, METRICS, default_blueprint
+from crowdnav_pz.viz.recorder import OUTCOMES
+from crowdnav_pz.viz.rrd_decode import decode_value
 from crowdnav_pz.viz.spawn import flush_stream, start_viewer
 from crowdnav_pz.viz.viewers import VIEWERS
 
@@ -185,37 +191,79 @@ def read_columns(path: str | Path) -> dict[str, list[dict[str, list[Any]]]]:
     Each chunk's columns map a column name (``step``, ``episode``, ``Points2D:positions``, ...)
     to its Python values, one per row. ``log_time`` and row ids are left out.
 
-    Raises:
-        ValueError: on a missing or unreadable file, or one that is not a rerun recording
-            (naming the file).
-    """
-    from rerun.chunk import RrdReader
+    The file is decoded in a child process (:mod:`crowdnav_pz.viz.rrd_decode`, one per file):
+    rerun's reader aborts the process on some damaged files (a Rust panic, SIGABRT), and here
+    that is the child's death, reported as a ``ValueError``.
 
+    Raises:
+        ValueError: on a missing or unreadable file, one that is not a rerun recording, or one
+            that crashes the reader (naming the file and, for a crash, the signal and the
+            reader's message).
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such recording file")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # a truncated file warns and reads what is whole
-            reader = RrdReader(str(path))
-            recordings = reader.recordings()
-            if not recordings:
-                raise ValueError(f"{path}: holds no rerun recording")
-            chunks = reader.stream(store=recordings[0]).to_chunks()
-    except ValueError:
-        raise
-    except Exception as error:  # rerun raises its own error types on a foreign file
-        raise ValueError(f"{path}: not a readable rerun recording ({error})") from None
-    entities: dict[str, list[dict[str, list[Any]]]] = {}
-    for chunk in chunks:
-        batch = chunk.to_record_batch()
-        columns = {
-            name: batch.column(index).to_pylist()
-            for index, name in enumerate(batch.schema.names)
-            if name not in ("log_time", "rerun.controls.RowId")
-        }
-        entities.setdefault(str(chunk.entity_path).lstrip("/"), []).append(columns)
+    document = _decode_in_child(path)
+    if "error" in document:
+        raise ValueError(f"{path}: {document['error']}")
+    entities = document.get("entities")
+    if not isinstance(entities, dict) or not all(
+        isinstance(chunks, list)
+        and all(
+            isinstance(chunk, dict) and all(isinstance(v, list) for v in chunk.values())
+            for chunk in chunks
+        )
+        for chunks in entities.values()
+    ):
+        raise ValueError(f"{path}: not a readable crowdnav-pz recording (the reader's output "
+                         "is not a table of chunks)")  # fmt: skip
     return entities
+
+
+def _decode_in_child(path: Path) -> dict[str, Any]:
+    """The JSON document of :mod:`crowdnav_pz.viz.rrd_decode` on ``path``, run as a child;
+    a ``ValueError`` naming the file when the child dies or writes anything else."""
+    command = [sys.executable, "-m", "crowdnav_pz.viz.rrd_decode", str(path)]
+    environment = {**os.environ, "RUST_BACKTRACE": "0"}  # a panic: its message, no stack
+    child = subprocess.run(command, capture_output=True, env=environment, check=False)
+    if child.returncode == -signal.SIGINT:
+        raise KeyboardInterrupt  # Ctrl-C reached the child first
+    problem = None
+    if child.returncode < 0:
+        try:
+            name = signal.Signals(-child.returncode).name
+        except ValueError:
+            name = f"signal {-child.returncode}"
+        problem = f"the reader crashed: {name}"
+    elif child.returncode != 0:
+        problem = f"the reader failed with exit status {child.returncode}"
+    else:
+        try:
+            document = json.loads(child.stdout, object_hook=decode_value)
+        except (ValueError, RecursionError):
+            document = None
+        if isinstance(document, dict) and (
+            isinstance(document.get("error"), str) or "entities" in document
+        ):
+            return document
+        problem = "the reader's output is not a decoded recording"
+    detail = _reader_message(child.stderr)
+    raise ValueError(
+        f"{path}: not a readable crowdnav-pz recording ({problem}"
+        + (f": {detail}" if detail else "")
+        + ")"
+    )
+
+
+def _reader_message(stderr: bytes) -> str:
+    """The reason a child gave on stderr, on one line: a Rust panic's message (the line after
+    ``panicked at``), else its last line; at most 200 characters."""
+    lines = [line.strip() for line in stderr.decode("utf-8", "replace").splitlines()]
+    lines = [line for line in lines if line]
+    for index, line in enumerate(lines[:-1]):
+        if "panicked at" in line:
+            return lines[index + 1][:200]
+    return lines[-1][:200] if lines else ""
 
 
 def column(entities: dict[str, list[dict[str, list[Any]]]], entity: str, name: str) -> list[Any]:
@@ -226,44 +274,88 @@ def column(entities: dict[str, list[dict[str, list[Any]]]], entity: str, name: s
     return values
 
 
+MAX_COUNT = 2**63 - 1
+"""Largest episode number and subgoal count a recording may hold (rerun's int64)."""
+
+
 def inspect_recording(path: str | Path) -> list[EpisodeSummary]:
     """Per-episode steps, outcome, minimum separation and subgoals of a crowdnav-pz file.
 
     Steps and the minimum separation come from the ``metrics/d_min`` stream, the outcome and
-    the subgoals from each episode's ``episodes`` summary row.
+    the subgoals from each episode's ``episodes`` summary row. Every value is checked: an
+    episode number and a subgoal count are integers in ``0 .. 2**63 - 1``, an outcome one of
+    :data:`~crowdnav_pz.viz.recorder.OUTCOMES`, a separation one real number (m), each row
+    holding exactly one value of each.
 
     Raises:
-        ValueError: on a file that is not a crowdnav-pz recording (naming it).
+        ValueError: on a file that is not a readable crowdnav-pz recording or holds a value out
+            of its range (naming the file, the entity, the field and the accepted values).
     """
     entities = read_columns(path)
     if EPISODES not in entities:
         raise ValueError(f"{path}: not a crowdnav-pz recording (no {EPISODES!r} entity)")
     separations: dict[int, list[float]] = {}
-    for episode, value in zip(
-        column(entities, f"{METRICS}/d_min", "episode"),
-        column(entities, f"{METRICS}/d_min", "Scalars:scalars"),
-        strict=True,
+    d_min = f"{METRICS}/d_min"
+    for row, (episode, value) in enumerate(
+        _rows(path, entities, d_min, ("episode", "Scalars:scalars"))
     ):
-        separations.setdefault(int(episode), []).append(float(value[0]))
+        where = f"{path}: {d_min} row {row}"
+        number = _count(where, "episode", episode)
+        separation = _single(where, "Scalars:scalars", value)
+        if isinstance(separation, bool) or not isinstance(separation, REALS):
+            raise ValueError(f"{where}: Scalars:scalars={value!r} must hold one number (m)")
+        separations.setdefault(number, []).append(float(separation))
     summaries = []
-    for episode, outcome, subgoals in zip(
-        column(entities, EPISODES, "episode"),
-        column(entities, EPISODES, "outcome"),
-        column(entities, EPISODES, "subgoals_achieved"),
-        strict=True,
+    for row, (episode, outcome, subgoals) in enumerate(
+        _rows(path, entities, EPISODES, ("episode", "outcome", "subgoals_achieved"))
     ):
-        number = int(episode)
+        where = f"{path}: {EPISODES} row {row}"
+        number = _count(where, "episode", episode)
+        name = _single(where, "outcome", outcome)
+        if name not in OUTCOMES:
+            raise ValueError(f"{where}: outcome={outcome!r} is unknown; accepted: "
+                             f"{', '.join(OUTCOMES)}")  # fmt: skip
         values = [v for v in separations.get(number, []) if math.isfinite(v)]
         summaries.append(
             EpisodeSummary(
                 episode=number,
                 steps=len(separations.get(number, [])),
-                outcome=str(outcome[0]),
+                outcome=name,
                 min_separation=min(values) if values else None,
-                subgoals_achieved=int(subgoals[0]),
+                subgoals_achieved=_count(
+                    where, "subgoals_achieved", _single(where, "subgoals_achieved", subgoals)
+                ),
             )
         )
     return summaries
+
+
+def _rows(
+    path: str | Path, entities: dict[str, list[dict[str, list[Any]]]], entity: str,
+    names: tuple[str, ...],
+) -> list[tuple[Any, ...]]:  # fmt: skip
+    """The rows of ``entity``'s columns ``names`` over the file (each column as long as the
+    others, else a ``ValueError`` naming the file and the entity)."""
+    columns = [column(entities, entity, name) for name in names]
+    if len({len(values) for values in columns}) > 1:
+        counts = ", ".join(f"{n} {len(v)}" for n, v in zip(names, columns, strict=True))
+        raise ValueError(f"{path}: {entity} has columns of different lengths ({counts})")
+    return list(zip(*columns, strict=True))
+
+
+def _single(where: str, name: str, value: Any) -> Any:
+    """The one value of a cell that must hold exactly one (rerun logs each as a list)."""
+    if not isinstance(value, list) or len(value) != 1:
+        raise ValueError(f"{where}: {name}={value!r} must hold exactly one value")
+    return value[0]
+
+
+def _count(where: str, name: str, value: Any) -> int:
+    """``value`` as an integer in ``0 .. MAX_COUNT``, else a ``ValueError`` naming ``where``."""
+    try:
+        return check_int(name, value, 0, MAX_COUNT)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
 
 
 def format_summaries(summaries: list[EpisodeSummary]) -> str:
