@@ -16,12 +16,32 @@ from crowdnav_pz.files.atomic import atomic_open
 
 CHECKSUM_KEY = "sha256"
 """The key of a JSON run file's checksum (see :func:`json_digest`)."""
+MAX_DEPTH = 64
+"""Deepest nesting of lists and objects :func:`read_json` accepts (a run file nests 4 deep)."""
 
 
 def json_digest(data: Any) -> str:
     """SHA-256 (hex) of ``data`` as canonical JSON (sorted keys, no spaces)."""
     text = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode("ascii")).hexdigest()
+
+
+def nesting_depth(data: Any) -> int:
+    """How deeply lists and dicts nest in ``data`` (a scalar: 0, ``[]``: 1, ``[[1]]``: 2),
+    counted without recursion, so that any depth is measured."""
+    deepest = 0
+    pending: list[tuple[Any, int]] = [(data, 0)]
+    while pending:
+        item, depth = pending.pop()
+        if isinstance(item, dict):
+            children: Any = item.values()
+        elif isinstance(item, list):
+            children = item
+        else:
+            continue
+        deepest = max(deepest, depth + 1)
+        pending.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def write_json(path: Path, data: Any, *, checksum: bool = True) -> None:
@@ -54,8 +74,17 @@ def read_json(path: Path, *, checksum: bool = True) -> Any:
         raise ValueError(f"{path}: not a file") from None
     except OSError as error:  # the machine or the permissions, not the file's contents
         raise OSError(error.errno, f"could not read {path} ({error.strerror})") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as error:
+    except RecursionError:  # nested deeper than the interpreter's recursion limit
+        raise ValueError(
+            f"{path}: not a readable JSON file (nested deeper than {MAX_DEPTH} levels)"
+        ) from None
+    except ValueError as error:  # JSONDecodeError, UnicodeDecodeError, an int of 4300+ digits
         raise ValueError(f"{path}: not a readable JSON file ({error})") from None
+    depth = nesting_depth(data)
+    if depth > MAX_DEPTH:
+        raise ValueError(
+            f"{path}: not a readable JSON file (nested {depth} levels deep; at most {MAX_DEPTH})"
+        )
     if not checksum:
         return data
     if not isinstance(data, dict) or not isinstance(data.get(CHECKSUM_KEY), str):
