@@ -19,6 +19,7 @@ from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.presets import check_preset
 from crowdnav_pz.agents.rotation import ROTATED_SIZE
 from crowdnav_pz.config import human_name
+from crowdnav_pz.numbers import check_int
 
 if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
     from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
@@ -43,6 +44,9 @@ IL_SCENARIOS: tuple[str, ...] = ("same", *SCENARIOS)
 EPSILON_SCHEDULES: tuple[str, ...] = ("paper", "authors")
 """``paper``: 0.5 -> 0.4 linearly over all RL episodes; ``authors``: 0.5 -> 0.1 over 500."""
 
+MAX_COUNT = 10_000_000
+"""Largest count of episodes, epochs or batches a setting accepts (``episodes``,
+``test_episodes``, ...): 10^7, as many as the world's longest episode has steps."""
 MAX_REPLAY_BYTES = 16 * 2**30
 """Largest replay memory of a run, all learners together (bytes): it bounds ``capacity``."""
 PHASE_IL = 1
@@ -61,13 +65,13 @@ class TrainConfig:
     """The preset the settings came from (:mod:`crowdnav_pz.agents.presets`): ``paper`` (the
     paper's protocol) or ``robust``; recorded only (the settings themselves are the fields)."""
     episodes: int = 1001
-    """RL episodes (>= 0)."""
+    """RL episodes (0 .. 10^7)."""
     il_episodes: int = 300
-    """Imitation episodes with an ORCA-driven robot (>= 0)."""
+    """Imitation episodes with an ORCA-driven robot (0 .. 10^7)."""
     test_episodes: int = 500
-    """Greedy evaluation episodes after learning (>= 1)."""
+    """Greedy evaluation episodes after learning (1 .. 10^7)."""
     il_epochs: int = 50
-    """Epochs of SGD over the imitation memory (>= 0)."""
+    """Epochs of SGD over the imitation memory (0 .. 10^7)."""
     il_learning_rate: float = 0.01
     """SGD learning rate of imitation (> 0)."""
     il_safety_space: float = 0.15
@@ -81,13 +85,13 @@ class TrainConfig:
     momentum: float = 0.9
     """SGD momentum (in [0, 1))."""
     batch_size: int = 100
-    """Batch size of both phases (>= 1)."""
+    """Batch size of both phases (1 .. 10^7)."""
     train_batches: int = 100
-    """SGD batches after each RL episode (>= 0)."""
+    """SGD batches after each RL episode (0 .. 10^7)."""
     capacity: int = 100_000
     """Replay memory capacity (>= 1)."""
     target_update: int = 50
-    """RL episodes between copies of the network into the target network (>= 1)."""
+    """RL episodes between copies of the network into the target network (1 .. 10^7)."""
     gamma: float = 0.9
     """Discount per second at v_pref; per step ``gamma^(dt v_pref)`` (in (0, 1])."""
     epsilon_schedule: str = "paper"
@@ -112,25 +116,23 @@ class TrainConfig:
     shaping_options: dict[str, Any] = field(default_factory=dict)
     """Options of the shaping method, every one recorded (the shaper is built from them)."""
     checkpoint_every: int = 20
-    """RL episodes between checkpoints (>= 1)."""
+    """RL episodes between checkpoints (1 .. 10^7)."""
     world: CrowdNavConfig = field(default_factory=CrowdNavConfig)
     """The environment."""
 
     def __post_init__(self) -> None:
-        for name, low in (
-            ("episodes", 0),
-            ("il_episodes", 0),
-            ("test_episodes", 1),
-            ("il_epochs", 0),
-            ("batch_size", 1),
-            ("train_batches", 0),
-            ("capacity", 1),
-            ("target_update", 1),
-            ("checkpoint_every", 1),
+        for name, low, high in (
+            ("episodes", 0, MAX_COUNT),
+            ("il_episodes", 0, MAX_COUNT),
+            ("test_episodes", 1, MAX_COUNT),
+            ("il_epochs", 0, MAX_COUNT),
+            ("batch_size", 1, MAX_COUNT),
+            ("train_batches", 0, MAX_COUNT),
+            ("capacity", 1, None),  # bounded by MAX_REPLAY_BYTES below
+            ("target_update", 1, MAX_COUNT),
+            ("checkpoint_every", 1, MAX_COUNT),
         ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"{name}={value!r} must be an integer >= {low}")
+            check_int(name, getattr(self, name), low, high)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be an integer >= 0")
         if isinstance(self.world, CrowdNavConfig):

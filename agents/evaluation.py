@@ -9,7 +9,13 @@ import numpy as np
 
 from crowdnav_pz import parallel_env
 from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import PHASE_TEST, TrainConfig, episode_seed, human_policy
+from crowdnav_pz.agents.config import (
+    MAX_COUNT,
+    PHASE_TEST,
+    TrainConfig,
+    episode_seed,
+    human_policy,
+)
 from crowdnav_pz.agents.episodes import (
     HUMAN_OUTCOMES,
     AgentActor,
@@ -23,6 +29,7 @@ from crowdnav_pz.agents.linear import LinearPolicy
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.progress import progress_bar
 from crowdnav_pz.files.faults import fault_point
+from crowdnav_pz.numbers import check_int
 
 
 def evaluate_policy(
@@ -48,8 +55,7 @@ def evaluate_policy(
     counted again. In the paper's fixed world all 500 test episodes are one episode played
     once; the metrics are identical to replaying every one (``reuse=False``, tested).
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes={episodes!r} must be an integer >= 1")
+    check_int("episodes", episodes, 1, MAX_COUNT)
     env = env if env is not None else parallel_env(config.world)
     humans = humans if humans is not None else human_policy(config)
 

@@ -36,10 +36,17 @@ import numpy as np
 import torch
 
 from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
-from crowdnav_pz.agents.config import TrainConfig, make_human_policy, make_policy
+from crowdnav_pz.agents.config import (
+    PHASE_IL,
+    PHASE_RL,
+    TrainConfig,
+    make_human_policy,
+    make_policy,
+)
 from crowdnav_pz.agents.episodes import AgentTrack, Episode, discounted
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import read_json
+from crowdnav_pz.numbers import check_int, finite_float
 
 CONFIG_FILE = "config.json"
 EPISODES_FILE = "episodes.csv"
@@ -244,36 +251,140 @@ def read_episodes(run_dir: Path) -> list[dict[str, str]]:
     return rows
 
 
+LEARNER_FIELDS: tuple[str, ...] = ("network", "target", "learner", "memory", "rng")
+"""A learner's fields in a checkpoint (the robot's at its top level, each learned human's in
+``humans``), as :meth:`crowdnav_pz.agents.learner.Learner.state_dict` writes them."""
+
+
+OPTIMISER_FIELDS: tuple[str, ...] = ("learning_rate", "momentum", "weight_buffers", "bias_buffers")
+"""The fields of a learner's optimiser state
+(:meth:`crowdnav_pz.agents.sgd.ValueLearner.state_dict`)."""
+
+
 def check_checkpoint(data: Any) -> str | None:
-    """Why ``data`` is not a checkpoint of this format (None when it is)."""
-    keys = {
-        "format",
-        "phase",
-        "episode",
-        "network",
-        "target",
-        "learner",
-        "memory",
-        "rng",
-        "rows",
-        "shaper",
-    }
+    """Why ``data`` is not a checkpoint of this format (None when it is): its fields, their
+    types and finite numbers (the range of ``episode``, which depends on the run, is
+    :func:`check_checkpoint_episode`'s)."""
+    keys = {"format", "phase", "episode", *LEARNER_FIELDS, "rows", "shaper"}
     if not isinstance(data, dict) or not keys <= set(data):
         return "not a crowdnav-pz training checkpoint (missing fields)"
     if data["format"] != CHECKPOINT_FORMAT:
         return (
             f"checkpoint format {data['format']!r} is not supported (expected {CHECKPOINT_FORMAT})"
         )
+    if data["phase"] not in (PHASE_IL, PHASE_RL) or isinstance(data["phase"], bool):
+        return (
+            f"phase={data['phase']!r} is unknown; accepted: {PHASE_IL} (imitation), {PHASE_RL} (RL)"
+        )
+    if isinstance(data["episode"], bool) or not isinstance(data["episode"], int):
+        return f"episode={data['episode']!r} must be an integer"
     if not isinstance(data["rows"], str):
         return "its episode rows are not CSV text"
+    if not isinstance(data["shaper"], dict):
+        return f"shaper={type(data['shaper']).__name__} must be a shaper's state (a dict)"
+    problem = check_learner(data, "")
+    if problem:
+        return problem
+    humans = data.get("humans", [])
+    if not isinstance(humans, list) or not all(isinstance(h, dict) for h in humans):
+        return "humans must be a list of learner states"
+    for index, human in enumerate(humans):
+        problem = check_learner(human, f"humans[{index}].")
+        if problem:
+            return problem
+    return None
+
+
+def check_learner(state: dict[str, Any], prefix: str) -> str | None:
+    """Why ``state`` does not hold a learner's :data:`LEARNER_FIELDS` of the right types with
+    finite numbers (None when it does); ``prefix`` leads each field's name in the text."""
+    missing = [name for name in LEARNER_FIELDS if name not in state]
+    if missing:
+        return f"{prefix}{missing[0]} is missing"
+    for name in ("network", "target"):
+        problem = _check_state_dict(state[name], f"{prefix}{name}")
+        if problem:
+            return problem
+    learner, where = state["learner"], f"{prefix}learner"
+    if not isinstance(learner, dict) or not set(OPTIMISER_FIELDS) <= set(learner):
+        return f"{where} must be the optimiser's state (a dict of its rates and buffers)"
+    for key in ("learning_rate", "momentum"):
+        if finite_float(learner[key]) is None:
+            return f"{where}.{key}={learner[key]!r} must be a finite number"
+    for key in ("weight_buffers", "bias_buffers"):
+        buffers = learner[key]
+        if not isinstance(buffers, list) or not all(isinstance(b, torch.Tensor) for b in buffers):
+            return f"{where}.{key} must be a list of tensors"
+        problem = _check_finite(buffers, f"{where}.{key}")
+        if problem:
+            return problem
+    memory, where = state["memory"], f"{prefix}memory"
+    counts = ("capacity", "humans", "size", "position")
+    if not isinstance(memory, dict) or not {*counts, "states", "values"} <= set(memory):
+        return f"{where} must be the replay memory's state (a dict of its counts and tensors)"
+    for key in counts:
+        value = memory[key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            return f"{where}.{key}={value!r} must be an integer >= 0"
+    if not memory["size"] <= memory["capacity"] or not memory["position"] < memory["capacity"]:
+        return (
+            f"{where}: size={memory['size']} and position={memory['position']} must be within "
+            f"capacity={memory['capacity']}"
+        )
+    for key in ("states", "values"):
+        if not isinstance(memory[key], torch.Tensor):
+            return f"{where}.{key} must be a tensor"
+        problem = _check_finite([memory[key]], f"{where}.{key}")
+        if problem:
+            return problem
+    rng = state["rng"]
+    if not isinstance(rng, dict) or not isinstance(rng.get("bit_generator"), str):
+        return f"{prefix}rng={rng!r:.60} must be a numpy generator's state (a dict)"
+    return None
+
+
+def check_checkpoint_episode(path: Path, data: dict[str, Any], episodes: int) -> None:
+    """Refuse a checkpoint whose ``episode`` is outside ``0 .. episodes`` (the run's RL
+    episodes), or that does not hold that many CSV rows: a ``ValueError`` naming ``path``."""
+    try:
+        episode = check_int("episode", data["episode"], 0, episodes)
+    except ValueError as error:
+        raise ValueError(f"{path}: {error} (the run's episodes)") from None
+    if data["phase"] == PHASE_RL and episode != episodes:
+        raise ValueError(f"{path}: episode={episode} after RL must be the run's {episodes}")
+
+
+def _is_state_dict(data: Any) -> bool:
+    """Whether ``data`` is a dict of names to tensors."""
+    return isinstance(data, dict) and all(
+        isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in data.items()
+    )
+
+
+def _check_state_dict(data: Any, where: str) -> str | None:
+    """Why ``data`` is not a state dict of finite tensors (None when it is)."""
+    if not _is_state_dict(data):
+        return f"{where} must be a value network's state dict (names to tensors)"
+    return _check_finite(list(data.values()), where, list(data))
+
+
+def _check_finite(
+    tensors: Sequence[torch.Tensor], where: str, names: Sequence[str] | None = None
+) -> str | None:
+    """Why a tensor of ``tensors`` holds NaN or an infinity (None when none does); the text
+    names ``where`` and the tensor (its name, else its index)."""
+    for index, tensor in enumerate(tensors):
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            name = repr(names[index]) if names is not None else str(index)
+            return f"{where}[{name}] holds NaN or infinite values"
     return None
 
 
 def check_model(data: Any) -> str | None:
-    """Why ``data`` is not a value network's state dict (None when it is)."""
-    if not isinstance(data, dict) or not all(isinstance(v, torch.Tensor) for v in data.values()):
+    """Why ``data`` is not a value network's state dict of finite weights (None when it is)."""
+    if not _is_state_dict(data):
         return "not a value-network state dict"
-    return None
+    return _check_finite(list(data.values()), "weights", list(data))
 
 
 def one_line(error: BaseException) -> str:

@@ -122,6 +122,7 @@ from crowdnav_pz.agents.rundir import (
     MODEL_FILE,
     RUN_FILES,
     check_checkpoint,
+    check_checkpoint_episode,
     check_episodes_csv,
     csv_columns,
     csv_text,
@@ -270,21 +271,37 @@ class Trainer:
         )
 
     def _restore(self) -> int:
-        """Load the checkpoint if there is one; return the RL episodes already done."""
+        """Load the checkpoint if there is one; return the RL episodes already done.
+
+        Every field is checked before use (:func:`~crowdnav_pz.agents.rundir.check_checkpoint`,
+        ``episode`` within ``0 .. episodes``, as many CSV rows as episodes); anything that does
+        not fit this run is a ``ValueError`` naming the file and the field.
+        """
         path = self.paths[CHECKPOINT_FILE]
         if not path.exists():
             return 0
         state = read_torch(path, check_checkpoint)
+        check_checkpoint_episode(path, state, self.config.episodes)
+        fits = (RuntimeError, ValueError, KeyError, TypeError, AttributeError, IndexError)
         try:
             self.robot.load_training_state(state)
-        except (RuntimeError, ValueError, KeyError) as error:
+        except fits as error:
             raise ValueError(f"{path}: does not fit this run ({one_line(error)})") from None
-        self.robot.rng.bit_generator.state = state["rng"]
+        try:
+            self.robot.rng.bit_generator.state = state["rng"]
+        except fits as error:
+            raise ValueError(
+                f"{path}: rng is not this run's generator ({one_line(error)})"
+            ) from None
         self.rows = parse_rows(state["rows"], path)
+        if len(self.rows) != state["episode"]:
+            raise ValueError(
+                f"{path}: rows holds {len(self.rows)} episode row(s) for episode={state['episode']}"
+            )
         check_episodes_csv(self.paths[EPISODES_FILE], self.csv_columns, self.rows, path)
         try:
             self.shaper.load_state_dict(state["shaper"])
-        except (KeyError, TypeError, ValueError) as error:
+        except fits as error:
             raise ValueError(f"{path}: shaping state does not fit this run ({error})") from None
         humans = state.get("humans", [])
         if len(humans) != len(self.human_learners):
@@ -295,7 +312,7 @@ class Trainer:
         for learner, saved in zip(self.human_learners, humans, strict=True):
             try:
                 learner.load_state_dict(saved)
-            except (RuntimeError, ValueError, KeyError, TypeError) as error:
+            except fits as error:
                 raise ValueError(
                     f"{path}: state of {learner.name} does not fit this run ({one_line(error)})"
                 ) from None

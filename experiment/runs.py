@@ -15,8 +15,12 @@ from typing import Any
 from crowdnav_pz.agents.cadrl import CADRLPolicy
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import Shaper
-from crowdnav_pz.agents.rundir import load_human_policies, load_run
-from crowdnav_pz.experiment.shapers import attach_lookahead, trained_shaper
+from crowdnav_pz.agents.rundir import CONFIG_FILE, load_human_policies, load_run
+from crowdnav_pz.experiment.shapers import (
+    attach_lookahead,
+    check_shaping_settings,
+    trained_shaper,
+)
 
 
 @dataclass
@@ -54,6 +58,7 @@ def load_trained_run(run_dir: Path, *, shaper: bool | None = None) -> TrainedRun
     """
     run_dir = Path(run_dir)
     config, policy = load_run(run_dir)
+    check_shaping_settings(config, run_dir / CONFIG_FILE)
     learned = load_human_policies(run_dir, config)
     wanted = bool(config.shaping_options.get("shape_lookahead")) if shaper is None else shaper
     loaded, state = trained_shaper(run_dir, config) if wanted else (None, None)

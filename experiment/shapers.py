@@ -14,7 +14,28 @@ from crowdnav_pz.agents.cadrl import CADRLPolicy
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import Shaper
 from crowdnav_pz.agents.rundir import CHECKPOINT_FILE, check_checkpoint, read_torch
-from crowdnav_pz.shaping import Subgoal, SubgoalSeries, behind_human, make_shaper
+from crowdnav_pz.shaping import (
+    Subgoal,
+    SubgoalSeries,
+    behind_human,
+    make_shaper,
+    resolve_options,
+)
+
+
+def check_shaping_settings(config: TrainConfig, source: Path) -> None:
+    """Refuse a run's shaping settings that no shaper takes: an unknown method (``shaping``,
+    ``human_shaping``), an option the method does not take or a value out of its range; a
+    ``ValueError`` naming ``source`` (the run's ``config.json``) and the field. ``evaluate``,
+    ``record`` and ``diagnose`` check a run with this before they use it."""
+    try:
+        resolve_options(config.shaping, config.shaping_options)
+    except ValueError as error:
+        raise ValueError(f"{source}: shaping_options: {error}") from None
+    try:
+        resolve_options(config.human_shaping)
+    except ValueError as error:
+        raise ValueError(f"{source}: human_shaping: {error}") from None
 
 
 def build_shaper(config: TrainConfig) -> Shaper:

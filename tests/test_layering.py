@@ -12,7 +12,8 @@ crowdnav_pz.agents         the env, files; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
 crowdnav_pz.viz            the env, shaping, files; numpy, rerun, matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
-crowdnav_pz.integrations   the env, agents, shaping; gymnasium, pettingzoo; SB3, RLlib (optional)
+crowdnav_pz.integrations   the env, agents, shaping, files; gymnasium, pettingzoo; SB3, RLlib
+                           (both optional)
 crowdnav_pz.cli            everything but the benchmarks
 crowdnav_pz.benchmarks     everything but the CLI
 =========================  ===================================================================
@@ -76,7 +77,7 @@ ALLOWED = {
     "crowdnav_pz.experiment": {"crowdnav_pz", "crowdnav_pz.agents", "crowdnav_pz.shaping",
                                "crowdnav_pz.viz", "crowdnav_pz.files", "crowdnav_pz.experiment"},
     "crowdnav_pz.integrations": {"crowdnav_pz", "crowdnav_pz.agents", "crowdnav_pz.shaping",
-                                 "crowdnav_pz.integrations"},
+                                 "crowdnav_pz.files", "crowdnav_pz.integrations"},
     "crowdnav_pz.cli": set(OURS) - {"crowdnav_pz.benchmarks"},
     "crowdnav_pz.benchmarks": set(OURS) - {"crowdnav_pz.cli"},
 }  # fmt: skip

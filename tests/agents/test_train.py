@@ -110,8 +110,8 @@ def test_resume_with_other_settings_is_refused(reference, capsys):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--episodes", "-1"], "--episodes -1 must be an integer >= 0"),
-        (["--test-episodes", "0"], "--test-episodes 0 must be an integer >= 1"),
+        (["--episodes", "-1"], "--episodes -1 must be >= 0 and <= 10000000"),
+        (["--test-episodes", "0"], "--test-episodes 0 must be >= 1 and <= 10000000"),
         (["--num-humans", "0"], "--num-humans 0 must be >= 1"),
     ],
 )

@@ -46,7 +46,7 @@ import crowdnav_pz.experiment.recording
 import crowdnav_pz.experiment.runner
 from crowdnav_pz import __version__, parallel_env
 from crowdnav_pz.agents.cadrl import ValueNetwork
-from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.config import MAX_COUNT, TrainConfig
 from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.rundir import write_torch
@@ -89,13 +89,13 @@ SHAPING = frozenset({"--shaping", *SHAPING_FLAGS})
 # train count option -> (TrainConfig field, lowest accepted value, highest drawn valid value)
 TRAIN_COUNTS: dict[str, tuple[str, int, int]] = {
     "--seed": ("seed", 0, 2**64),
-    "--episodes": ("episodes", 0, 2**64),
-    "--il-episodes": ("il_episodes", 0, 2**64),
-    "--test-episodes": ("test_episodes", 1, 2**64),
-    "--il-epochs": ("il_epochs", 0, 2**64),
-    "--train-batches": ("train_batches", 0, 2**64),
-    "--target-update": ("target_update", 1, 2**64),
-    "--checkpoint-every": ("checkpoint_every", 1, 2**64),
+    "--episodes": ("episodes", 0, MAX_COUNT),
+    "--il-episodes": ("il_episodes", 0, MAX_COUNT),
+    "--test-episodes": ("test_episodes", 1, MAX_COUNT),
+    "--il-epochs": ("il_epochs", 0, MAX_COUNT),
+    "--train-batches": ("train_batches", 0, MAX_COUNT),
+    "--target-update": ("target_update", 1, MAX_COUNT),
+    "--checkpoint-every": ("checkpoint_every", 1, MAX_COUNT),
     "--capacity": ("capacity", 1, 10**4),  # a huge one was a bug (FOUND_BUGS)
 }
 TRAIN_OTHER_COUNTS = {"--num-humans": ("num_humans", 1), "--record-every": ("record_every", 1)}
@@ -108,6 +108,12 @@ REPRODUCE_COUNTS: dict[str, tuple[str, int]] = {
     "--workers": ("workers", 1),
     "--window": ("window", 1),
 }
+BOUNDED_COUNTS = frozenset(
+    {"--il-episodes", "--episodes", "--test-episodes", "--il-epochs", "--train-batches",
+     "--target-update", "--checkpoint-every"}
+)  # fmt: skip
+"""Count options of train and reproduce bounded by ``MAX_COUNT`` (10^7, the learnings'
+``TrainConfig`` fields)."""
 BOOLEAN_OPTIONS = {
     method: tuple(name for name, value in options.items() if isinstance(value, bool))
     for method, options in SHAPING_OPTIONS.items()
@@ -605,6 +611,21 @@ def train_valid(draw: st.DrawFn, out: bool = True) -> dict[str, str | None]:
     return options
 
 
+def above(high: int) -> st.SearchStrategy[str]:
+    """An integer above ``high`` as text, from just above to hugely positive."""
+    return st.one_of(
+        st.integers(min_value=high + 1, max_value=high + 3),
+        st.integers(min_value=high + 1, max_value=2**70),
+        st.sampled_from([2**63, 2**64 + 1, 10**12, 10**30]),
+    ).map(str)
+
+
+def _train_count_high(draw: st.DrawFn) -> Piece:
+    option = draw(st.sampled_from(sorted(BOUNDED_COUNTS)))
+    name = TRAIN_COUNTS[option][0]
+    return Piece({option: draw(above(MAX_COUNT))}, (name, option))
+
+
 def _train_count_low(draw: st.DrawFn) -> Piece:
     lows = {option: (name, low) for option, (name, low, _) in TRAIN_COUNTS.items()}
     option = draw(st.sampled_from([*lows, *TRAIN_OTHER_COUNTS]))
@@ -689,6 +710,7 @@ TRAIN_PIECES: dict[str, PieceMaker] = {
         draw(st.sampled_from([*TRAIN_COUNTS, *TRAIN_OTHER_COUNTS])), BAD_INT
     )(draw),
     "count_low": _train_count_low,
+    "count_high": _train_count_high,
     "paper_many": _humans(["paper"], 2, 2**63),
     "shaping_value": _shaping_value,
     "shaping_of_another_method": _shaping_of_another_method,
@@ -699,7 +721,7 @@ TRAIN_PIECES: dict[str, PieceMaker] = {
     "out:afile+resume": _out("afile", True),
     "out:run": _out("run", False),
     "out:run_resumed_with_other_settings": _out(
-        "run", True, il_epochs=st.integers(0, 2**64).filter(lambda n: n != 7).map(str)
+        "run", True, il_epochs=st.integers(0, MAX_COUNT).filter(lambda n: n != 7).map(str)
     ),
     # FOUND (fixed): --out below a regular file passes every check, then the mkdir in
     # agents/train.py:Trainer._prepare_directory raises NotADirectoryError, which main()
@@ -974,13 +996,19 @@ def reproduce_valid(draw: st.DrawFn, out: bool = True) -> dict[str, str | None]:
         options["--out"] = draw(st.sampled_from([f"{ARENA}/fresh", f"{ARENA}/emptydir"]))
         _maybe(draw, options, "--resume", None)
     for option, (_, low) in REPRODUCE_COUNTS.items():
-        _maybe(draw, options, option, st.integers(low, 2**63).map(str))
+        high = MAX_COUNT if option in BOUNDED_COUNTS else 2**63
+        _maybe(draw, options, option, st.integers(low, high).map(str))
     _maybe(draw, options, "--methods", VALID_METHODS)
     for flag in ("--ablation", "--quick", "--store-timeouts", "--no-progress"):
         _maybe(draw, options, flag, None)
     _maybe(draw, options, "--backend", "local")
     _maybe(draw, options, "--threshold", FINITE)
     return options
+
+
+def _reproduce_count_high(draw: st.DrawFn) -> Piece:
+    option = draw(st.sampled_from(sorted(BOUNDED_COUNTS & set(REPRODUCE_COUNTS))))
+    return Piece({option: draw(above(MAX_COUNT))}, (REPRODUCE_COUNTS[option][0], option))
 
 
 def _reproduce_count_low(draw: st.DrawFn) -> Piece:
@@ -1002,6 +1030,7 @@ EXPERIMENT_DAMAGED += ("exp_no_record", "exp_dir")
 REPRODUCE_PIECES: dict[str, PieceMaker] = {
     "count_text": lambda draw: _value(draw(st.sampled_from(list(REPRODUCE_COUNTS))), BAD_INT)(draw),
     "count_low": _reproduce_count_low,
+    "count_high": _reproduce_count_high,
     "threshold_text": _value("--threshold", BAD_FLOAT),
     "threshold_nonfinite": _value("--threshold", NONFINITE, "threshold"),
     "methods": _value("--methods", BAD_METHODS, "method"),
@@ -1246,7 +1275,7 @@ def test_train_config_takes_the_given_values(
     ),
     wanted=st.dictionaries(
         st.sampled_from([o for o in TRAIN_COUNTS if o != "--capacity"]),
-        st.integers(1, 2**64),
+        st.integers(1, MAX_COUNT),
         max_size=4,
     ),
 )

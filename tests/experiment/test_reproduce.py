@@ -373,7 +373,7 @@ def test_a_methods_label_says_what_its_switched_option_ends_up_as(tmp_path):
         ("missing", ["--methods", "dta+eta"], "'eta' is not a boolean option of 'dta'"),
         ("missing", ["--methods", "dta,dta"], "method 'dta' is listed twice"),
         ("missing", ["--learnings", "0"], "--learnings 0 must be an integer >= 1"),
-        ("missing", ["--test-episodes", "0"], "--test-episodes 0 must be an integer >= 1"),
+        ("missing", ["--test-episodes", "0"], "--test-episodes 0 must be >= 1 and <= 10000000"),
         ("missing", ["--workers", "0"], "--workers 0 must be an integer >= 1"),
         ("missing", ["--num-humans", "5"], "the paper scenario has exactly 1 human"),
         ("missing", ["--scenario", "circle_crossing", "--num-humans", "0"], "--num-humans 0"),
