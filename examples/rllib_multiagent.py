@@ -23,6 +23,11 @@ checkpointed into ``checkpoint/`` every ``--checkpoint-every`` iterations and at
 and mean time to goal, and the humans' success rate (the share of humans that reached their
 goal). ``record`` writes those episodes to ``DIR/replay.rrd`` (learned humans marked),
 watched with ``crowdnav-pz view`` or ``rerun``.
+
+Loading an RLlib checkpoint runs code it holds (RLlib unpickles its files): every save writes a
+checksum manifest into ``checkpoint/`` (the SHA-256 of every file), and ``train --resume``,
+``evaluate`` and ``record`` refuse a checkpoint without one or with a file added, removed or
+changed since the save. ``--trust`` loads it anyway: only for a checkpoint you saved yourself.
 """
 
 from __future__ import annotations
@@ -96,7 +101,12 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     """``train``: PPO iterations into ``args.out`` (see the module docstring)."""
     import ray
 
-    from crowdnav_pz.integrations.rllib import ppo_config
+    from crowdnav_pz.integrations.rllib import (
+        check_checkpoint,
+        ppo_config,
+        restore_checkpoint,
+        save_checkpoint,
+    )
 
     out = args.out.resolve()
     checkpoint = out / "checkpoint"
@@ -115,7 +125,9 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         "gamma": args.gamma,
     }
     if args.resume:
-        stored = json.loads((out / "config.json").read_text())
+        stored = read_settings(out)
+        if checkpoint.is_dir():  # before Ray starts: a refused checkpoint costs nothing
+            check_checkpoint(checkpoint, trust=args.trust)
         if stored != settings:
             changed = sorted(k for k in settings if stored.get(k) != settings[k])
             raise ValueError(f"--resume: {out}/config.json has other settings ({changed})")
@@ -148,7 +160,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
         rows: list[dict[str, Any]] = []
         curves = out / "curves.csv"
         if args.resume and checkpoint.is_dir():
-            algo.restore_from_path(str(checkpoint))
+            restore_checkpoint(algo, checkpoint, trust=args.trust)
             with curves.open() as handle:
                 rows = list(csv.DictReader(handle))
         start = time.perf_counter() - (float(rows[-1]["wall_s"]) if rows else 0.0)
@@ -169,7 +181,7 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
             )
             last = iteration + 1 == args.iterations
             if stop["requested"] or last or (iteration + 1) % args.checkpoint_every == 0:
-                algo.save(str(checkpoint))
+                save_checkpoint(algo, checkpoint)
             if stop["requested"]:
                 print(f"stopped after iteration {iteration + 1}; --resume continues", flush=True)
                 break
@@ -190,11 +202,32 @@ def train(args: argparse.Namespace) -> dict[str, Any]:
     return summary
 
 
-def _policies(run: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+def read_settings(run: Path) -> dict[str, Any]:
+    """``RUN/config.json`` as ``train`` wrote it; a ``ValueError`` naming the file and the
+    field when it is not JSON, or ``world`` is not a dict or ``learned_humans`` not a bool."""
+    path = run / "config.json"
+    try:
+        settings = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file (not a run folder of this example)") from None
+    except (ValueError, RecursionError) as error:  # not JSON, not UTF-8, nested too deep
+        raise ValueError(f"{path}: not a readable JSON file ({type(error).__name__})") from None
+    if not isinstance(settings, dict):
+        raise ValueError(f"{path}: not this example's settings (a JSON object)")
+    world = settings.get("world")
+    if not isinstance(world, dict) or not isinstance(world.get("num_humans"), int):
+        raise ValueError(f"{path}: world={world!r:.80} must be the world's settings (a dict)")
+    if not isinstance(settings.get("learned_humans"), bool):
+        raise ValueError(f"{path}: learned_humans={settings.get('learned_humans')!r:.80} "
+                         "must be true or false")  # fmt: skip
+    return settings
+
+
+def _policies(run: Path, trust: bool) -> tuple[dict[str, Any], dict[str, Any]]:
     from crowdnav_pz.integrations.rllib import load_policies
 
-    settings = json.loads((run / "config.json").read_text())
-    return settings, load_policies(run / "checkpoint", settings["world"])
+    settings = read_settings(run)
+    return settings, load_policies(run / "checkpoint", settings["world"], trust=trust)
 
 
 def play(settings: dict[str, Any], policies: dict[str, Any], env: Any, seed: int) -> dict:
@@ -228,7 +261,7 @@ def play(settings: dict[str, Any], policies: dict[str, Any], env: Any, seed: int
 def evaluate(args: argparse.Namespace) -> dict[str, Any]:
     """``evaluate``: greedy test episodes; writes ``RUN/evaluation.json``."""
     run = args.run.resolve()
-    settings, policies = _policies(run)
+    settings, policies = _policies(run, args.trust)
     env = parallel_env(**settings["world"])
     episodes = [play(settings, policies, env, TEST_SEED + k) for k in range(args.episodes)]
     outcomes = [episode["outcome"] for episode in episodes]
@@ -256,7 +289,7 @@ def record(args: argparse.Namespace) -> Path:
     from crowdnav_pz.viz.rrd import recorded_env
 
     run = args.run.resolve()
-    settings, policies = _policies(run)
+    settings, policies = _policies(run, args.trust)
     check_output_directory(args.out)
     path = args.out / "replay.rrd"
     if path.exists() and not args.force:
@@ -274,6 +307,8 @@ def record(args: argparse.Namespace) -> Path:
 
 def parser() -> argparse.ArgumentParser:
     """The command line."""
+    from crowdnav_pz.integrations.rllib import TRUST_HELP
+
     main = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = main.add_subparsers(dest="command", required=True)
     fit = commands.add_parser("train", help="PPO iterations into --out")
@@ -299,14 +334,17 @@ def parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--checkpoint-every", type=int, default=10, help="iterations between checkpoints"
     )
+    fit.add_argument("--trust", action="store_true", help=f"with --resume: {TRUST_HELP}")
     test = commands.add_parser("evaluate", help="greedy test episodes of a run")
     test.add_argument("run", type=Path)
     test.add_argument("--episodes", type=int, default=500, help="default 500")
+    test.add_argument("--trust", action="store_true", help=TRUST_HELP)
     show = commands.add_parser("record", help="greedy episodes of a run to OUT/replay.rrd")
     show.add_argument("run", type=Path)
     show.add_argument("--out", type=Path, required=True, help="folder for replay.rrd")
     show.add_argument("--episodes", type=int, default=2, help="default 2")
     show.add_argument("--force", action="store_true", help="replace an existing replay.rrd")
+    show.add_argument("--trust", action="store_true", help=TRUST_HELP)
     return main
 
 

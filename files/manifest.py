@@ -94,10 +94,14 @@ def verify_manifest(folder: Path) -> None:
         )
     record = read_json(path)  # its own sha256: a damaged or hand-edited manifest is refused
     listed = record.get("files")
-    if record.get("format") != MANIFEST_FORMAT or not isinstance(listed, dict):
+    if record.get("format") != MANIFEST_FORMAT:
         raise ValueError(
             f"{path}: manifest format {record.get('format')!r} is not supported "
-            f"(expected {MANIFEST_FORMAT} with a 'files' table)"
+            f"(expected {MANIFEST_FORMAT})"
+        )
+    if not isinstance(listed, dict) or not all(isinstance(v, str) for v in listed.values()):
+        raise ValueError(
+            f"{path}: files={listed!r:.60} must be a table of relative paths to SHA-256 digests"
         )
     present = folder_digests(folder)
     for relative in sorted(set(listed) | set(present)):

@@ -9,7 +9,7 @@ gymnasium 1.2.2). ::
     config = ppo_config({"scenario": "circle_crossing", "num_humans": 5}, seed=0)
     algo = config.build_algo()
     algo.train()
-    algo.save("/abs/path/checkpoint")
+    save_checkpoint(algo, "/abs/path/checkpoint")  # algo.save, then its checksum manifest
     policies = load_policies("/abs/path/checkpoint")  # {"robot": ..., "human": ...}
 
 The env is the PettingZoo parallel env wrapped by RLlib's own ``ParallelPettingZooEnv``
@@ -21,6 +21,15 @@ ORCA inside the env (``crowdnav_pz/RobotNav-v0``, single agent) and only ``robot
 the comparison the example reports. ``shaping`` adds a shaper's ``F`` to the robot's reward
 (:class:`crowdnav_pz.integrations.shaping.ShapedParallelEnv`; ``shape_humans`` to the
 humans' too).
+
+Checkpoints run code when loaded: RLlib's ``RLModule.from_checkpoint`` and
+``Algorithm.restore_from_path`` unpickle the checkpoint's files, and a pickle can run anything.
+:func:`save_checkpoint` writes a checksum manifest (:mod:`crowdnav_pz.files.manifest`: the
+SHA-256 of every file) right after ``algo.save``; :func:`load_policies` and
+:func:`restore_checkpoint` verify it before RLlib reads a byte, and refuse a checkpoint without
+one or with any file added, removed or changed since (``trust=True`` skips the check: for a
+checkpoint you saved yourself before manifests existed). The manifest is not a signature: it
+stops a file planted or swapped after the save, not someone who can write the whole folder.
 
 Actions: RLlib samples from a diagonal Gaussian and clips to the action space
 (``clip_actions=True``, ``normalize_actions=False``); :class:`RLModulePolicy` acts with the
@@ -38,6 +47,7 @@ import gymnasium
 import numpy as np
 
 from crowdnav_pz import ROBOT, CrowdNavConfig, parallel_env
+from crowdnav_pz.files.manifest import verify_manifest, write_manifest
 
 ENV_NAME = "crowdnav_pz_parallel"
 """RLlib's name of the multi-agent env (``env_config``: the world's fields plus ``shaping``,
@@ -182,20 +192,75 @@ class RLModulePolicy:
         """Nothing to reset: the module is feed-forward."""
 
 
+TRUST_HELP = (
+    "load the checkpoint without checking its checksum manifest: RLlib unpickles checkpoint "
+    "files, so loading one runs any code it holds; only for a checkpoint you saved yourself "
+    "(e.g. before manifests existed)"
+)
+"""What ``--trust`` means, for the example's options."""
+
+
+def save_checkpoint(algo: Any, checkpoint: str | os.PathLike[str]) -> Path:
+    """``algo.save(checkpoint)``, then the checksum manifest of every file it wrote
+    (:func:`crowdnav_pz.files.manifest.write_manifest`); returns the checkpoint's path."""
+    path = Path(checkpoint).resolve()
+    algo.save(str(path))
+    write_manifest(path)
+    return path
+
+
+def check_checkpoint(checkpoint: str | os.PathLike[str], *, trust: bool = False) -> Path:
+    """The checkpoint's resolved path, once its files are the ones :func:`save_checkpoint`
+    saved (unless ``trust``).
+
+    Raises:
+        ValueError: naming the folder or the file: no such folder, no manifest, a file added,
+            removed or changed since the save, a symbolic link (``trust`` skips all but the
+            first).
+    """
+    path = Path(checkpoint).resolve()
+    if not path.is_dir():
+        raise ValueError(f"{checkpoint}: no such checkpoint folder")
+    if not trust:
+        try:
+            verify_manifest(path)
+        except ValueError as error:
+            raise ValueError(
+                f"{error}; refusing to load it, since loading an RLlib checkpoint runs code it "
+                "holds (--trust / trust=True loads it anyway)"
+            ) from None
+    return path
+
+
+def restore_checkpoint(
+    algo: Any, checkpoint: str | os.PathLike[str], *, trust: bool = False
+) -> None:
+    """``algo.restore_from_path(checkpoint)`` after :func:`check_checkpoint`."""
+    algo.restore_from_path(str(check_checkpoint(checkpoint, trust=trust)))
+
+
 def module_path(checkpoint: str | os.PathLike[str], module: str) -> Path:
     """Where an algorithm checkpoint keeps ``module``'s RLModule."""
     return Path(checkpoint).resolve() / "learner_group" / "learner" / "rl_module" / module
 
 
 def load_policies(
-    checkpoint: str | os.PathLike[str], env_config: Mapping[str, Any] | None = None
+    checkpoint: str | os.PathLike[str],
+    env_config: Mapping[str, Any] | None = None,
+    *,
+    trust: bool = False,
 ) -> dict[str, RLModulePolicy]:
     """The greedy policies of an algorithm checkpoint, by module (``robot``, and ``human``
     when it has one; a single-agent run's one module is the robot's); no Ray cluster needed.
 
+    The checkpoint's checksum manifest is verified first (:func:`check_checkpoint`; ``trust``
+    skips it): RLlib unpickles the modules' files.
+
     Raises:
-        ValueError: when ``checkpoint`` holds no ``robot`` module.
+        ValueError: as :func:`check_checkpoint`, or when ``checkpoint`` holds no ``robot``
+            module.
     """
+    checkpoint = check_checkpoint(checkpoint, trust=trust)  # before RLlib reads any file
     from ray.rllib.core import DEFAULT_MODULE_ID
     from ray.rllib.core.rl_module.rl_module import RLModule
 

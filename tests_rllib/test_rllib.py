@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import pickle
 import sys
 from pathlib import Path
 
@@ -15,12 +16,16 @@ import torch
 from ray.rllib.utils.pre_checks.env import check_multiagent_environments
 
 import crowdnav_pz
+from crowdnav_pz.files.manifest import MANIFEST_FILE
 from crowdnav_pz.integrations.rllib import (
     load_policies,
     make_multi_agent_env,
     make_robot_env,
+    module_path,
     policy_mapping,
     ppo_config,
+    restore_checkpoint,
+    save_checkpoint,
 )
 
 WORLD = {"scenario": "circle_crossing", "num_humans": 2}
@@ -91,10 +96,10 @@ def test_a_seed_repeats_the_training_and_a_checkpoint_restores_it(tmp_path: Path
     assert _weights_equal(algo, again) and _weights_equal(algo, again, "human")
     other, differing = _train(seed=4, iterations=2)
     assert _losses(differing) != _losses(results) and not _weights_equal(algo, other)
-    checkpoint = tmp_path / "checkpoint"
-    algo.save(str(checkpoint))
+    checkpoint = save_checkpoint(algo, tmp_path / "checkpoint")
+    assert (checkpoint / MANIFEST_FILE).is_file()
     restored = ppo_config(WORLD, seed=3, workers=0, **TINY).build_algo()
-    restored.restore_from_path(str(checkpoint))
+    restore_checkpoint(restored, checkpoint)
     for module in ("robot", "human"):
         state = restored.get_module(module).state_dict()
         assert all(
@@ -126,14 +131,51 @@ def test_a_seed_repeats_the_training_and_a_checkpoint_restores_it(tmp_path: Path
 def test_the_robot_alone_against_orca_humans_has_one_module(tmp_path: Path) -> None:
     algo, results = _train(seed=0, iterations=1, learned_humans=False)
     assert results[0]["env_runners"]["num_env_steps_sampled_lifetime"] >= 200
-    algo.save(str(tmp_path / "checkpoint"))
+    save_checkpoint(algo, tmp_path / "checkpoint")
     algo.stop()
     assert set(load_policies(tmp_path / "checkpoint", WORLD)) == {"robot"}
 
 
 def test_load_policies_refuses_a_folder_that_is_no_checkpoint(tmp_path: Path) -> None:
-    with pytest.raises(ValueError, match="not an RLlib checkpoint"):
+    with pytest.raises(ValueError, match="has no checksum manifest"):
         load_policies(tmp_path)
+    with pytest.raises(ValueError, match="not an RLlib checkpoint"):
+        load_policies(tmp_path, trust=True)
+
+
+class Payload:
+    """A pickle that creates ``marker`` when it is loaded: what a planted file could run."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return (Path.touch, (self.marker,))
+
+
+def test_a_planted_pickle_in_a_real_checkpoint_is_refused_unless_trusted(tmp_path: Path) -> None:
+    algo, _ = _train(seed=0, iterations=1, learned_humans=False)
+    checkpoint = save_checkpoint(algo, tmp_path / "checkpoint")
+    plain = tmp_path / "plain"  # saved without a manifest, as before manifests existed
+    algo.save(str(plain))
+    module = next(p for p in module_path(checkpoint, "x").parent.iterdir() if p.is_dir())
+    states = sorted(module.glob("*.pkl"))
+    assert states, sorted(module.iterdir())  # RLlib keeps the module's state as a pickle
+    marker = tmp_path / "payload_ran"
+    states[0].write_bytes(pickle.dumps(Payload(marker)))
+    with pytest.raises(ValueError, match="changed since the save") as refused:
+        load_policies(checkpoint, WORLD)
+    assert str(states[0]) in str(refused.value) and "runs code it holds" in str(refused.value)
+    with pytest.raises(ValueError, match="changed since the save"):
+        restore_checkpoint(algo, checkpoint)
+    assert not marker.exists()
+    with pytest.raises(ValueError, match="has no checksum manifest"):
+        load_policies(plain, WORLD)
+    assert set(load_policies(plain, WORLD, trust=True)) == {"robot"}
+    with pytest.raises(Exception):  # noqa: B017 - whatever RLlib makes of the payload's result
+        load_policies(checkpoint, WORLD, trust=True)
+    assert marker.exists()  # trusted: RLlib unpickled the planted file, and its code ran
+    algo.stop()
 
 
 def test_the_example_trains_resumes_evaluates_and_records(tmp_path: Path, capsys) -> None:
@@ -163,5 +205,11 @@ def test_the_example_trains_resumes_evaluates_and_records(tmp_path: Path, capsys
         summaries = inspect_recording(replay / "replay.rrd")
         assert len(summaries) == 2
         assert example.main(["record", str(run), "--out", str(replay)]) == 2
+        capsys.readouterr()
+        (run / "checkpoint" / "planted.pkl").write_bytes(b"planted after the save")
+        assert example.main(["evaluate", str(run), "--episodes", "1"]) == 2
+        error = capsys.readouterr().err
+        assert "planted.pkl: not in crowdnav_pz_manifest.json" in error and "--trust" in error
+        assert example.main(["evaluate", str(run), "--episodes", "1", "--trust"]) == 0
     finally:
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
