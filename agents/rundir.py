@@ -37,13 +37,14 @@ import torch
 
 from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
 from crowdnav_pz.agents.config import (
+    MAX_COUNT,
     PHASE_IL,
     PHASE_RL,
     TrainConfig,
     make_human_policy,
     make_policy,
 )
-from crowdnav_pz.agents.episodes import AgentTrack, Episode, discounted
+from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, AgentTrack, Episode, discounted
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.numbers import check_int, finite_float
@@ -268,13 +269,16 @@ def check_checkpoint(data: Any) -> str | None:
     keys = {"format", "phase", "episode", *LEARNER_FIELDS, "rows", "shaper"}
     if not isinstance(data, dict) or not keys <= set(data):
         return "not a crowdnav-pz training checkpoint (missing fields)"
-    if data["format"] != CHECKPOINT_FORMAT:
+    # type first: a forged tensor or array would not compare to a single bool
+    if not _is_int(data["format"]) or data["format"] != CHECKPOINT_FORMAT:
         return (
-            f"checkpoint format {data['format']!r} is not supported (expected {CHECKPOINT_FORMAT})"
+            f"checkpoint format {data['format']!r:.60} is not supported "
+            f"(expected {CHECKPOINT_FORMAT})"
         )
-    if data["phase"] not in (PHASE_IL, PHASE_RL) or isinstance(data["phase"], bool):
+    if not _is_int(data["phase"]) or data["phase"] not in (PHASE_IL, PHASE_RL):
         return (
-            f"phase={data['phase']!r} is unknown; accepted: {PHASE_IL} (imitation), {PHASE_RL} (RL)"
+            f"phase={data['phase']!r:.60} is unknown; accepted: {PHASE_IL} (imitation), "
+            f"{PHASE_RL} (RL)"
         )
     if isinstance(data["episode"], bool) or not isinstance(data["episode"], int):
         return f"episode={data['episode']!r} must be an integer"
@@ -293,6 +297,11 @@ def check_checkpoint(data: Any) -> str | None:
         if problem:
             return problem
     return None
+
+
+def _is_int(value: Any) -> bool:
+    """Whether ``value`` is a Python int (not a bool)."""
+    return isinstance(value, int) and not isinstance(value, bool)
 
 
 def check_learner(state: dict[str, Any], prefix: str) -> str | None:
@@ -385,6 +394,73 @@ def check_model(data: Any) -> str | None:
     if not _is_state_dict(data):
         return "not a value-network state dict"
     return _check_finite(list(data.values()), "weights", list(data))
+
+
+RATE_FIELDS: tuple[str, ...] = ("success_rate", "collision_rate", "timeout_rate",
+                                "discomfort_frequency")  # fmt: skip
+"""An evaluation's shares of episodes or steps (in [0, 1])."""
+NUMBER_FIELDS: tuple[str, ...] = ("navigation_time", "total_reward")
+"""An evaluation's other required numbers (finite: seconds, a discounted return)."""
+OPTIONAL_FIELDS: tuple[str, ...] = ("navigation_time_success", "discomfort_min_separation")
+"""An evaluation's numbers that are null when nothing was measured (s, m)."""
+HUMAN_RATE_FIELDS: tuple[str, ...] = tuple(f"{o}_rate" for o in HUMAN_OUTCOMES)
+"""A learned human's shares of episodes, per outcome (in [0, 1]); with its ``total_reward``."""
+
+
+def check_evaluation(record: Any) -> str | None:
+    """Why ``record`` is not an ``evaluation.json`` record that can be shown (None when it
+    is): ``episodes`` an integer in 1 .. 10^7, every rate a number in [0, 1], the times and
+    returns finite numbers (the optional ones also null), each learned human's the same."""
+    if not isinstance(record, dict):
+        return "not an evaluation record (a JSON object)"
+    try:
+        check_int("episodes", record.get("episodes"), 1, MAX_COUNT)
+    except ValueError as error:
+        return str(error)
+    problem = _check_numbers(record, "", RATE_FIELDS, NUMBER_FIELDS, OPTIONAL_FIELDS)
+    if problem:
+        return problem
+    humans = record.get("humans", {})
+    if not isinstance(humans, dict):
+        return f"humans={humans!r:.60} must map each learned human to its metrics"
+    for name, metrics in humans.items():
+        if not isinstance(metrics, dict):
+            return f"humans.{name}={metrics!r:.60} must be the human's metrics (a JSON object)"
+        problem = _check_numbers(metrics, f"humans.{name}.", HUMAN_RATE_FIELDS, ("total_reward",))
+        if problem:
+            return problem
+    return None
+
+
+def _check_numbers(
+    record: dict[str, Any],
+    prefix: str,
+    rates: Sequence[str],
+    numbers: Sequence[str],
+    optional: Sequence[str] = (),
+) -> str | None:
+    """Why a field of ``record`` is not what its group needs (None when all are)."""
+    for name in (*rates, *numbers, *optional):
+        value = record.get(name)
+        if value is None and name in optional:
+            continue
+        number = finite_float(value)
+        if number is None:
+            kind = "a finite number or null" if name in optional else "a finite number"
+            return f"{prefix}{name}={value!r:.60} must be {kind}"
+        if name in rates and not 0.0 <= number <= 1.0:
+            return f"{prefix}{name}={value!r} must be in [0, 1]"
+    return None
+
+
+def read_evaluation(path: Path) -> dict[str, Any]:
+    """A finished run's ``evaluation.json`` (checksum and values checked,
+    :func:`check_evaluation`); a ``ValueError`` naming the file and the field."""
+    record = read_json(path)
+    problem = check_evaluation(record)
+    if problem:
+        raise ValueError(f"{path}: {problem}")
+    return record
 
 
 def one_line(error: BaseException) -> str:

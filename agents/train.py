@@ -131,6 +131,7 @@ from crowdnav_pz.agents.rundir import (
     human_row,
     one_line,
     parse_rows,
+    read_evaluation,
     read_torch,
     settings_differences,
     write_torch,
@@ -329,7 +330,7 @@ class Trainer:
         self._prepare_directory(resume)
         evaluation_path = self.paths[EVALUATION_FILE]
         if resume and evaluation_path.exists():
-            return read_json(evaluation_path)
+            return read_evaluation(evaluation_path)
         done = self._restore() if resume else 0
         remove_stale_temporaries(self.out)  # left by a writer killed before its rename
         previous = _install_sigint(self._request_stop)

@@ -33,11 +33,15 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_pz.agents.rundir import EPISODES_FILE, EVALUATION_FILE, read_episodes
+from crowdnav_pz.agents.rundir import (
+    EPISODES_FILE,
+    EVALUATION_FILE,
+    read_episodes,
+    read_evaluation,
+)
 from crowdnav_pz.experiment.comparisons import Comparison, compare_methods
 from crowdnav_pz.experiment.methods import PAPER_RESULTS, method_label
 from crowdnav_pz.experiment.plan import REACH_THRESHOLD, WINDOW, check_count
-from crowdnav_pz.files.checked_json import read_json
 
 TABLE_METRICS: tuple[tuple[str, str, int, int], ...] = (
     ("success_rate", "success", 2, 1),
@@ -70,7 +74,7 @@ class RunData:
 
 def read_run(run_dir: Path) -> RunData:
     """Read ``episodes.csv`` and ``evaluation.json`` of a finished run directory (both
-    checked: the rows against ``checkpoint.pt``, the evaluation by its checksum)."""
+    checked: the rows against ``checkpoint.pt``, the evaluation by its checksum and values)."""
     run_dir = Path(run_dir)
     path = run_dir / EPISODES_FILE
     rows = read_episodes(run_dir)  # checked against the run's checkpoint
@@ -82,9 +86,7 @@ def read_run(run_dir: Path) -> RunData:
         raise ValueError(f"{path}: not a number ({error})") from None
     if not np.isfinite(values).all():
         raise ValueError(f"{path}: holds a return or navigation time that is not finite")
-    evaluation = read_json(run_dir / EVALUATION_FILE)
-    if not isinstance(evaluation, dict):
-        raise ValueError(f"{run_dir / 'evaluation.json'}: not an evaluation record")
+    evaluation = read_evaluation(run_dir / EVALUATION_FILE)  # checksum and values checked
     return RunData(run_dir, values[:, 0], values[:, 1], evaluation)
 
 

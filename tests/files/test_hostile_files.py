@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 import torch
-from support import TINY_TRAIN
+from support import TINY_TRAIN, run_cli
 
 from crowdnav_pz.agents.config import MAX_COUNT
 from crowdnav_pz.cli.main import main
@@ -130,6 +130,12 @@ CHECKPOINT_CASES: dict[str, tuple[Callable[[dict[str, Any]], None], str]] = {
         "episode=12 after RL must be the run's 16",
     ),
     "phase unknown": (_set("phase", value=7), "phase=7 is unknown"),
+    # FOUND by test_readers_fuzz (fixed): a tensor compared to the format was a RuntimeError
+    "format an empty tensor": (
+        _set("format", value=torch.zeros(0)),
+        "checkpoint format tensor([]) is not supported",
+    ),
+    "phase a tensor": (_set("phase", value=torch.ones(2)), "phase=tensor([1., 1.]) is unknown"),
     "NaN network weights": (_nan_weight, "network["),
     "infinite learning rate": (
         _set("learner", "learning_rate", value=math.inf),
@@ -243,3 +249,90 @@ def test_a_checksummed_config_nested_past_the_limit_is_refused(
     path = craft_config(run, _set("extra", value=nested))
     names = (str(path), "nested 101 levels deep; at most 64")
     refused(["evaluate", str(run), "--no-progress"], capsys, run, names=names)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (_set("success_rate", value="x"), "success_rate='x' must be a finite number"),
+        (_set("collision_rate", value=1.5), "collision_rate=1.5 must be in [0, 1]"),
+        (_set("total_reward", value=None), "total_reward=None must be a finite number"),
+        (lambda record: record.pop("navigation_time"), "navigation_time=None must be a finite"),
+        (_set("episodes", value=10**30), f"episodes={10**30} must be >= 1 and <= {MAX_COUNT}"),
+        (_set("navigation_time_success", value=[]), "must be a finite number or null"),
+        (_set("humans", value={"human_0": 3}), "humans.human_0=3 must be the human's metrics"),
+    ],
+)
+def test_a_crafted_evaluation_is_refused_by_train_resume(
+    run: Path, capsys: pytest.CaptureFixture[str], change: Callable, message: str
+) -> None:
+    """A finished run's ``train --resume`` prints its stored evaluation: a crafted one was a
+    format error naming neither the file nor the field."""
+    path = run / "evaluation.json"
+    record = read_json(path)
+    change(record)
+    write_json(path, record)
+    argv = ["train", *TINY, "--out", str(run), "--resume", "--no-progress"]
+    refused(argv, capsys, run, names=(str(path), message))
+
+
+def _hostile(run: Path, kind: str) -> Path:
+    """Make ``run`` hostile in one way; returns the crafted file."""
+    if kind == "checkpoint rng":
+        (run / "evaluation.json").unlink()
+        return craft_checkpoint(run, _set("rng", value="x"))
+    if kind == "checkpoint episode":
+        (run / "evaluation.json").unlink()
+        return craft_checkpoint(run, _set("episode", value=10**12))
+    if kind == "model NaN":
+        model = run / "model.pt"
+        weights = torch.load(model, weights_only=True)
+        weights = {name: torch.full_like(value, math.nan) for name, value in weights.items()}
+        torch.save(weights, model)
+        return model
+    if kind == "config deep":
+        (run / "config.json").write_text("[" * 200_000 + "]" * 200_000)
+        return run / "config.json"
+    if kind == "config shaping":
+        return craft_config(run, _set("train", "shaping_options", value={"bogus": 1}))
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize(
+    ("command", "kind"),
+    [
+        ("train", "checkpoint rng"),
+        ("train", "checkpoint episode"),
+        ("train", "config deep"),
+        ("evaluate", "model NaN"),
+        ("evaluate", "config shaping"),
+        ("record", "config deep"),
+        ("record", "model NaN"),
+        ("diagnose", "config shaping"),
+        ("inspect", "rrd"),
+    ],
+)
+def test_a_command_on_a_hostile_run_folder_exits_2_with_one_line(
+    run: Path, tmp_path: Path, command: str, kind: str
+) -> None:
+    """The installed command in its own process, as a user runs it: exit 2, one line on
+    stderr naming the file, no traceback, no file written or changed."""
+    out = tmp_path / "out"
+    if kind == "rrd":
+        crafted = tmp_path / "replay.rrd"
+        crafted.write_bytes(b"RRF2" + bytes(range(256)) * 4)  # rerun's magic, then garbage
+        argv = ["inspect", str(tmp_path)]  # a record folder: its replay.rrd
+    else:
+        crafted = _hostile(run, kind)
+        argv = {
+            "train": ["train", *TINY, "--out", str(run), "--resume", "--no-progress"],
+            "evaluate": ["evaluate", str(run), "--no-progress"],
+            "record": ["record", str(run), "--out", str(out)],
+            "diagnose": ["diagnose", str(run), "--out", str(out)],
+        }[command]
+    before = tree(tmp_path)
+    result = run_cli(*argv)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.startswith(f"crowdnav-pz {command}: error: {crafted}"), result.stderr
+    assert tree(tmp_path) == before and not out.exists()
