@@ -283,7 +283,8 @@ class Trainer:
             return 0
         state = read_torch(path, check_checkpoint)
         check_checkpoint_episode(path, state, self.config.episodes)
-        fits = (RuntimeError, ValueError, KeyError, TypeError, AttributeError, IndexError)
+        fits = (RuntimeError, ValueError, KeyError, TypeError, AttributeError, IndexError,
+                OverflowError)  # fmt: skip
         try:
             self.robot.load_training_state(state)
         except fits as error:

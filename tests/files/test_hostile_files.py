@@ -120,6 +120,15 @@ CHECKPOINT_CASES: dict[str, tuple[Callable[[dict[str, Any]], None], str]] = {
         _set("rng", value={"bit_generator": "MT19937", "state": {"key": [], "pos": 0}}),
         "rng is not this run's generator",
     ),
+    # FOUND by test_readers_fuzz (fixed): an OverflowError from numpy escaped
+    "rng state negative": (
+        _set("rng", "state", "state", value=-1),
+        "rng is not this run's generator (Python integer -1 out of bounds for uint64)",
+    ),
+    "rng uinteger negative": (
+        _set("rng", "uinteger", value=-1),
+        "rng is not this run's generator",
+    ),
     "memory None": (_set("memory", value=None), "memory must be the replay memory's state"),
     "learner None": (_set("learner", value=None), "learner must be the optimiser's state"),
     "episode 10**12": (_set("episode", value=10**12), "episode=1000000000000 must be >= 0"),

@@ -261,9 +261,12 @@ def test_a_forged_checkpoint_value_is_restored_or_refused(
 def test_forged_model_weights_are_loaded_or_refused(originals: Path, data: st.DataObject) -> None:
     weights = torch.load(originals / "run" / "model.pt", weights_only=True)
     name = data.draw(st.sampled_from(sorted(weights)), label="weight")
-    forged = {**weights, name: data.draw(TENSORS | TORCH_VALUES, label="value")}
+    value = data.draw(TENSORS | TORCH_VALUES, label="value")
+    forged = {**weights, name: value}
     with tempfile.TemporaryDirectory() as scratch:
         file = Path(scratch) / "model.pt"
         torch.save(forged, file)
         contents = file.read_bytes()
-    assert read_or_refuse(originals, "model.pt", contents) == "refused"
+    if read_or_refuse(originals, "model.pt", contents) == "read":  # only a weight that fits
+        assert isinstance(value, torch.Tensor) and value.shape == weights[name].shape
+        assert bool(torch.isfinite(value).all())
