@@ -220,12 +220,19 @@ def read_columns(path: str | Path) -> dict[str, list[dict[str, list[Any]]]]:
     return entities
 
 
+def decoder_command(path: Path) -> list[str]:
+    """The child's command line: this Python running ``rrd_decode.py`` as a script (``-P``: its
+    folder not on ``sys.path``), so the child imports rerun and the standard library only, not
+    the ``crowdnav_pz`` package (half a second less per file)."""
+    return [sys.executable, "-P", str(Path(__file__).with_name("rrd_decode.py")), str(path)]
+
+
 def _decode_in_child(path: Path) -> dict[str, Any]:
     """The JSON document of :mod:`crowdnav_pz.viz.rrd_decode` on ``path``, run as a child;
     a ``ValueError`` naming the file when the child dies or writes anything else."""
-    command = [sys.executable, "-m", "crowdnav_pz.viz.rrd_decode", str(path)]
     environment = {**os.environ, "RUST_BACKTRACE": "0"}  # a panic: its message, no stack
-    child = subprocess.run(command, capture_output=True, env=environment, check=False)
+    child = subprocess.run(decoder_command(path), capture_output=True, env=environment,
+                           check=False)  # fmt: skip
     if child.returncode == -signal.SIGINT:
         raise KeyboardInterrupt  # Ctrl-C reached the child first
     problem = None

@@ -1,4 +1,5 @@
-"""The child process that decodes a ``.rrd`` file: ``python -m crowdnav_pz.viz.rrd_decode FILE``.
+"""The child process that decodes a ``.rrd`` file: ``python -P .../rrd_decode.py FILE`` (or
+``python -m crowdnav_pz.viz.rrd_decode FILE``); it imports the standard library and rerun only.
 
 rerun's reader (Rust: arrow-ipc, arrow-buffer) panics on some damaged files, and a panic there
 aborts the whole process (SIGABRT), which Python cannot catch: of 300 random one-bit flips of a
