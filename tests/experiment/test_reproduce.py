@@ -20,8 +20,15 @@ from pathlib import Path
 import pytest
 import torch
 
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.rundir import csv_columns, csv_text, write_torch
+from crowdnav_pz.agents.config import PHASE_RL, TrainConfig
+from crowdnav_pz.agents.learner import Learner
+from crowdnav_pz.agents.rundir import (
+    CHECKPOINT_FORMAT,
+    LEARNER_FIELDS,
+    csv_columns,
+    csv_text,
+    write_torch,
+)
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
@@ -231,9 +238,15 @@ def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
         for k, (r, t) in enumerate(pairs)
     ]  # fmt: skip
     (path / "episodes.csv").write_text(csv_text(columns, rows))
-    checkpoint = dict.fromkeys(("phase", "episode", "network", "target", "learner", "memory",
-                                "rng", "shaper"), 0)  # fmt: skip
-    checkpoint.update(format=2, rows=csv_text(columns, rows))
+    robot = Learner.robot(config).state_dict()  # an untrained learner: the checks need one
+    checkpoint = {
+        "format": CHECKPOINT_FORMAT,
+        "phase": PHASE_RL,
+        "episode": len(rows),
+        **{key: robot[key] for key in LEARNER_FIELDS},
+        "rows": csv_text(columns, rows),
+        "shaper": robot["shaper"],
+    }
     write_torch(path / "checkpoint.pt", checkpoint)
     write_json(path / "evaluation.json", evaluation)
     return path
@@ -241,6 +254,7 @@ def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
 
 def _evaluation(success: float, time_s: float, collision: float, reward: float) -> dict:
     return {
+        "episodes": 2,
         "success_rate": success,
         "navigation_time": time_s,
         "collision_rate": collision,
