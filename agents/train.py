@@ -137,6 +137,7 @@ from crowdnav_pz.agents.rundir import (
     MODEL_FILE,
     RUN_FILES,
     check_checkpoint,
+    check_checkpoint_episode,
     check_episodes_csv,
     csv_columns,
     csv_text,
@@ -146,6 +147,7 @@ from crowdnav_pz.agents.rundir import (
     human_row,
     one_line,
     parse_rows,
+    read_evaluation,
     read_torch,
     settings_differences,
     write_torch,
@@ -296,17 +298,34 @@ class Trainer:
         )
 
     def _restore(self) -> int:
-        """Load the checkpoint if there is one; return the RL episodes already done."""
+        """Load the checkpoint if there is one; return the RL episodes already done.
+
+        Every field is checked before use (:func:`~crowdnav_pz.agents.rundir.check_checkpoint`,
+        ``episode`` within ``0 .. episodes``, as many CSV rows as episodes); anything that does
+        not fit this run is a ``ValueError`` naming the file and the field.
+        """
         path = self.paths[CHECKPOINT_FILE]
         if not path.exists():
             return 0
         state = read_torch(path, check_checkpoint)
+        check_checkpoint_episode(path, state, self.config.episodes)
+        fits = (RuntimeError, ValueError, KeyError, TypeError, AttributeError, IndexError,
+                OverflowError)  # fmt: skip
         try:
             self.robot.load_training_state(state)
-        except (RuntimeError, ValueError, KeyError) as error:
+        except fits as error:
             raise ValueError(f"{path}: does not fit this run ({one_line(error)})") from None
-        self.robot.rng.bit_generator.state = state["rng"]
+        try:
+            self.robot.rng.bit_generator.state = state["rng"]
+        except fits as error:
+            raise ValueError(
+                f"{path}: rng is not this run's generator ({one_line(error)})"
+            ) from None
         self.rows = parse_rows(state["rows"], path)
+        if len(self.rows) != state["episode"]:
+            raise ValueError(
+                f"{path}: rows holds {len(self.rows)} episode row(s) for episode={state['episode']}"
+            )
         check_episodes_csv(self.paths[EPISODES_FILE], self.csv_columns, self.rows, path)
         if self.config.eval_every:  # a checkpoint of an earlier version records none
             self.eval_rows = parse_rows(state.get("evaluations", ""), path)
@@ -315,7 +334,7 @@ class Trainer:
             )
         try:
             self.shaper.load_state_dict(state["shaper"])
-        except (KeyError, TypeError, ValueError) as error:
+        except fits as error:
             raise ValueError(f"{path}: shaping state does not fit this run ({error})") from None
         humans = state.get("humans", [])
         if len(humans) != len(self.human_learners):
@@ -326,7 +345,7 @@ class Trainer:
         for learner, saved in zip(self.human_learners, humans, strict=True):
             try:
                 learner.load_state_dict(saved)
-            except (RuntimeError, ValueError, KeyError, TypeError) as error:
+            except fits as error:
                 raise ValueError(
                     f"{path}: state of {learner.name} does not fit this run ({one_line(error)})"
                 ) from None
@@ -346,7 +365,7 @@ class Trainer:
         self._prepare_directory(resume)
         evaluation_path = self.paths[EVALUATION_FILE]
         if resume and evaluation_path.exists():
-            return read_json(evaluation_path)
+            return read_evaluation(evaluation_path)
         done = self._restore() if resume else 0
         remove_stale_temporaries(self.out)  # left by a writer killed before its rename
         previous = _install_sigint(self._request_stop)

@@ -22,8 +22,15 @@ import pytest
 import torch
 from support import listening_sockets
 
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.rundir import csv_columns, csv_text, write_torch
+from crowdnav_pz.agents.config import PHASE_RL, TrainConfig
+from crowdnav_pz.agents.learner import Learner
+from crowdnav_pz.agents.rundir import (
+    CHECKPOINT_FORMAT,
+    LEARNER_FIELDS,
+    csv_columns,
+    csv_text,
+    write_torch,
+)
 from crowdnav_pz.agents.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
@@ -251,9 +258,15 @@ def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
         for k, (r, t) in enumerate(pairs)
     ]  # fmt: skip
     (path / "episodes.csv").write_text(csv_text(columns, rows))
-    checkpoint = dict.fromkeys(("phase", "episode", "network", "target", "learner", "memory",
-                                "rng", "shaper"), 0)  # fmt: skip
-    checkpoint.update(format=2, rows=csv_text(columns, rows))
+    robot = Learner.robot(config).state_dict()  # an untrained learner: the checks need one
+    checkpoint = {
+        "format": CHECKPOINT_FORMAT,
+        "phase": PHASE_RL,
+        "episode": len(rows),
+        **{key: robot[key] for key in LEARNER_FIELDS},
+        "rows": csv_text(columns, rows),
+        "shaper": robot["shaper"],
+    }
     write_torch(path / "checkpoint.pt", checkpoint)
     write_json(path / "evaluation.json", evaluation)
     return path
@@ -261,6 +274,7 @@ def _hand_made_run(path: Path, returns, times, evaluation) -> Path:
 
 def _evaluation(success: float, time_s: float, collision: float, reward: float) -> dict:
     return {
+        "episodes": 2,
         "success_rate": success,
         "navigation_time": time_s,
         "collision_rate": collision,
@@ -393,7 +407,7 @@ def test_a_methods_label_says_what_its_switched_option_ends_up_as(tmp_path):
         ("missing", ["--methods", "dta+eta"], "'eta' is not a boolean option of 'dta'"),
         ("missing", ["--methods", "dta,dta"], "method 'dta' is listed twice"),
         ("missing", ["--learnings", "0"], "--learnings 0 must be an integer >= 1"),
-        ("missing", ["--test-episodes", "0"], "--test-episodes 0 must be an integer >= 1"),
+        ("missing", ["--test-episodes", "0"], "--test-episodes 0 must be >= 1 and <= 10000000"),
         ("missing", ["--workers", "0"], "--workers 0 must be an integer >= 1"),
         ("missing", ["--num-humans", "5"], "the paper scenario has exactly 1 human"),
         ("missing", ["--scenario", "circle_crossing", "--num-humans", "0"], "--num-humans 0"),
