@@ -13,19 +13,32 @@
  *
  *   act_rows(observations, params, out) -> int
  *
- *   observations  buffer of B * W float32, C order: B rows of width W = 9 + 5 k
+ *   observations  buffer of B * W native float32, C order: B rows of width W = 9 + 5 k
+ *                 (flat, or with W as its last axis)
  *   params        bytes of PARAM_COUNT float64 (see enum below)
  *   out           writable buffer of B * 2 float32: the velocities (vx, vy), m/s
  *
- * Returns B when every row was decided; -1 when a row is not valid (width, a non-finite
- * value, a negative radius or v_pref): the caller then takes the numpy path, which raises
- * the error naming the value. Raises TypeError/ValueError for malformed arguments.
+ * Returns B when every row was decided; -1 when the input is not one the loop takes (a width
+ * that is not 9 + 5 k with k <= MAX_OTHERS, a buffer that is not native float32 or not
+ * aligned for float) or a row is not valid (a non-finite value, a negative radius or v_pref):
+ * the caller then takes the numpy path, which raises the error naming the value. Raises
+ * TypeError/ValueError for malformed arguments: a params value out of its range (each is
+ * checked before any conversion, so no out-of-range double is ever cast to an integer), a
+ * width that disagrees with the observations' last axis, an out buffer that is not writable
+ * aligned float32 of B * 2. Every size is computed without overflow: width <= MAX_WIDTH, so
+ * width * sizeof(float) and B * 2 * sizeof(float) stay far below PY_SSIZE_T_MAX.
+ *
+ * The module's constants MAX_NEIGHBORS and MAX_OTHERS are policy.py's bounds (tested equal).
+ * scripts/sanitize_orca.sh builds this file with AddressSanitizer and UBSan and fuzzes it
+ * against the numpy path (docs/robustness.md).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <float.h>
 #include <math.h>
+#include <stdalign.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -51,6 +64,9 @@ enum {
 #define SELF_SIZE 9
 #define OTHER_SIZE 5
 #define STACK_LINES 32
+#define MAX_NEIGHBORS 10000     /* api.MAX_NEIGHBORS */
+#define MAX_OTHERS 1000000      /* policy.MAX_OTHERS */
+#define MAX_WIDTH (SELF_SIZE + OTHER_SIZE * MAX_OTHERS)
 
 static const float RVO_EPSILON = 1e-5f;
 
@@ -343,12 +359,51 @@ static void decide(const float *row, Py_ssize_t candidates, const Params *p, Lin
     out[1] = y;
 }
 
+/* ValueError "params[name]=value must be ..." (doubles formatted through a Python float). */
+static int bad_param(const char *name, double value, const char *accepted) {
+    PyObject *number = PyFloat_FromDouble(value);
+    if (number != NULL) {
+        PyErr_Format(PyExc_ValueError, "params[%s]=%R must be %s", name, number, accepted);
+        Py_DECREF(number);
+    }
+    return 0;
+}
+
+/* value is a finite double in [low, high] (NaN fails both comparisons). */
+static inline int in_range(double value, double low, double high) {
+    return value >= low && value <= high;
+}
+
 static int read_params(PyObject *object, Params *p) {
     if (!PyBytes_Check(object) || PyBytes_GET_SIZE(object) != PARAM_COUNT * sizeof(double)) {
         PyErr_Format(PyExc_TypeError, "params must be bytes of %d float64", PARAM_COUNT);
         return 0;
     }
-    const double *v = (const double *)PyBytes_AS_STRING(object);
+    double v[PARAM_COUNT]; /* a copy: a bytes object's buffer need not be double-aligned */
+    memcpy(v, PyBytes_AS_STRING(object), sizeof v);
+    /* Every value is checked before it is converted: a float conversion of a double beyond
+     * FLT_MAX, or an integer conversion beyond Py_ssize_t, is undefined behaviour in C. */
+    if (!(in_range(v[P_INV_TIME_STEP], FLT_MIN, FLT_MAX)))
+        return bad_param("inv_time_step", v[P_INV_TIME_STEP], "finite, > 0 and <= FLT_MAX");
+    if (!(in_range(v[P_INV_TIME_HORIZON], FLT_MIN, FLT_MAX)))
+        return bad_param("inv_time_horizon", v[P_INV_TIME_HORIZON], "finite, > 0 and <= FLT_MAX");
+    if (!in_range(v[P_REACH_SQ], 0.0, FLT_MAX))
+        return bad_param("reach_sq", v[P_REACH_SQ], "finite, >= 0 and <= FLT_MAX");
+    if (!in_range(v[P_MAX_NEIGHBORS], 0.0, MAX_NEIGHBORS) ||
+        v[P_MAX_NEIGHBORS] != floor(v[P_MAX_NEIGHBORS]))
+        return bad_param("max_neighbors", v[P_MAX_NEIGHBORS], "an integer >= 0 and <= 10000");
+    if (!in_range(v[P_RADIUS_MARGIN], 0.0, 1e4))
+        return bad_param("radius_margin", v[P_RADIUS_MARGIN], ">= 0 and <= 1e4 (m)");
+    if (!in_range(v[P_SAFETY_SPACE], 0.0, 1e4))
+        return bad_param("safety_space", v[P_SAFETY_SPACE], ">= 0 and <= 1e4 (m)");
+    if (v[P_HAS_SAFETY] != 0.0 && v[P_HAS_SAFETY] != 1.0)
+        return bad_param("has_safety", v[P_HAS_SAFETY], "0 or 1");
+    if (v[P_HAS_ROTATION] != 0.0 && v[P_HAS_ROTATION] != 1.0)
+        return bad_param("has_rotation", v[P_HAS_ROTATION], "0 or 1");
+    if (!in_range(v[P_COS], -1.0, 1.0)) return bad_param("cos", v[P_COS], "in [-1, 1]");
+    if (!in_range(v[P_SIN], -1.0, 1.0)) return bad_param("sin", v[P_SIN], "in [-1, 1]");
+    if (!in_range(v[P_LP3_LIMIT], 1.0, 2.0))
+        return bad_param("lp3_limit", v[P_LP3_LIMIT], ">= 1 and <= 2");
     p->inv_time_step = (float)v[P_INV_TIME_STEP];
     p->inv_time_horizon = (float)v[P_INV_TIME_HORIZON];
     p->reach_sq = (float)v[P_REACH_SQ];
@@ -363,6 +418,18 @@ static int read_params(PyObject *object, Params *p) {
     return 1;
 }
 
+/* A buffer of native float32 items ("f", "=f" or "@f"; numpy's float32 gives "f"). */
+static int native_float(const Py_buffer *view) {
+    const char *format = view->format;
+    if (view->itemsize != (Py_ssize_t)sizeof(float) || format == NULL) return 0;
+    if (format[0] == '=' || format[0] == '@') ++format;
+    return format[0] == 'f' && format[1] == '\0';
+}
+
+static inline int float_aligned(const void *address) {
+    return (uintptr_t)address % alignof(float) == 0;
+}
+
 static PyObject *act_rows(PyObject *self, PyObject *const *args, Py_ssize_t nargs) {
     (void)self;
     if (nargs != 4) {
@@ -371,22 +438,37 @@ static PyObject *act_rows(PyObject *self, PyObject *const *args, Py_ssize_t narg
     }
     Py_ssize_t width = PyLong_AsSsize_t(args[1]);
     if (width == -1 && PyErr_Occurred()) return NULL;
-    Params params;
+    Params params = {0};
     if (!read_params(args[2], &params)) return NULL;
     Py_buffer in, out;
-    if (PyObject_GetBuffer(args[0], &in, PyBUF_C_CONTIGUOUS) < 0) return NULL;
-    if (PyObject_GetBuffer(args[3], &out, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE) < 0) {
+    if (PyObject_GetBuffer(args[0], &in, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
+    if (PyObject_GetBuffer(args[3], &out, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT) <
+        0) {
         PyBuffer_Release(&in);
         return NULL;
     }
     Py_ssize_t result = -1;
     void *heap = NULL;
-    if (width < SELF_SIZE || (width - SELF_SIZE) % OTHER_SIZE ||
-        in.len % (width * (Py_ssize_t)sizeof(float))) {
-        goto done; /* the numpy path names the bad width */
+    if (!native_float(&out) || !float_aligned(out.buf)) {
+        PyErr_SetString(PyExc_TypeError, "out must be a writable, aligned float32 buffer");
+        goto done;
     }
-    Py_ssize_t rows = in.len / (width * (Py_ssize_t)sizeof(float));
-    if (out.len != rows * 2 * (Py_ssize_t)sizeof(float)) {
+    /* Not one the loop takes: the numpy path converts it or names the bad width. The width
+     * bound comes first, so that width * sizeof(float) below cannot overflow. */
+    if (!native_float(&in) || !float_aligned(in.buf) || width < SELF_SIZE ||
+        width > MAX_WIDTH || (width - SELF_SIZE) % OTHER_SIZE) {
+        goto done;
+    }
+    if (in.ndim > 1 && in.shape[in.ndim - 1] != width) { /* a flat buffer holds rows of width */
+        PyErr_Format(PyExc_ValueError, "width %zd differs from the observations' last axis %zd",
+                     width, in.shape[in.ndim - 1]);
+        goto done;
+    }
+    Py_ssize_t row_bytes = width * (Py_ssize_t)sizeof(float);
+    if (in.len % row_bytes) goto done;
+    Py_ssize_t rows = in.len / row_bytes;
+    if (out.len / (Py_ssize_t)(2 * sizeof(float)) != rows ||
+        out.len % (Py_ssize_t)(2 * sizeof(float))) {
         PyErr_Format(PyExc_ValueError, "out must hold %zd float32, has %zd bytes", rows * 2,
                      out.len);
         goto done;
@@ -445,4 +527,13 @@ static struct PyModuleDef module = {
     methods,
 };
 
-PyMODINIT_FUNC PyInit__compiled(void) { return PyModule_Create(&module); }
+PyMODINIT_FUNC PyInit__compiled(void) {
+    PyObject *created = PyModule_Create(&module);
+    if (created == NULL) return NULL;
+    if (PyModule_AddIntConstant(created, "MAX_NEIGHBORS", MAX_NEIGHBORS) < 0 ||
+        PyModule_AddIntConstant(created, "MAX_OTHERS", MAX_OTHERS) < 0) {
+        Py_DECREF(created);
+        return NULL;
+    }
+    return created;
+}

@@ -12,7 +12,6 @@ calls its kernel in :mod:`crowdnav_pz.agents.orca.solver`. Units: m, m/s, s.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -33,6 +32,7 @@ from crowdnav_pz.agents.orca.solver import (
     _solve,
     _sort_neighbors,
 )
+from crowdnav_pz.numbers import INTEGERS, REALS, check_int, finite_float
 
 
 class OrcaLines(NamedTuple):
@@ -139,10 +139,10 @@ def agent_orca_lines(
         neighbor_velocity: (2, N, B) other agents' velocities, m/s.
         neighbor_radius: (N, B) other agents' radii, m.
         neighbor_mask: (N, B) bool, true where the other agent exists; None for all.
-        time_step: s, horizon of the collision (overlap) case, > 0.
-        time_horizon: s, horizon of the velocity obstacles, > 0.
-        neighbor_dist: m, neighbour search radius, > 0.
-        max_neighbors: at most this many lines per decision, >= 0.
+        time_step: s, horizon of the collision (overlap) case, in :data:`TIME_RANGE`.
+        time_horizon: s, horizon of the velocity obstacles, in :data:`TIME_RANGE`.
+        neighbor_dist: m, neighbour search radius, > 0 and <= :data:`MAX_NEIGHBOR_DIST`.
+        max_neighbors: at most this many lines per decision, 0 .. :data:`MAX_NEIGHBORS`.
         dtype: arithmetic precision; ``np.float32`` (default) repeats RVO2's float32
             operations one for one, ``np.float64`` is the same algorithm in double.
 
@@ -376,10 +376,10 @@ def orca_velocities(
         neighbor_velocity: (B, N, 2) other agents' velocities, m/s.
         neighbor_radius: (B, N) other agents' radii, m.
         neighbor_mask: (B, N) bool, true where the other agent exists; None for all.
-        time_step: s, simulation step (horizon of the overlap case), > 0.
-        time_horizon: s, horizon of the agent velocity obstacles, > 0.
-        neighbor_dist: m, neighbour search radius, > 0.
-        max_neighbors: maximum number of neighbours considered, >= 0.
+        time_step: s, simulation step (horizon of the overlap case), in :data:`TIME_RANGE`.
+        time_horizon: s, horizon of the agent velocity obstacles, in :data:`TIME_RANGE`.
+        neighbor_dist: m, neighbour search radius, > 0 and <= :data:`MAX_NEIGHBOR_DIST`.
+        max_neighbors: maximum number of neighbours considered, 0 .. :data:`MAX_NEIGHBORS`.
         dtype: arithmetic precision; ``np.float32`` (default) repeats RVO2's float32
             operations one for one (RVO2's results), ``np.float64`` runs the same algorithm
             in double (``linearProgram3`` is ill-conditioned near parallel lines, so the two
@@ -492,10 +492,30 @@ def preferred_velocity(
     )
 
 
-def _check_positive(name: str, value: float) -> None:
-    """Raise ValueError unless ``value`` is a finite real number > 0."""
-    if not _is_real(value) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+MAX_NEIGHBORS = 10_000
+"""Most neighbours an ORCA decision may avoid (``max_neighbors``); a world holds at most 1000
+humans (:data:`crowdnav_pz.config.MAX_HUMANS`). The compiled loop keeps the same bound."""
+MAX_NEIGHBOR_DIST = 1e6
+"""Largest ``neighbor_dist`` accepted (m): 100 times the largest world
+(:data:`crowdnav_pz.config.MAX_LENGTH`), and its square stays far inside float32."""
+TIME_RANGE = (1e-6, 1e6)
+"""Accepted range of ``time_step``, ``time_horizon`` and ``time_horizon_obst`` (s): their float32
+inverses (RVO2 divides by them) stay finite and the velocity obstacles far from overflow."""
+MAX_SAFETY_SPACE = 1e4
+"""Largest ``safety_space`` accepted (m), the largest world length."""
+
+
+def check_orca_number(
+    name: str, value: object, low: float, high: float, unit: str, *, above: bool = False
+) -> float:
+    """``value`` as a float if it is a finite real number (never a bool) in ``[low, high]``
+    (``(low, high]`` when ``above``), else a ``ValueError`` naming ``name``, the value and the
+    accepted range in ``unit``."""
+    number = finite_float(value, REALS)
+    accepted = f"{'>' if above else '>='} {low:g} and <= {high:g} ({unit})"
+    if number is None or not (low < number if above else low <= number) or number > high:
+        raise ValueError(f"{name}={value!r} must be a finite number {accepted}")
+    return number
 
 
 def _is_real(value: object) -> bool:
@@ -513,21 +533,22 @@ def _checked_line_parameters(
     """Validate the line builder's parameters and return their
     :class:`~crowdnav_pz.agents.orca.solver._LineParameters`.
 
+    ``time_step`` and ``time_horizon`` in :data:`TIME_RANGE` (s), ``neighbor_dist`` in
+    ``(0, MAX_NEIGHBOR_DIST]`` (m), ``max_neighbors`` an integer in ``0 .. MAX_NEIGHBORS``.
+
     Raises:
-        ValueError: naming the bad parameter.
+        ValueError: naming the bad parameter, its value and the accepted range.
     """
-    _check_positive("time_step", time_step)
-    _check_positive("time_horizon", time_horizon)
-    _check_positive("neighbor_dist", neighbor_dist)
-    if isinstance(max_neighbors, bool) or not isinstance(max_neighbors, (int, np.integer)):
-        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
-    if max_neighbors < 0:
-        raise ValueError(f"max_neighbors must be an integer >= 0, got {max_neighbors!r}")
+    low, high = TIME_RANGE
+    time_step = check_orca_number("time_step", time_step, low, high, "s")
+    time_horizon = check_orca_number("time_horizon", time_horizon, low, high, "s")
+    neighbor_dist = check_orca_number(
+        "neighbor_dist", neighbor_dist, 0, MAX_NEIGHBOR_DIST, "m", above=True
+    )
+    max_neighbors = check_int("max_neighbors", max_neighbors, 0, MAX_NEIGHBORS, types=INTEGERS)
     if dtype not in (np.float32, np.float64):
         raise ValueError(f"dtype must be np.float32 or np.float64, got {dtype!r}")
-    return _line_parameters(
-        dtype, float(time_step), float(time_horizon), float(neighbor_dist), int(max_neighbors)
-    )
+    return _line_parameters(dtype, time_step, time_horizon, neighbor_dist, max_neighbors)
 
 
 def _check_line_inputs(

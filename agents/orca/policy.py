@@ -11,7 +11,6 @@ velocity more than :data:`LP3_SPEED_TOLERANCE` above ``v_pref`` is scaled back t
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property
 from typing import NamedTuple
@@ -19,7 +18,15 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from crowdnav_pz.agents.orca.api import OrcaSolution, _checked_line_parameters, _is_real, _solution
+from crowdnav_pz.agents.orca.api import (
+    MAX_SAFETY_SPACE,
+    TIME_RANGE,
+    OrcaSolution,
+    _checked_line_parameters,
+    _is_real,
+    _solution,
+    check_orca_number,
+)
 from crowdnav_pz.agents.orca.solver import (
     BoolArray,
     FloatArray,
@@ -102,40 +109,33 @@ class ORCAPolicy:
     """
 
     neighbor_dist: float = 10.0
-    """m; other agents at least this far away are ignored (> 0)."""
+    """m; other agents at least this far away are ignored (> 0 and <= 1e6)."""
     max_neighbors: int = 10
-    """At most this many nearest agents are avoided (>= 0)."""
+    """At most this many nearest agents are avoided (an integer in 0 .. 10000)."""
     time_horizon: float = 5.0
-    """s; horizon of the agent velocity obstacles (> 0)."""
+    """s; horizon of the agent velocity obstacles (in [1e-6, 1e6])."""
     time_horizon_obst: float = 5.0
-    """s; horizon for static obstacles, kept for obstacle lines (> 0; unused for now)."""
+    """s; horizon for static obstacles, kept for obstacle lines (in [1e-6, 1e6]; unused for
+    now)."""
     safety_space: float = 0.0
-    """m; added to the agent's and every neighbour's radius, as CrowdNav (>= 0)."""
+    """m; added to the agent's and every neighbour's radius, as CrowdNav (in [0, 1e4])."""
     time_step: float = 0.25
-    """s; the env's dt, horizon of the overlap case (> 0)."""
+    """s; the env's dt, horizon of the overlap case (in [1e-6, 1e6])."""
     tie_break_angle: float = 1e-6
     """rad; fixed counter-clockwise rotation of the preferred velocity that breaks exact
     head-on symmetry (in [0, 1e-3]; 0 disables it)."""
 
     def __post_init__(self) -> None:
-        """Validate the parameters; raise ValueError naming the field and its range."""
-        for name, unit in (
-            ("neighbor_dist", "m"),
-            ("time_horizon", "s"),
-            ("time_horizon_obst", "s"),
-            ("time_step", "s"),
-        ):
-            value = getattr(self, name)
-            if not _is_real(value) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
-        neighbors = self.max_neighbors
-        if isinstance(neighbors, bool) or not isinstance(neighbors, (int, np.integer)):
-            raise ValueError(f"max_neighbors must be an integer >= 0, got {neighbors!r}")
-        if neighbors < 0:
-            raise ValueError(f"max_neighbors must be an integer >= 0, got {neighbors!r}")
-        space = self.safety_space
-        if not _is_real(space) or not math.isfinite(space) or space < 0:
-            raise ValueError(f"safety_space must be a finite number >= 0 (m), got {space!r}")
+        """Validate the parameters; raise ValueError naming the field, its value and the
+        accepted range (:data:`~crowdnav_pz.agents.orca.api.TIME_RANGE` for the times,
+        ``neighbor_dist`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_NEIGHBOR_DIST`,
+        ``max_neighbors`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_NEIGHBORS`,
+        ``safety_space`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_SAFETY_SPACE`)."""
+        _checked_line_parameters(
+            self.time_step, self.time_horizon, self.neighbor_dist, self.max_neighbors, np.float32
+        )
+        check_orca_number("time_horizon_obst", self.time_horizon_obst, *TIME_RANGE, "s")
+        check_orca_number("safety_space", self.safety_space, 0, MAX_SAFETY_SPACE, "m")
         angle = self.tie_break_angle
         if not _is_real(angle) or not 0 <= angle <= 1e-3:
             raise ValueError(f"tie_break_angle must be in [0, 1e-3] (rad), got {angle!r}")
@@ -216,16 +216,22 @@ class ORCAPolicy:
     def _act_compiled(self, observations: ArrayLike, ndim: int) -> NDArray[np.float32] | None:
         """The compiled loop's velocities, ``(2,)`` for one observation (``ndim`` 1) or
         ``(B, 2)`` for a batch (``ndim`` 2); None when it does not take the input (not a
-        float32 C-contiguous array of that rank, or a row it cannot decide): the numpy path
-        then answers, or raises the error that names the bad value."""
+        native float32 C-contiguous array of that rank, wider than :data:`MAX_OTHERS` others,
+        or a row it cannot decide): the numpy path then answers, or raises the error that
+        names the bad value. A misaligned array (a view into a byte buffer at an odd offset)
+        is copied first: C reads floats only at float alignment; the copy holds the same
+        values, so the same bits come out."""
         if (
             _compiled is None
             or type(observations) is not np.ndarray
             or observations.dtype is not _FLOAT32
             or observations.ndim != ndim
             or not observations.flags.c_contiguous
+            or observations.shape[-1] > _MAX_WIDTH
         ):
             return None
+        if not observations.flags.aligned:
+            observations = observations.copy()
         rows = observations.shape[0] if ndim == 2 else 1
         velocity = np.empty((*observations.shape[:-1], 2), dtype=np.float32)
         width = observations.shape[-1]
@@ -318,6 +324,11 @@ def _cap_lp3_speed(velocity: FloatArray, max_speed: FloatArray, used_lp3: BoolAr
     return capped
 
 
+MAX_OTHERS = 1_000_000
+"""Most other agents one observation may hold (its width is at most ``9 + 5 * MAX_OTHERS``);
+a world holds at most 1000 humans. The compiled loop keeps the same bound."""
+_MAX_WIDTH = SELF_SIZE + OTHER_SIZE * MAX_OTHERS
+
 _OBSERVATION_ROWS: dict[int, tuple[FloatArray, IntArray, IntArray]] = {}
 _REAL_DTYPES: dict[np.dtype, bool] = {}
 _FLOAT32_MAX = np.array(np.finfo(np.float32).max)
@@ -356,9 +367,10 @@ def _observation_columns(observations: ArrayLike) -> NDArray[np.float32]:
             f"{obs.shape}"
         )
     width = obs.shape[1]
-    if width < SELF_SIZE or (width - SELF_SIZE) % OTHER_SIZE:
+    if width < SELF_SIZE or (width - SELF_SIZE) % OTHER_SIZE or width > _MAX_WIDTH:
         raise ValueError(
-            f"observations must have width 9 + 5k ({_OBSERVATION_FORM}), got width {width}"
+            f"observations must have width 9 + 5k with 0 <= k <= {MAX_OTHERS} "
+            f"({_OBSERVATION_FORM}), got width {width}"
         )
     real = _REAL_DTYPES.get(obs.dtype)
     if real is None:

@@ -9,6 +9,8 @@ agent, radii ``r + 0.01 + safety_space``, the others' preferred velocities zero,
 
 from __future__ import annotations
 
+import re
+
 import hypothesis.extra.numpy as hnp
 import numpy as np
 import pyrvo
@@ -598,6 +600,56 @@ def test_bad_parameters_name_the_field(field: str, value: float) -> None:
         ORCAPolicy(**{field: value})
 
 
+@pytest.mark.parametrize(
+    ("field", "value", "accepted"),
+    [
+        ("max_neighbors", 2**63, ">= 0 and <= 10000"),
+        ("max_neighbors", 10_001, ">= 0 and <= 10000"),
+        ("max_neighbors", np.int64(-3), ">= 0 and <= 10000"),
+        ("max_neighbors", True, "an integer >= 0 and <= 10000"),
+        ("neighbor_dist", 1e7, r"> 0 and <= 1e\+06 \(m\)"),
+        ("neighbor_dist", float("inf"), r"> 0 and <= 1e\+06 \(m\)"),
+        ("time_horizon", 10**400, r">= 1e-06 and <= 1e\+06 \(s\)"),
+        ("time_horizon", 1e-300, r">= 1e-06 and <= 1e\+06 \(s\)"),  # float32(1e-300) is 0
+        ("time_step", 1e-7, r">= 1e-06 and <= 1e\+06 \(s\)"),
+        ("time_horizon_obst", 1e7, r">= 1e-06 and <= 1e\+06 \(s\)"),
+        ("safety_space", 1e5, r">= 0 and <= 10000 \(m\)"),
+        ("safety_space", float("nan"), r">= 0 and <= 10000 \(m\)"),
+    ],
+)
+def test_parameters_beyond_their_range_name_value_and_range(
+    field: str, value: object, accepted: str
+) -> None:
+    named = re.escape(f"{field}={value!r}")
+    with pytest.raises(ValueError, match=f"^{named} must be .*{accepted}$"):
+        ORCAPolicy(**{field: value})
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"max_neighbors": 10_000},
+        {"neighbor_dist": 1e6},
+        {"time_horizon": 1e-6, "time_step": 1e6},
+        {"time_horizon": 1e6, "time_step": 1e-6},
+        {"safety_space": 1e4},
+    ],
+)
+def test_parameters_at_the_ends_of_their_ranges_give_finite_velocities(params: dict) -> None:
+    rng = np.random.default_rng(5)
+    obs = np.zeros((50, 9 + 5 * 3), dtype=np.float32)
+    obs[:, 0:4] = rng.uniform(-2, 2, (50, 4))
+    obs[:, 4] = 0.3
+    obs[:, 5:7] = rng.uniform(-4, 4, (50, 2))
+    obs[:, 7] = 1.0
+    others = obs[:, 9:].reshape(50, 3, 5)
+    others[:, :, 0:4] = rng.uniform(-2, 2, (50, 3, 4))
+    others[:, :, 4] = 0.3
+    velocity = ORCAPolicy(**params).act_batch(obs)
+    assert np.isfinite(velocity).all()
+    assert (np.hypot(*velocity.T) <= 1 + 1e-4).all()
+
+
 GOOD = np.array([0, 0, 0, 0, 0.3, 1, 1, 1, 0, 2, 0, 0, 0, 0.3], dtype=np.float32)
 
 
@@ -646,6 +698,9 @@ def test_bad_pure_function_input() -> None:
         ("time_horizon", -1.0),
         ("neighbor_dist", 0.0),
         ("max_neighbors", -2),
+        ("max_neighbors", 2**63),
+        ("neighbor_dist", 1e7),
+        ("time_horizon", 1e-7),
     ]:
         with pytest.raises(ValueError, match=name):
             orca_velocities(*args, **{**kwargs, name: value})

@@ -17,6 +17,7 @@ from hypothesis.extra import numpy as hnp
 
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.orca import policy as orca_policy
+from crowdnav_pz.agents.orca.api import MAX_NEIGHBORS
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -148,3 +149,133 @@ def test_any_finite_state_has_the_numpy_bits(obs: np.ndarray, radius: float) -> 
     obs[:, 13::5] = np.abs(obs[:, 13::5]) % 1 + radius
     policy = ORCAPolicy()
     assert same_bits(policy.act_batch(obs), policy._act_batch_numpy(obs))
+
+
+# --- the boundary of the compiled loop (issue 25, part 4) -----------------------------------
+
+
+ONE = np.array([0, 0, 0, 0, 0.3, 1, 1, 1, 0, 0.5, 0.2, 0, 0, 0.3], dtype=np.float32)
+"""An agent going to (1, 1) with a neighbour 0.54 m away, overlapping: its velocity is far from
+the preferred one, so a loop that ignored the neighbour would answer (0.707, 0.707)."""
+
+
+def test_the_loop_keeps_the_python_bounds() -> None:
+    assert orca_policy._compiled.MAX_NEIGHBORS == MAX_NEIGHBORS
+    assert orca_policy._compiled.MAX_OTHERS == orca_policy.MAX_OTHERS
+
+
+@pytest.mark.parametrize("count", [2**63, 2**64 + 3, MAX_NEIGHBORS + 1, -1])
+def test_max_neighbors_beyond_its_range_is_refused_by_name(count: int) -> None:
+    # 2**63 used to reach C as a double whose cast to Py_ssize_t overflowed: the loop then
+    # ignored every neighbour and answered the preferred velocity
+    with pytest.raises(ValueError, match=rf"max_neighbors={count} must be >= 0 and <= 10000"):
+        ORCAPolicy(max_neighbors=count)
+
+
+def test_the_largest_max_neighbors_avoids_the_neighbour_as_numpy_does() -> None:
+    policy = ORCAPolicy(max_neighbors=MAX_NEIGHBORS)
+    velocity = policy.act(ONE)
+    assert same_bits(velocity, policy._act_batch_numpy(ONE[None])[0])
+    preferred = np.float32(np.sqrt(0.5))
+    assert not np.allclose(velocity, [preferred, preferred], atol=0.1)  # it did avoid
+    obs = random_crowds(np.random.default_rng(11), 100, 12, 1.0)
+    assert same_bits(policy.act_batch(obs), policy._act_batch_numpy(obs))
+
+
+def params_with(**values: float) -> bytes:
+    """The default policy's packed parameters with some replaced (by _compiled.c's order)."""
+    names = ["inv_time_step", "inv_time_horizon", "reach_sq", "max_neighbors", "radius_margin",
+             "safety_space", "has_safety", "has_rotation", "cos", "sin", "lp3_limit"]  # fmt: skip
+    packed = np.frombuffer(ORCAPolicy()._setup.compiled, dtype=np.float64).copy()
+    for name, value in values.items():
+        packed[names.index(name)] = value
+    return packed.tobytes()
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("max_neighbors", 2.0**63),
+        ("max_neighbors", 1e300),
+        ("max_neighbors", -1.0),
+        ("max_neighbors", 2.5),
+        ("max_neighbors", np.nan),
+        ("inv_time_step", 1e39),  # beyond float32: the cast to float would be undefined
+        ("inv_time_step", 0.0),
+        ("inv_time_horizon", np.inf),
+        ("reach_sq", -1.0),
+        ("reach_sq", np.nan),
+        ("safety_space", -0.5),
+        ("has_rotation", 0.5),
+        ("cos", 2.0),
+        ("lp3_limit", 0.5),
+    ],
+)
+def test_the_loop_refuses_parameters_out_of_range_by_name(name: str, value: float) -> None:
+    # the policy never packs these; a direct caller gets an error, never a cast out of range
+    out = np.empty(2, dtype=np.float32)
+    with pytest.raises(ValueError, match=rf"params\[{name}\]=.* must be"):
+        orca_policy._compiled.act_rows(ONE, ONE.size, params_with(**{name: value}), out)
+
+
+OVERFLOWING_WIDTHS = [2**62, 2**61 + 4, (2**63 - 1) // 4 + 1, 2**63 - 1, 9 + 5 * 10**6 + 5]
+"""Widths 9 + 5k (and one beyond) whose byte count ``width * 4`` overflows Py_ssize_t (2**62
+wraps to exactly 0), and the first width past ``MAX_OTHERS``."""
+
+
+@pytest.mark.parametrize("width", OVERFLOWING_WIDTHS)
+def test_a_width_whose_byte_count_overflows_is_not_taken(width: int) -> None:
+    # width * sizeof(float) used to overflow: a heap-buffer-overflow read under ASan, a division
+    # by zero (SIGFPE) in the normal build. Now the width is bounded before any arithmetic,
+    # and the loop declines (the numpy path would name the width).
+    params = ORCAPolicy()._setup.compiled
+    out = np.empty(2, dtype=np.float32)
+    assert orca_policy._compiled.act_rows(ONE, width, params, out) == -1  # flat buffer
+    assert orca_policy._compiled.act_rows(ONE[None], width, params, out) == -1
+
+
+def test_a_width_that_is_not_the_last_axis_is_refused() -> None:
+    params = ORCAPolicy()._setup.compiled
+    out = np.empty(2, dtype=np.float32)
+    with pytest.raises(ValueError, match="width 19 differs from the observations' last axis 14"):
+        orca_policy._compiled.act_rows(ONE[None], 19, params, out)
+    # a flat buffer is rows of the given width: 14 floats are no whole row of 19
+    assert orca_policy._compiled.act_rows(ONE, 19, params, out) == -1
+
+
+def test_a_buffer_that_is_not_native_float32_is_not_taken() -> None:
+    params = ORCAPolicy()._setup.compiled
+    out = np.empty(2, dtype=np.float32)
+    for buffer in (ONE.tobytes(), ONE.astype(">f4"), ONE.astype(np.float64), ONE.view(np.int32)):
+        assert orca_policy._compiled.act_rows(buffer, ONE.size, params, out) == -1
+    for bad_out in (np.empty(2, np.float64), bytearray(8), np.zeros(9, np.uint8)[1:].view("f4")):
+        with pytest.raises(TypeError, match="out must be a writable, aligned float32"):
+            orca_policy._compiled.act_rows(ONE, ONE.size, params, bad_out)
+
+
+def misaligned(obs: np.ndarray) -> np.ndarray:
+    """A copy of ``obs`` in a buffer one byte off float alignment (C-contiguous, float32)."""
+    raw = np.zeros(obs.nbytes + 1, dtype=np.uint8)
+    view = raw[1:].view(np.float32).reshape(obs.shape)
+    view[...] = obs
+    assert not view.flags.aligned and view.flags.c_contiguous
+    return view
+
+
+def test_misaligned_observations_have_the_numpy_bits() -> None:
+    # C reads a float only at float alignment (UBSan reported a misaligned load): the policy
+    # hands the loop an aligned copy, and the loop itself refuses a misaligned buffer
+    policy = ORCAPolicy()
+    obs = random_crowds(np.random.default_rng(12), 60, 5, 1.5)
+    reference = policy._act_batch_numpy(obs)
+    assert same_bits(policy.act_batch(misaligned(obs)), reference)
+    assert same_bits(policy.act(misaligned(obs[7])), reference[7])
+    out = np.empty((60, 2), dtype=np.float32)
+    params = policy._setup.compiled
+    assert orca_policy._compiled.act_rows(misaligned(obs), obs.shape[1], params, out) == -1
+
+
+def test_too_many_others_are_refused_by_name() -> None:
+    width = 9 + 5 * (orca_policy.MAX_OTHERS + 1)
+    with pytest.raises(ValueError, match="width 9 \\+ 5k with 0 <= k <= 1000000"):
+        ORCAPolicy().act_batch(np.zeros((0, width), dtype=np.float32))
