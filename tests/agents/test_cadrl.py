@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from crowdnav_pz import RewardConfig, parallel_env
+from crowdnav_pz import CrowdNavConfig, RewardConfig, parallel_env
 from crowdnav_pz.agents.cadrl import (
     CADRLPolicy,
     ValueNetwork,
@@ -20,6 +20,8 @@ from crowdnav_pz.agents.cadrl import (
     rotate,
     rotated_state,
 )
+from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.learner import Learner
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.sgd import ValueLearner
 from crowdnav_pz.geometry import as_complex
@@ -126,6 +128,52 @@ def test_batched_lookahead_equals_a_loop_over_actions_with_the_envs_step(num_hum
             value = evaluate(policy.network, rotate(joint_states(next_observations["robot_0"])))
             expected = rewards["robot_0"] + discount * value.min()
         assert scores[k] == pytest.approx(expected, abs=2e-5), k
+
+
+@pytest.mark.parametrize("v_pref", [0.5, 2.0])
+def test_lookahead_discounts_a_step_by_the_distance_it_covers_at_v_pref(v_pref):
+    """CADRL's discount is per metre travelled at ``v_pref``: one step of ``dt`` s at
+    ``v_pref`` m/s is worth ``gamma^(dt v_pref)``; a robot twice as fast covers twice the
+    distance per step, so its step discount is the square."""
+    env = parallel_env(robot_v_pref=v_pref, human_v_pref=1.0)
+    observations, _ = env.reset(seed=5)
+    observation = observations["robot_0"]
+    assert observation[7] == v_pref
+    policy = CADRLPolicy(network=_random_network(3), human_model="constant_velocity")
+    velocities, scores = policy.scores(observation, world_state=env.world_state)
+    step_discount = 0.9 ** (0.25 * v_pref)  # gamma = 0.9 per metre, dt = 0.25 s
+    assert policy.step_discount(v_pref) == pytest.approx(step_discount, rel=1e-12)
+    state = env.world_state
+    compared = 0
+    for k in range(0, 81, 4):
+        env.reset(options={"starts": state[:, 0:2], "goals": state[:, 5:7]})
+        env._state[:] = state
+        next_observations, rewards, terminations, *_ = env.step(
+            {"robot_0": velocities[k], "human_0": state[1, 2:4]}
+        )
+        if terminations["robot_0"]:
+            continue
+        value = evaluate(policy.network, rotate(joint_states(next_observations["robot_0"])))
+        expected = rewards["robot_0"] + step_discount * value.min()
+        assert scores[k] == pytest.approx(expected, abs=2e-5), k
+        compared += 1
+    assert compared > 10
+
+
+def test_value_targets_discount_by_the_distance_each_agent_covers_at_its_v_pref():
+    """A reward ``k`` steps ahead is worth ``gamma^(k dt v_pref)`` now, with each agent's own
+    ``v_pref``: a robot at 2 m/s and a learned human at 0.5 m/s, one demonstration ending in
+    the goal reward of 1 after three quiet steps."""
+    env = parallel_env(robot_v_pref=2.0, human_v_pref=0.5)
+    observations, _ = env.reset(seed=0)
+    config = TrainConfig(world=CrowdNavConfig(robot_v_pref=2.0, human_v_pref=0.5))
+    rewards = np.array([0.0, 0.0, 0.0, 1.0])
+    steps_ahead = np.array([3.0, 2.0, 1.0, 0.0])
+    for learner, v_pref in ((Learner.robot(config), 2.0), (Learner.human(config, 0), 0.5)):
+        agent = "robot_0" if learner.agent_index == 0 else "human_0"
+        learner.push_returns(np.stack([observations[agent]] * 4), rewards)
+        expected = 0.9 ** (steps_ahead * 0.25 * v_pref)  # gamma 0.9 per metre, dt 0.25 s
+        np.testing.assert_allclose(learner.memory.values[:4], expected, rtol=1e-6)
 
 
 def test_greedy_act_picks_the_best_score_and_epsilon_needs_a_generator():
