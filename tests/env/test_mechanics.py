@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from crowdnav_pz import RewardConfig, parallel_env, rewards
+from crowdnav_pz import RewardConfig, geometry, parallel_env, rewards
 from crowdnav_pz.dynamics import (
     advance,
     clip_speed,
@@ -20,7 +20,7 @@ from crowdnav_pz.dynamics import (
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
 from crowdnav_pz.observation import build_observations, split_observation
 from crowdnav_pz.rewards import quiet_terms, reward_terms
-from crowdnav_pz.transition import StepWork, step_outcome
+from crowdnav_pz.transition import StepWork, row_min, step_outcome, world_step
 
 
 def _brute_force_separation(p, v, radius_sum, dt, samples=20001):
@@ -52,6 +52,40 @@ def test_closest_separation_real_and_complex_forms_agree_and_broadcast():
     # float32 and non-contiguous inputs are accepted too
     sliced = closest_separation(p.astype(np.float32)[:, ::2], v[:, ::2], 0.6, 0.25)
     np.testing.assert_allclose(sliced, real[:, ::2], rtol=1e-5, atol=1e-6)
+
+
+def test_closest_separation_of_complex64_pairs_is_the_float64_result():
+    """Complex64 vectors are taken as they are (not widened): still the exact segment
+    minimum, for pairs closing in, passing through each other and moving apart. (A relative
+    velocity of exactly 0 is left out: the offset that keeps ``p / v`` finite is below
+    float32's range, so numpy warns there, though the result is still ``|p| - r``.)"""
+    p = np.array([2.0 + 0j, 1.0 + 0.5j, 1.0 + 0j, 0.5 - 0.5j])
+    v = np.array([-4.0 + 0j, -8.0 + 0j, 2.0 + 0j, 1.0 - 1.0j])  # the last two move apart
+    wide = closest_separation(p, v, 0.6, 0.25)
+    with np.errstate(all="raise"):
+        narrow = closest_separation(p.astype(np.complex64), v.astype(np.complex64), 0.6, 0.25)
+    np.testing.assert_allclose(narrow, wide, atol=1e-6)
+    np.testing.assert_allclose(wide, [1.0 - 0.6, 0.5 - 0.6, 0.4, math.hypot(0.5, 0.5) - 0.6])
+
+
+def test_as_complex_reads_any_real_layout_and_refuses_other_shapes():
+    assert as_complex(np.array([[3, 4], [-1, 2]])).tolist() == [3 + 4j, -1 + 2j]  # integers
+    wide = np.arange(12.0).reshape(2, 6)
+    np.testing.assert_array_equal(as_complex(wide[:, ::3]), [0 + 3j, 6 + 9j])  # strided
+    np.testing.assert_array_equal(as_complex(wide.T[:2].T), [0 + 1j, 6 + 7j])  # column-major
+    contiguous = np.array([[1.0, 2.0]])
+    assert np.shares_memory(as_complex(contiguous), contiguous)  # viewed, not copied
+    with pytest.raises(
+        ValueError, match=r"^planar vectors must have shape \(\.\.\., 2\), got \(3, 3\)$"
+    ):
+        as_complex(np.zeros((3, 3)))
+
+
+def test_geometry_constants_are_read_only_float64_scalars():
+    constant = geometry._constant(0.25)
+    assert constant.shape == () and constant.dtype == np.float64 and float(constant) == 0.25
+    with pytest.raises(ValueError, match="read-only"):
+        constant[...] = 1.0
 
 
 def test_reached_goal_is_strict():
@@ -92,6 +126,97 @@ def test_reward_terms_precedence_and_presets():
     np.testing.assert_allclose(scr.discomfort, [0, 0, -0.15 * 0.5 * 0.25 * 0.75, 0, 0])
     with pytest.raises(ValueError, match="speed"):
         reward_terms(d_min, reached, None, 1.0, 0.25, RewardConfig("scr"))
+
+
+def test_reward_parameters_scale_their_terms_and_scr_reads_speed_over_v_pref():
+    d_min = np.array([-0.1, 0.05, 0.1, np.inf])
+    reached = np.array([False, True, False, False])
+    config = RewardConfig(success_reward=2.5, collision_penalty=-0.5)
+    terms = reward_terms(d_min, reached, None, 1.0, 0.25, config)
+    np.testing.assert_allclose(terms.goal, [0, 2.5, 0, 0])
+    np.testing.assert_allclose(terms.collision, [-0.5, 0, 0, 0])
+    np.testing.assert_allclose(terms.total, [-0.5, 2.5, -0.1 - 0.05, 0])
+    # scr scales crowdnav's term by 1 - speed / v_pref: at 2 m/s of 4, by a half
+    scr = RewardConfig("scr", discomfort_factor=0.5)
+    fast = reward_terms(np.array([0.1]), np.array([False]), np.array([2.0]), 4.0, 0.25, scr)
+    np.testing.assert_allclose(fast.discomfort, [(0.1 - 0.2) * 0.5 * 0.25 * 0.5])
+    at_v_pref = reward_terms(np.array([0.1]), np.array([False]), np.array([0.5]), 0.5, 0.25, scr)
+    assert at_v_pref.discomfort[0] == 0.0
+    with pytest.raises(
+        ValueError, match=r"^the scr reward preset needs the agents' speed; got None$"
+    ):
+        reward_terms(np.array([0.1]), np.array([False]), None, 1.0, 0.25, scr)
+
+
+def test_reward_terms_of_python_and_numpy_scalars_are_float64_and_the_arrays_terms():
+    config = RewardConfig()
+    for d_min, reached in ((0.05, False), (np.float32(0.125), False), (0.3, True), (-0.5, True)):
+        terms = reward_terms(d_min, reached, None, 1.0, 0.25, config)
+        batch = reward_terms(np.array([float(d_min)]), np.array([reached]), None, 1.0, 0.25, config)
+        for term, expected in zip(terms, batch, strict=True):
+            assert term.dtype == np.float64 and term.shape == ()
+            assert float(term) == float(expected[0])
+    assert float(reward_terms(0.3, True, None, 1.0, 0.25, config).goal) == 1.0
+
+
+def test_reward_terms_follow_the_config_when_configs_alternate():
+    """Two worlds' rewards computed in turn (a sweep, a vector of envs): each call uses its
+    own config's parameters, however the constants are kept between calls."""
+    near = np.array([0.1, 0.4])
+    reached = np.array([False, True])
+    small = RewardConfig(success_reward=1.0, discomfort_dist=0.2)
+    large = RewardConfig(success_reward=3.0, discomfort_dist=0.5)
+    for _ in range(2):
+        a = reward_terms(near, reached, None, 1.0, 0.25, small)
+        b = reward_terms(near, reached, None, 1.0, 0.25, large)
+        np.testing.assert_allclose(a.total, [-0.1 - 0.05, 1.0])
+        np.testing.assert_allclose(b.total, [-0.1 - 0.05, 3.0])
+        quiet = np.array([0.3, 0.35])
+        assert (reward_terms(quiet, np.zeros(2, bool), None, 1.0, 0.25, small).total == 0).all()
+        np.testing.assert_allclose(
+            reward_terms(quiet, np.zeros(2, bool), None, 1.0, 0.25, large).total,
+            [-0.1 - 0.15, -0.1 - 0.175],
+        )
+
+
+def test_the_first_quiet_batch_of_a_process_has_the_formulas_terms(monkeypatch):
+    """The quiet batch's remembered terms start empty in a new process (here: reset)."""
+    monkeypatch.setattr(rewards, "_recent_quiet", [(None, ())])
+    config = RewardConfig("crowdnav")
+    terms = reward_terms(np.full(3, 0.5), np.zeros(3, bool), None, 1.0, 0.25, config)
+    assert [term.tolist() for term in terms] == [[0.0] * 3] * 3
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (
+            {"success_reward": math.nan},
+            r"^reward success_reward=nan must be a finite number within \+-1e\+06$",
+        ),
+        ({"discomfort_dist": math.inf}, r"^reward discomfort_dist=inf must be a finite number"),
+        ({"success_reward": "1"}, r"^reward success_reward='1' must be a finite number"),
+        ({"success_reward": 1e6 + 1}, r"^reward success_reward=1000001\.0 must be a finite number"),
+        ({"collision_penalty": -2e6}, r"^reward collision_penalty=-2000000\.0 must be a finite"),
+        (
+            {"collision_penalty": 1e-9},
+            r"^reward collision_penalty=1e-09 must be <= 0 \(a penalty\)$",
+        ),
+        ({"discomfort_dist": -0.1}, r"^reward discomfort_dist=-0\.1 must be >= 0 \(m\)$"),
+        ({"discomfort_factor": -1.0}, r"^reward discomfort_factor=-1\.0 must be >= 0$"),
+        ({"preset": "nope"}, r"^reward preset 'nope' is unknown; accepted: paper, crowdnav, scr$"),
+    ],
+)
+def test_bad_reward_parameters_are_refused_naming_field_value_and_range(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        RewardConfig(**kwargs)
+
+
+def test_reward_parameters_at_their_range_ends_are_accepted():
+    RewardConfig(success_reward=1e6, collision_penalty=-1e6, discomfort_dist=1e6)
+    RewardConfig(success_reward=-1e6, collision_penalty=0.0, discomfort_dist=0.0)
+    RewardConfig(discomfort_factor=0.0)
+    RewardConfig(discomfort_factor=1e6)
 
 
 def test_observation_split_inverts_build():
@@ -282,6 +407,133 @@ def test_step_outcome_into_a_workspace_equals_the_allocating_call(preset, humans
             assert _same(kept.reward, np.full(81, kept.quiet.total))
         kinds.add(kept.quiet is None)
     assert kinds == ({True} if preset == "scr" else {True, False})
+
+
+@pytest.mark.parametrize(
+    "shape", [(1,), (5,), (3, 1), (4, 2), (12, 3), (2, 8), (2, 9), (3, 4, 12), (2, 5, 3)]
+)
+def test_row_min_is_the_minimum_over_the_last_axis_in_a_new_array(shape):
+    values = np.random.default_rng(sum(shape)).normal(size=shape)
+    result = row_min(values)
+    assert _same(result, values.min(axis=-1))
+    assert not np.shares_memory(result, values)
+
+
+def _outcome_args(velocity, position, humans, seed, spread=0.7):
+    """A candidate batch against ``humans`` others near ``position``: step_outcome's args."""
+    rng = np.random.default_rng(seed)
+    others = 0.5 + as_complex(rng.uniform(-1, 1, (humans, 2))) * spread
+    others_velocity = as_complex(rng.uniform(-1, 1, (humans, 2)))
+    goal = 8.0 + 8.0j
+    return (velocity, position, goal, 0.3, 1.0, others, others_velocity, np.full(humans, 0.3))
+
+
+@pytest.mark.parametrize("spread", [0.7, 40.0])  # eventful, and quiet (everyone far away)
+def test_step_outcome_of_a_grid_of_candidates_is_each_candidates_own_outcome(spread):
+    """A (4, 5) grid of velocities, each from its own position, against 3 others: every
+    element is the outcome of that candidate alone, with or without a workspace."""
+    rng = np.random.default_rng(7)
+    velocity = as_complex(rng.uniform(-1, 1, (4, 5, 2)))
+    position = as_complex(rng.uniform(-0.5, 0.5, (4, 5, 2)))
+    args = _outcome_args(velocity, position, 3, seed=2, spread=spread)
+    kwargs = {"time_step": 0.25, "reward": RewardConfig()}
+    for work in (None, StepWork((4, 5), 3)):
+        grid = step_outcome(*args, **kwargs, work=work)
+        assert grid.d_min.shape == grid.reward.shape == (4, 5)
+        for i, j in np.ndindex(4, 5):
+            one = step_outcome(velocity[i, j], position[i, j], *args[2:], **kwargs)
+            assert grid.d_min[i, j] == one.d_min and grid.reward[i, j] == one.reward
+            assert grid.reached_goal[i, j] == one.reached_goal
+            assert grid.position[i, j] == one.position
+    assert (grid.quiet is not None) == (spread > 1)
+
+
+@pytest.mark.parametrize(("humans", "closest"), [(2, 1), (3, 2), (3, 0)])
+def test_d_min_is_the_separation_to_the_closest_of_all_others(humans, closest):
+    others = np.array([3.0 + 0j, 0.0 + 3.0j, -3.0 + 0j])[:humans]
+    others[closest] *= 0.25  # 0.75 m away: 0.15 m between the discs
+    for velocity in (np.zeros(1, complex), np.zeros(4, complex)):
+        outcome = step_outcome(
+            velocity, 0j, 5 + 5j, 0.3, 1.0, others, np.zeros(humans, complex), 0.3,
+            time_step=0.25, reward=RewardConfig(),
+        )  # fmt: skip
+        np.testing.assert_allclose(outcome.d_min, 0.75 - 0.6)
+
+
+@pytest.mark.parametrize("humans", [1, 3])
+def test_a_workspaces_outcome_arrays_are_its_own_and_its_quiet_terms_read_only(humans):
+    """With a StepWork the outcome's arrays are the workspace's (the next call overwrites
+    them, nothing is allocated); the terms shared by a quiet batch are read-only."""
+    work = StepWork(81, humans)
+    velocity = as_complex(np.random.default_rng(0).uniform(-1, 1, (81, 2)))
+    kwargs = {"time_step": 0.25, "reward": RewardConfig(), "work": work}
+    near = step_outcome(*_outcome_args(velocity, 0j, humans, seed=1), **kwargs)
+    d_min, position = near.d_min.copy(), near.position.copy()
+    far = step_outcome(*_outcome_args(velocity, 30 + 0j, humans, seed=1, spread=0.1), **kwargs)
+    for kept, now, before in (
+        (near.d_min, far.d_min, d_min),
+        (near.position, far.position, position),
+    ):
+        assert np.shares_memory(kept, now) and _same(kept, now) and not _same(kept, before)
+    assert far.quiet is not None
+    for term in far.terms:
+        assert not term.flags.writeable
+    again = step_outcome(*_outcome_args(velocity, 30 + 0j, humans, seed=1, spread=0.1), **kwargs)
+    assert all(a is b for a, b in zip(again.terms, far.terms, strict=True))  # kept, not refilled
+
+
+def test_one_workspace_for_worlds_of_two_presets_gives_each_its_own_bits():
+    """A quiet step's discomfort is -0.0 with the paper's formula and 0.0 with crowdnav's:
+    a workspace used for both in turn gives each the allocating call's bits."""
+    work = StepWork(81, 1)
+    velocity = as_complex(np.random.default_rng(3).uniform(-1, 1, (81, 2)))
+    args = _outcome_args(velocity, 30 + 0j, 1, seed=4, spread=0.1)
+    for _ in range(2):
+        for preset in ("paper", "crowdnav"):
+            kwargs = {"time_step": 0.25, "reward": RewardConfig(preset)}
+            kept, fresh = step_outcome(*args, **kwargs, work=work), step_outcome(*args, **kwargs)
+            assert kept.quiet is not None
+            for a, b in zip(kept.terms, fresh.terms, strict=True):
+                assert _same(a, b), preset
+
+
+def test_an_unbuffered_workspace_is_the_allocating_call():
+    work = StepWork.unbuffered()
+    velocity = as_complex(np.random.default_rng(5).uniform(-1, 1, (81, 2)))
+    kwargs = {"time_step": 0.25, "reward": RewardConfig()}
+    for position in (0j, 30 + 0j):  # eventful, then quiet
+        args = _outcome_args(velocity, position, 2, seed=6)
+        first, second = step_outcome(*args, **kwargs, work=work), step_outcome(*args, **kwargs)
+        for name in ("position", "d_min", "reached_goal", "reward"):
+            assert _same(getattr(first, name), getattr(second, name)), name
+        assert not np.shares_memory(first.d_min, step_outcome(*args, **kwargs, work=work).d_min)
+
+
+def test_a_batch_whose_closest_approach_is_exactly_the_discomfort_distance_is_quiet():
+    velocity = as_complex(np.random.default_rng(8).uniform(-1, 1, (81, 2)))
+    args = _outcome_args(velocity, 3 + 0j, 2, seed=9)
+    closest = float(step_outcome(*args, time_step=0.25, reward=RewardConfig()).d_min.min())
+    assert closest > 0
+    at_limit = step_outcome(*args, time_step=0.25, reward=RewardConfig(discomfort_dist=closest))
+    assert at_limit.quiet is not None and not at_limit.reward.any()
+    inside = RewardConfig(discomfort_dist=np.nextafter(closest, np.inf))
+    assert step_outcome(*args, time_step=0.25, reward=inside).quiet is None
+
+
+def test_a_unicycle_robot_is_limited_by_its_own_v_pref_not_the_humans():
+    """world_step with a unicycle robot at 0.5 m/s among humans at 1.5 m/s, all commanded
+    to 2 m/s straight ahead: the robot moves 0.5 m/s, the humans 1.5 m/s."""
+    position = np.array([0j, 5 + 5j, -5 - 5j])
+    radius = np.full(3, 0.3)
+    radius_sum = radius[:, None] + radius[None, :]
+    np.fill_diagonal(radius_sum, -np.inf)
+    step = world_step(
+        position, position + 10, np.zeros(3), np.array([[2.0, 0.0], [2.0, 0.0], [2.0, 0.0]]),
+        radius=radius, radius_sum=radius_sum, v_pref=np.array([0.5, 1.5, 1.5]),
+        robot_kinematics="unicycle", time_step=0.25, reward=RewardConfig(),
+    )  # fmt: skip
+    np.testing.assert_allclose(step.velocity, [0.5, 1.5, 1.5])
+    np.testing.assert_allclose(step.position - position, [0.125, 0.375, 0.375])
 
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
