@@ -23,8 +23,8 @@
 # The score: killed / (mutants - equivalent), where the equivalent mutants (a change no test can
 # see: a fast path with the same result, a cache, an `out=` buffer) are listed with the reason
 # in scripts/mutation_equivalent.txt; timeouts count as killed (the mutant hangs the tests),
-# as mutmut counts them, and so do crashes. Needs the development venv with mutmut (.venv, or VENV=...):
-#   pip install "mutmut==3.8.1" -c constraints-dev.txt
+# as mutmut counts them, and so do crashes. Needs the development venv (.venv, or VENV=...): the dev
+# extra holds mutmut (pip install -e ".[dev]" -c constraints-dev.txt, as README says).
 # The last scores are in docs/robustness.md ("Mutation testing").
 set -euo pipefail
 cd "$(dirname "$0")/.."
