@@ -32,6 +32,8 @@ from crowdnav_pz.shaping import (
     resolve_options,
     shaping_term,
 )
+from crowdnav_pz.shaping.distance import GoalDistanceShaper
+from crowdnav_pz.shaping.subgoals import CONE_HIGH_DEG, CONE_LOW_DEG
 
 GAMMA = 0.9**0.25  # the learner's per-step discount, 0.9 ** (dt v_pref) = 0.9740037464252967
 
@@ -936,3 +938,260 @@ def test_dta_values_stay_finite_and_within_the_reward_bounds(
         values = np.array(shaper.summary()["values"])
         assert np.isfinite(values).all()
         assert (values >= low - 1e-12).all() and (values <= high + 1e-12).all()
+
+
+# ------------------------------------------------------------------- the goal-distance potential
+def test_goal_distance_potential_is_minus_scale_times_the_distance_to_the_goal():
+    shaper = GoalDistanceShaper(gamma=0.9, scale=0.2)
+    assert shaper.method == "distance" and shaper.options == {"scale": 0.2}
+    state = observation(robot=(1.0, 2.0), goal=(4.0, 6.0))  # 5 m from the goal
+    assert shaper.potential(state) == pytest.approx(-1.0)
+    batch = np.stack([state, observation(robot=(0.0, 0.0), goal=(0.0, 3.0))])
+    np.testing.assert_allclose(shaper.potential_batch(batch), [-1.0, -0.6])
+    np.testing.assert_allclose(shaper.potential_batch(batch, np.array([False, True])), [-1.0, 0])
+    assert GoalDistanceShaper(gamma=0.9).potential(state) == pytest.approx(-0.5)  # scale 0.1
+    with pytest.raises(ValueError, match="observation must have shape"):
+        shaper.potential(batch)
+
+
+def test_goal_distance_shaping_of_each_step_and_of_the_final_one_by_outcome():
+    """``F = gamma Phi(s') - Phi(s)``; the final state's potential is 0 after a success or a
+    collision (absorbing) and when no outcome is known, kept after a timeout (a cut)."""
+    shaper = GoalDistanceShaper(gamma=0.9, scale=0.5)
+    far, near = observation(goal=(0.0, 4.0)), observation(robot=(0.0, 1.0), goal=(0.0, 4.0))
+    shaper.reset(far)
+    assert shaper.step(far, 0.0, near, False) == pytest.approx(0.9 * -1.5 + 2.0)
+    for outcome, final in (("success", 0.0), ("collision", 0.0), (None, 0.0), ("timeout", -1.5)):
+        shaper.reset(far)
+        value = shaper.step(far, 0.0, near, True, outcome=outcome)
+        assert value == pytest.approx(0.9 * final + 2.0), outcome
+        shaper.end_episode(outcome or "success")
+
+
+@pytest.mark.parametrize("scale", [0.0, -0.1, 100.5, math.nan, math.inf, "0.1", None, True])
+def test_goal_distance_scale_out_of_range_is_refused(scale):
+    with pytest.raises(ValueError, match=r"^scale=.* must be a number in \(0, 100\] \(1/m\)$"):
+        GoalDistanceShaper(gamma=0.9, scale=scale)
+
+
+def test_goal_distance_scale_at_its_range_end_is_accepted():
+    assert GoalDistanceShaper(gamma=0.9, scale=100.0).options == {"scale": 100.0}
+    assert GoalDistanceShaper(gamma=0.9, scale=1e-9).options == {"scale": 1e-9}
+
+
+# ------------------------------------------------------------------- state and argument checks
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("values", [0.0, True], r"^shaper state values\[\.\.\.\]=True must be a finite number$"),
+        ("values", [0.0, "1"], r"^shaper state values\[\.\.\.\]='1' must be a finite number$"),
+        ("r_h", math.inf, r"^shaper state r_h=inf must be a finite number$"),
+        ("r_h", True, r"^shaper state r_h=True must be a finite number$"),
+        ("k", True, r"^shaper state k=True must be an integer >= 0$"),
+        ("k", 1.0, r"^shaper state k=1\.0 must be an integer >= 0$"),
+        (
+            "abstract_state",
+            True,
+            r"^shaper state abstract_state=True must be an integer in 0\.\.1$",
+        ),
+        (
+            "subgoals_achieved",
+            2,
+            r"^shaper state subgoals_achieved=2 must be an integer in 0\.\.1$",
+        ),
+        ("finished", "no", r"^finished='no' must be True or False$"),
+    ],
+)
+def test_load_state_dict_names_the_bad_field_and_its_range(key, value, message):
+    state = DTAShaper(default_series(1), gamma=GAMMA).state_dict()
+    with pytest.raises(ValueError, match=message):
+        DTAShaper(default_series(1), gamma=GAMMA).load_state_dict({**state, key: value})
+
+
+def test_state_of_a_shaper_without_series_round_trips_with_one_abstract_state():
+    shaper = NoShaper()
+    state = json.loads(json.dumps(shaper.state_dict()))
+    assert state["subgoals"] == []
+    NoShaper().load_state_dict(state)
+    with pytest.raises(
+        ValueError, match=r"^shaper state abstract_state=1 must be an integer in 0\.\.0$"
+    ):
+        NoShaper().load_state_dict({**state, "abstract_state": 1})
+    with pytest.raises(ValueError, match=r"^shaper state must be a dict, got list$"):
+        NoShaper().load_state_dict([state])
+
+
+def test_a_resumed_finished_episode_keeps_its_outcome_and_is_not_updated_again():
+    """The final step gave its outcome, so the terminal update is done: the resumed shaper
+    refuses another outcome and ``end_episode`` changes no value."""
+    original = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+    episode_1(original)
+    original.reset(FRONT)
+    original.step(FRONT, 0.0, BEHIND, False)
+    original.step(BEHIND, 1.0, FRONT, True, outcome="success")
+    resumed = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+    resumed.load_state_dict(json.loads(json.dumps(original.state_dict())))
+    with pytest.raises(ValueError, match="contradicts the final step's outcome='success'"):
+        resumed.end_episode("collision")
+    for shaper in (original, resumed):
+        shaper.end_episode("success")
+    assert resumed.summary() == original.summary()
+
+
+def test_integer_values_in_a_loaded_state_learn_as_floats():
+    """A hand-written (or JSON-rounded) state may hold V as integers: learning from it is
+    learning from the same floats."""
+    state = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5).state_dict()
+    shapers = []
+    for values in ([0, 1], [0.0, 1.0]):
+        shaper = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+        shaper.load_state_dict({**state, "values": values})
+        shaper.reset(FRONT)
+        shaper.step(FRONT, -0.2, BEHIND, False)  # V0 += 0.5 (-0.2 + 0.9 V1 - V0)
+        shaper.step(BEHIND, 1.0, FRONT, True, outcome="success")  # V1 += 0.5 (1 - V1)
+        shaper.end_episode("success")
+        shapers.append(shaper.summary()["values"])
+    assert shapers[0] == shapers[1]
+    assert shapers[0] == pytest.approx([0.5 * (-0.2 + 0.9 * 1.0), 1.0])  # gamma_v 0.9, one step
+
+
+def test_potentials_refuse_a_batch_where_one_observation_is_expected():
+    batch = np.stack([FRONT, BEHIND])
+    for shaper in (NoShaper(), DTAShaper(default_series(1), gamma=GAMMA)):
+        with pytest.raises(
+            ValueError, match=r"^observation must have shape \(D,\), got \(2, 14\)$"
+        ):
+            shaper.potential(batch)
+        with pytest.raises(ValueError, match=r"^terminal must be a bool array of shape \(2,\)"):
+            shaper.potential_batch(batch, np.array([1, 0]))
+    np.testing.assert_array_equal(NoShaper().potential_batch(batch, np.array([True, False])), 0)
+
+
+def test_options_of_a_method_without_options_are_refused_listing_none():
+    with pytest.raises(
+        ValueError, match=r"^shaping option 'eta' is unknown for method 'none'; accepted: none$"
+    ):
+        resolve_options("none", {"eta": 1.0})
+
+
+def test_make_shaper_with_a_custom_series_checks_the_number_of_humans():
+    series = flag_series("AB")
+    for num_humans in (1, 3):
+        assert (
+            make_shaper("dta", gamma=GAMMA, num_humans=num_humans, series=series).series is series
+        )
+    for num_humans in (0, -1, True, 1.5, "2"):
+        with pytest.raises(
+            ValueError, match=rf"^num_humans={num_humans!r} must be an integer >= 1$"
+        ):
+            make_shaper("dta", gamma=GAMMA, num_humans=num_humans, series=series)
+    with pytest.raises(ValueError, match=r"^series=\['A'\] must be a SubgoalSeries or None$"):
+        make_shaper("dta", gamma=GAMMA, num_humans=1, series=["A"])
+
+
+def test_default_series_takes_1_to_12_humans():
+    assert default_series(12).num_states == 4096
+    assert default_series(2).num_states == 4
+    for num_humans in (True, 0, 13):
+        with pytest.raises(ValueError, match=f"num_humans={num_humans!r}"):
+            default_series(num_humans)
+    for human in (True, -1, 1.0):
+        with pytest.raises(ValueError, match="human"):
+            behind_human_subgoal(human)
+
+
+def test_series_index_is_the_state_of_exactly_the_achieved_subgoals():
+    series = flag_series("ABC")
+    assert series.index([]) == 0
+    for z in range(series.num_states):
+        assert series.index(series.achieved(z)) == z
+    with pytest.raises(ValueError, match=r"^unknown subgoal 'D'; known: 'A', 'B', 'C'$"):
+        series.index(["D"])
+
+
+def test_dag_series_keeps_its_precedence_edges():
+    a, b = (
+        Subgoal(name, lambda obs, j=j: np.asarray(obs)[..., j] == 1.0)
+        for j, name in enumerate("AB")
+    )
+    ordered = SubgoalSeries.dag([a, b], [("A", "B")])
+    assert ordered.num_states == 3  # {}, {A}, {A, B}: B needs A first
+    with pytest.raises(ValueError, match="not a reachable abstract state"):
+        ordered.index(["B"])
+    assert SubgoalSeries.dag([a, b]).num_states == 4
+
+
+def test_advance_batch_refuses_a_single_observation_naming_its_shape():
+    with pytest.raises(ValueError, match=r"^observations must have shape \(B, D\), got \(9,\)$"):
+        flag_series("AB").advance_batch(0, flags(0))
+
+
+def test_more_than_12_humans_need_a_custom_series():
+    with pytest.raises(ValueError) as error:
+        default_series(13)
+    assert str(error.value) == (
+        "num_humans=13: 13 unordered subgoals give 2^13 abstract states, more than 4096; "
+        "accepted 1..12 humans (or pass a custom series, e.g. SubgoalSeries.chain)"
+    )
+
+
+def test_a_human_index_beyond_the_observation_names_what_it_holds():
+    alone = observation(humans=())  # no other agent
+    with pytest.raises(ValueError) as error:
+        behind_angle(alone, 0)
+    assert str(error.value) == (
+        "human=0 is out of range: the observation of shape (9,) holds 0 other agent(s), "
+        "none accepted"
+    )
+    with pytest.raises(
+        ValueError, match=r"shape \(14,\) holds 1 other agent\(s\), accepted 0\.\.0$"
+    ):
+        behind_angle(FRONT, 1)
+
+
+def test_behind_angle_of_a_tiny_negative_angle_is_0_not_360():
+    """Just to the right of the human's heading: ``mod`` of a tiny negative angle rounds up
+    to 360, which the angle's range ``[0, 360)`` excludes."""
+    state = observation(robot=(1.0, 0.0)).astype(np.float64)
+    state[1] = -1e-30  # 1e-30 m right of the human's line of motion
+    angle = behind_angle(state)
+    assert angle == 0.0 and 0.0 <= angle < 360.0
+
+
+def test_the_cone_bounds_are_inclusive_within_the_tolerance():
+    low, high = CONE_LOW_DEG - ANGLE_TOLERANCE_DEG, CONE_HIGH_DEG + ANGLE_TOLERANCE_DEG
+    assert in_cone(np.array([low, high])).all()
+    assert not in_cone(np.array([np.nextafter(low, 0), np.nextafter(high, 360)])).any()
+
+
+@pytest.mark.parametrize("zero_terminal", [False, True])
+def test_terminal_candidates_have_potential_0_only_under_zero_terminal_potential(zero_terminal):
+    shaper = DTAShaper(default_series(1), gamma=GAMMA, zero_terminal_potential=zero_terminal)
+    shaper.load_state_dict({**shaper.state_dict(), "values": [0.5, 2.0]})
+    shaper.reset(FRONT)
+    batch = np.stack([FRONT, BEHIND, BEHIND])
+    terminal = np.array([False, False, True])
+    expected = [0.5, 2.0, 0.0 if zero_terminal else 2.0]
+    np.testing.assert_allclose(shaper.potential_batch(batch, terminal), expected)
+    np.testing.assert_allclose(shaper.potential_batch(batch), [0.5, 2.0, 2.0])
+
+
+def test_a_failure_that_reaches_a_subgoal_bootstraps_over_its_whole_segment():
+    """A collision on the step that passes behind the human, two steps into the segment:
+    without update_on_failure, ``V0 += alpha (r_h + gamma_v^k V1 - V0)`` with ``k = 2``."""
+    shaper = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+    shaper.load_state_dict({**shaper.state_dict(), "values": [0.0, 1.0]})
+    shaper.reset(FRONT)
+    shaper.step(FRONT, -0.1, FRONT, False)
+    shaper.step(FRONT, -0.25, BEHIND, True, outcome="collision")
+    shaper.end_episode("collision")
+    r_h = -0.1 + 0.9 * -0.25
+    assert shaper.summary()["values"] == pytest.approx([0.5 * (r_h + 0.9**2 * 1.0), 1.0])
+
+
+def test_the_state_after_an_episode_records_its_outcome():
+    shaper = DTAShaper(default_series(1), gamma=GAMMA)
+    shaper.reset(FRONT)
+    shaper.step(FRONT, 0.0, FRONT, True)
+    shaper.end_episode("timeout")
+    assert shaper.phase == "idle" and shaper.state_dict()["outcome"] == "timeout"
