@@ -31,6 +31,7 @@ from crowdnav_pz.agents.orca import (
     preferred_velocity,
     select_neighbors,
     solve_orca_program,
+    solver,
 )
 
 OWN, OTHER = 9, 5
@@ -712,3 +713,40 @@ def test_bad_pure_function_input() -> None:
     )  # fmt: skip
     with pytest.raises(ValueError, match="num_obstacle_lines"):
         solve_orca_program(lines, speed, pref.T, num_obstacle_lines=3)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_solver_constants_are_rvo2s_numbers_as_0d_arrays_of_the_working_dtype(dtype):
+    constants = solver._make_constants(dtype)
+    expected = {
+        "zero": 0.0, "half": 0.5, "one": 1.0, "epsilon": 1e-5, "minus_epsilon": -1e-5,
+        "inf": np.inf, "minus_inf": -np.inf,
+    }  # fmt: skip
+    assert constants._fields == tuple(expected)
+    for name, value in expected.items():
+        constant = getattr(constants, name)
+        assert constant.shape == () and constant.dtype == dtype, name
+        assert constant == dtype(value), name
+    assert all(
+        np.array_equal(a, b) for a, b in zip(constants, solver._CONSTANTS[dtype], strict=True)
+    )
+
+
+def test_solver_index_grids_and_gather_offsets_built_afresh(monkeypatch):
+    """The cached helpers as a new process builds them: ``[j, i] = j < i``, ``[i, 0] = i``,
+    and the flat (6, N, B) offsets ``k N B + b``."""
+    monkeypatch.setattr(solver, "_INDEX_CACHE", {})
+    monkeypatch.setattr(solver, "_GATHER_CACHE", {})
+    before = solver._index_helper("j_before_i", 4)
+    assert before.shape == (4, 4, 1) and before.dtype == bool
+    assert [[bool(before[j, i, 0]) for i in range(4)] for j in range(4)] == [
+        [j < i for i in range(4)] for j in range(4)
+    ]
+    line = solver._index_helper("line", 3)
+    assert line.shape == (3, 1) and line[:, 0].tolist() == [0, 1, 2]
+    for batch in (2, 70):  # cached, and not
+        offsets = solver._gather_offsets(5, batch)
+        assert offsets.shape == (6, 1, batch)
+        expected = [[[k * 5 * batch + b for b in range(batch)]] for k in range(6)]
+        assert offsets.tolist() == expected
+    assert solver._index_helper("j_before_i", 4) is before  # kept for the next call

@@ -1195,3 +1195,67 @@ def test_the_state_after_an_episode_records_its_outcome():
     shaper.step(FRONT, 0.0, FRONT, True)
     shaper.end_episode("timeout")
     assert shaper.phase == "idle" and shaper.state_dict()["outcome"] == "timeout"
+
+
+def test_lookahead_shaping_is_gamma_times_each_candidates_potential_minus_the_current_one():
+    shaper = DTAShaper(default_series(1), gamma=GAMMA, zero_terminal_potential=True)
+    shaper.load_state_dict({**shaper.state_dict(), "values": [0.5, 2.0]})
+    shaper.reset(FRONT)
+    batch = np.stack([FRONT, BEHIND, BEHIND])
+    shaping = shaper.lookahead_shaping(FRONT, batch, np.array([False, False, True]))
+    np.testing.assert_allclose(shaping, [GAMMA * 0.5 - 0.5, GAMMA * 2.0 - 0.5, -0.5])
+
+
+def test_series_repr_names_its_kind_subgoals_and_edges():
+    assert repr(flag_series("ABC", [("A", "C"), ("B", "C")])) == (
+        "SubgoalSeries.dag(['A', 'B', 'C'], edges=[('A', 'C'), ('B', 'C')])"
+    )
+    assert repr(flag_series("AB", [("A", "B")])) == (
+        "SubgoalSeries.chain(['A', 'B'], edges=[('A', 'B')])"
+    )
+
+
+def test_shared_table_learns_from_both_shapers_and_needs_the_same_size():
+    owner = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+    other = DTAShaper(default_series(1), gamma=GAMMA, alpha_v=0.5)
+    other.share_table(owner)
+    other.reset(FRONT)
+    other.step(FRONT, 1.0, FRONT, True, outcome="success")  # V0 += 0.5 (1 - 0)
+    other.end_episode("success")
+    assert owner.summary()["values"] == [0.5, 0.0]
+    with pytest.raises(
+        ValueError, match=r"^share_table needs a DTAShaper with 2 abstract states, got "
+    ):
+        other.share_table(DTAShaper(flag_series("AB"), gamma=GAMMA))
+    with pytest.raises(ValueError, match="share_table needs a DTAShaper"):
+        other.share_table(NoShaper())
+
+
+def test_shapers_do_not_shape_the_lookahead_unless_asked_and_name_bad_options():
+    assert not DTAShaper(default_series(1), gamma=GAMMA).shape_lookahead
+    assert not NRSShaper(default_series(1), gamma=GAMMA).shape_lookahead
+    assert NRSShaper(default_series(1), gamma=GAMMA, shape_lookahead=True).shape_lookahead
+    with pytest.raises(ValueError, match=r"^eta=nan must be a finite number$"):
+        NRSShaper(default_series(1), gamma=GAMMA, eta=math.nan)
+    with pytest.raises(ValueError, match=r"^zero_terminal_potential='yes' must be True or False$"):
+        NRSShaper(default_series(1), gamma=GAMMA, zero_terminal_potential="yes")
+    with pytest.raises(ValueError, match=r"^observation must have shape \(D,\), got \(2, 14\)$"):
+        NRSShaper(default_series(1), gamma=GAMMA).potential(np.stack([FRONT, BEHIND]))
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("alpha_v", 0.0, r"^alpha_v=0\.0 must be a number in \(0, 1\]$"),
+        ("gamma_v", 1.5, r"^gamma_v=1\.5 must be a number in \(0, 1\]$"),
+        ("update_on_failure", 1, r"^update_on_failure=1 must be True or False$"),
+        ("zero_terminal_potential", "no", r"^zero_terminal_potential='no' must be True or False$"),
+        ("shape_lookahead", None, r"^shape_lookahead=None must be True or False$"),
+        ("learn_from_demonstrations", 0, r"^learn_from_demonstrations=0 must be True or False$"),
+    ],
+)
+def test_dta_constructor_names_the_bad_option_and_its_range(name, value, message):
+    with pytest.raises(ValueError, match=message):
+        DTAShaper(default_series(1), gamma=GAMMA, **{name: value})
+    with pytest.raises(ValueError, match=r"^gamma=0 must be a number in \(0, 1\]$"):
+        DTAShaper(default_series(1), gamma=0)
