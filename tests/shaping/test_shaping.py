@@ -1259,3 +1259,36 @@ def test_dta_constructor_names_the_bad_option_and_its_range(name, value, message
         DTAShaper(default_series(1), gamma=GAMMA, **{name: value})
     with pytest.raises(ValueError, match=r"^gamma=0 must be a number in \(0, 1\]$"):
         DTAShaper(default_series(1), gamma=0)
+
+
+def test_episode_calls_out_of_order_and_bad_outcomes_are_refused_with_their_message():
+    shaper = DTAShaper(default_series(1), gamma=GAMMA)
+    assert shaper.accumulated_reward == 0.0 and shaper.duration == 0  # nothing before reset
+    batch = np.stack([FRONT, BEHIND])
+    with pytest.raises(ValueError, match=r"^observation must have shape \(D,\), got \(2, 14\)$"):
+        shaper.reset(batch)
+    shaper.reset(FRONT)
+    with pytest.raises(ValueError, match=r"^observation must have shape \(D,\), got \(2, 14\)$"):
+        shaper.step(batch, 0.0, FRONT, False)
+    with pytest.raises(
+        ValueError, match=r"^next_observation must have shape \(D,\), got \(2, 14\)$"
+    ):
+        shaper.step(FRONT, 0.0, batch, False)
+    with pytest.raises(
+        ValueError,
+        match=r"^outcome='win' is unknown; accepted: success, collision, timeout or None$",
+    ):
+        shaper.step(FRONT, 0.0, FRONT, True, outcome="win")
+    shaper.step(FRONT, 0.0, FRONT, True)
+    with pytest.raises(RuntimeError) as error:
+        shaper.reset(FRONT)
+    assert str(error.value) == (
+        "reset() after the final step of an episode: call end_episode(outcome) first"
+    )
+    for outcome in (None, "win"):
+        with pytest.raises(
+            ValueError,
+            match=rf"^outcome={outcome!r} is unknown; accepted: success, collision, timeout$",
+        ):
+            shaper.end_episode(outcome)
+    shaper.end_episode("timeout")
