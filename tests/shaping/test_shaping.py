@@ -1292,3 +1292,27 @@ def test_episode_calls_out_of_order_and_bad_outcomes_are_refused_with_their_mess
         ):
             shaper.end_episode(outcome)
     shaper.end_episode("timeout")
+
+
+def test_a_new_shaper_is_idle_at_the_first_abstract_state_with_nothing_achieved():
+    shaper = DTAShaper(default_series(1), gamma=GAMMA)
+    state = shaper.state_dict()
+    assert (shaper.phase, shaper.abstract_state, shaper.achieved) == ("idle", 0, frozenset())
+    assert (state["abstract_state"], state["next_abstract_state"]) == (0, 0)
+    assert (state["subgoals_achieved"], state["outcome"], state["finished"]) == (0, "", False)
+
+
+@pytest.mark.parametrize("gamma", ["0.9", True, None, 0.0, 1.0000001])
+def test_the_discount_must_be_a_real_number_in_the_unit_interval(gamma):
+    with pytest.raises(ValueError, match=rf"^gamma={gamma!r} must be a number in \(0, 1\]$"):
+        NoShaper(gamma=gamma)
+    with pytest.raises(ValueError, match=r"^series='A' must be a SubgoalSeries or None$"):
+        NoShaper("A", gamma=GAMMA)
+
+
+def test_numpy_numbers_are_accepted_as_the_discount():
+    assert NoShaper(gamma=np.float32(0.5)).gamma == 0.5
+    assert (
+        DTAShaper(default_series(1), gamma=np.float64(GAMMA), alpha_v=np.float32(0.25)).gamma
+        == GAMMA
+    )
