@@ -20,7 +20,7 @@
 # `mutmut show NAME`) reads a run's mutants afterwards. The log of a run is
 # .mutation/<module>.log.
 #
-# The score: killed / (mutants - equivalent), where the equivalent mutants (a change no test can
+# The score: killed / (mutants run - equivalent), where the equivalent mutants (a change no test can
 # see: a fast path with the same result, a cache, an `out=` buffer) are listed with the reason
 # in scripts/mutation_equivalent.txt; timeouts count as killed (the mutant hangs the tests),
 # as mutmut counts them, and so do crashes. Needs the development venv (.venv, or VENV=...): the dev
@@ -147,7 +147,7 @@ equivalent: set[str] = set()
 for line in (root / "scripts/mutation_equivalent.txt").read_text().splitlines():
     if line.strip() and not line.startswith("#"):
         equivalent.add(line.split()[0])
-print(f"{'module':<11} {'mutants':>7} {'killed':>6} {'survived':>8} {'equiv.':>6} "
+print(f"{'module':<11} {'mutants':>7} {'run':>5} {'killed':>6} {'survived':>8} {'equiv.':>6} "
       f"{'timeout':>7} {'no tests':>8} {'score':>7}")
 for module in sys.argv[2:]:
     folder = root / ".mutation" / module
@@ -160,23 +160,25 @@ for module in sys.argv[2:]:
         [str(Path(sys.executable).parent / "mutmut"), "results", "--all", "true"],
         cwd=folder, capture_output=True, text=True, check=True,
     ).stdout
-    survived = [line.split(":")[0].strip() for line in listing.splitlines()
-                if line.strip().endswith(": survived")]
-    no_tests = [line.split(":")[0].strip() for line in listing.splitlines()
-                if line.strip().endswith(": no tests")]
+    status = dict(line.strip().rsplit(": ", 1) for line in listing.splitlines() if ": " in line)
+    survived = [name for name, state in status.items() if state == "survived"]
+    no_tests = [name for name, state in status.items() if state == "no tests"]
     equal = [name for name in survived + no_tests if name in equivalent]
     alive = len(survived) + len(no_tests) - len(equal)
     killed = counts["killed"] + counts["timeout"] + counts["segfault"] + counts["suspicious"]
     total = counts["total"] - counts.get("skipped", 0)
-    counted = total - len(equal)
+    run = killed + len(survived) + len(no_tests)  # the rest was not run (a stopped run)
+    counted = run - len(equal)
     score = 100.0 * killed / counted if counted else 100.0
-    print(f"{module:<11} {total:>7} {counts['killed']:>6} {len(survived):>8} {len(equal):>6} "
-          f"{counts['timeout']:>7} {len(no_tests):>8} {score:>6.1f}%")
+    print(f"{module:<11} {total:>7} {run:>5} {counts['killed']:>6} {len(survived):>8} "
+          f"{len(equal):>6} {counts['timeout']:>7} {len(no_tests):>8} {score:>6.1f}%")
     for name in survived + no_tests:
         if name not in equivalent:
             print(f"    alive: {name}")
     if alive == 0:
         print("    every non-equivalent mutant killed")
+    if run < total:
+        print(f"    partial: {total - run} of {total} mutants not run")
 EOF
 }
 

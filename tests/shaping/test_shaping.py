@@ -1316,3 +1316,74 @@ def test_numpy_numbers_are_accepted_as_the_discount():
         DTAShaper(default_series(1), gamma=np.float64(GAMMA), alpha_v=np.float32(0.25)).gamma
         == GAMMA
     )
+
+
+def test_shaping_term_zeroes_the_next_potential_only_of_terminal_states_when_asked():
+    assert float(shaping_term(0.9, 1.0, 2.0)) == pytest.approx(0.8)
+    assert float(shaping_term(0.9, 1.0, 2.0, terminal=True)) == pytest.approx(0.8)
+    assert float(shaping_term(0.9, 1.0, 2.0, zero_terminal_potential=True)) == pytest.approx(0.8)
+    both = shaping_term(0.9, 1.0, 2.0, terminal=True, zero_terminal_potential=True)
+    assert float(both) == -1.0
+    np.testing.assert_allclose(
+        shaping_term(0.5, 1.0, np.array([2.0, 4.0]), terminal=np.array([True, False]),
+                     zero_terminal_potential=True),
+        [-1.0, 1.0],
+    )  # fmt: skip
+
+
+def test_series_construction_errors_name_the_problem():
+    with pytest.raises(
+        ValueError, match=r"^a subgoal series needs at least one subgoal, got none$"
+    ):
+        SubgoalSeries([])
+    with pytest.raises(ValueError) as error:
+        flag_series("AB", [("A", "Z")])
+    assert str(error.value) == "edge ('A', 'Z') names unknown subgoal 'Z'; known: 'A', 'B'"
+
+
+def test_a_cycle_is_found_beyond_the_parts_already_searched():
+    """A -> B is searched first; the cycle C -> D -> C lies in another part of the graph."""
+    with pytest.raises(ValueError, match="cycle"):
+        flag_series("ABCD", [("A", "B"), ("C", "D"), ("D", "C")])
+
+
+def test_a_later_subgoal_may_be_required_before_an_earlier_one():
+    reversed_order = flag_series("AB", [("B", "A")])  # B (index 1) before A (index 0)
+    assert reversed_order.num_states == 3
+    assert {reversed_order.achieved(z) for z in range(3)} == {
+        frozenset(),
+        frozenset({"B"}),
+        frozenset({"A", "B"}),
+    }
+
+
+@pytest.mark.parametrize("state", [-1, 4, True, 1.0])
+def test_series_refuses_abstract_states_outside_its_range(state):
+    series = flag_series("AB")  # 4 states
+    with pytest.raises(ValueError) as error:
+        series.advance(state, flags(0))
+    assert str(error.value) == f"abstract state {state!r} is out of range; accepted 0..3"
+
+
+def test_series_advance_takes_one_observation_and_predicates_give_bools():
+    series = flag_series("AB")
+    with pytest.raises(ValueError, match=r"^observation must have shape \(D,\), got \(2, 9\)$"):
+        series.advance(0, np.stack([flags(0), flags(1)]))
+    counted = Subgoal("count", lambda obs: np.asarray(obs)[..., 0])  # a number, not a bool
+    assert counted.satisfied(flags(0)).dtype == bool and counted.satisfied(flags(0))
+
+
+def test_shaping_term_is_float64_for_float32_potentials():
+    term = shaping_term(0.9, np.float32(0.1), np.float32(0.3))
+    assert term.dtype == np.float64
+    assert float(term) == 0.9 * float(np.float32(0.3)) - float(np.float32(0.1))
+
+
+def test_goal_distance_potentials_of_a_float32_batch_are_each_rows_float64_potential():
+    shaper = GoalDistanceShaper(gamma=0.9, scale=np.float32(0.3))  # numpy numbers accepted
+    batch = np.stack(
+        [observation(robot=(1.1, 2.3), goal=(4.7, 6.1)), observation(robot=(0.2, -3.3))]
+    )
+    potentials = shaper.potential_batch(batch)
+    assert potentials.dtype == np.float64
+    assert potentials.tolist() == [shaper.potential(row) for row in batch]
