@@ -1374,9 +1374,9 @@ def test_series_advance_takes_one_observation_and_predicates_give_bools():
 
 
 def test_shaping_term_is_float64_for_float32_potentials():
-    term = shaping_term(0.9, np.float32(0.1), np.float32(0.3))
+    term = shaping_term(0.9, np.float32(0.1), np.float32(0.7))  # computed in float64
     assert term.dtype == np.float64
-    assert float(term) == 0.9 * float(np.float32(0.3)) - float(np.float32(0.1))
+    assert float(term) == 0.9 * float(np.float32(0.7)) - float(np.float32(0.1))
 
 
 def test_goal_distance_potentials_of_a_float32_batch_are_each_rows_float64_potential():
