@@ -72,6 +72,8 @@ _MIRRORED: dict[str, _Mirror] = {
     "--il-episodes": _Mirror(ExperimentConfig, "il_episodes", {"type": int}, True),
     "--episodes": _Mirror(ExperimentConfig, "episodes", {"type": int}, True),
     "--test-episodes": _Mirror(ExperimentConfig, "test_episodes", {"type": int}, True),
+    "--eval-every": _Mirror(ExperimentConfig, "eval_every", {"type": int}, True),
+    "--eval-episodes": _Mirror(ExperimentConfig, "eval_episodes", {"type": int}, True),
     "--store-timeouts": _Mirror(
         ExperimentConfig, "store_timeouts", {"action": "store_const", "const": True}, True
     ),
@@ -150,6 +152,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(explicit options win)",
     )
     _add_mirrored(parser, "--il-episodes", "--episodes", "--test-episodes", "--store-timeouts")
+    _add_mirrored(parser, "--eval-every", "--eval-episodes")
     _add_mirrored(parser, "--scenario", "--num-humans", "--reward")
     _add_mirrored(parser, "--workers", "--resume", "--backend", "--ray-address")
     _add_mirrored(parser, "--window", "--threshold", "--no-progress")
@@ -176,6 +179,8 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
         "il_episodes",
         "episodes",
         "test_episodes",
+        "eval_every",
+        "eval_episodes",
         "store_timeouts",
         "preset",
         "scenario",

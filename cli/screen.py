@@ -24,7 +24,7 @@ DEFAULT_TEST_EPISODES = 100
 
 def add_parser(commands: argparse._SubParsersAction) -> None:
     """Register ``screen``."""
-    from crowdnav_pz.experiment.screening import LADDER, QUALIFIES
+    from crowdnav_pz.experiment.screening import EVAL_EPISODES, EVAL_EVERY, LADDER, QUALIFIES
 
     parser = commands.add_parser(
         "screen",
@@ -55,6 +55,18 @@ def add_parser(commands: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         help="RL episodes per learning (default 1001, the paper's; fewer for a smoke run)",
+    )
+    parser.add_argument(
+        "--eval-every",
+        type=int,
+        default=EVAL_EVERY,
+        help=f"RL episodes between evaluations during training (default {EVAL_EVERY})",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=EVAL_EPISODES,
+        help=f"held-out scenarios per evaluation (default {EVAL_EPISODES})",
     )
     parser.add_argument("--workers", type=int, default=None, help="learnings at once")
     parser.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -91,6 +103,8 @@ def screen_main(namespace: argparse.Namespace) -> int:
             methods=methods,
             test_episodes=namespace.test_episodes,
             episodes=namespace.episodes,
+            eval_every=namespace.eval_every,
+            eval_episodes=namespace.eval_episodes,
             workers=namespace.workers,
             progress=not namespace.no_progress,
         )

@@ -73,6 +73,7 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...]]] = {
     "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs")),
     "--shape-lookahead": ("shape_lookahead", ("dta", "nrs")),
     "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",)),
+    "--chain-subgoals": ("chain_subgoals", ("dta", "nrs")),
 }
 """Shaping option flags -> (option name, the methods that take it)."""
 

@@ -19,15 +19,18 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from crowdnav_pz.shaping import SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
+from crowdnav_pz.shaping import SERIES_OPTIONS, SHAPING_METHODS, SHAPING_OPTIONS, resolve_options
 
 PAPER_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
 """The paper's three methods: CADRL, CADRL+DTA, CADRL+NRS."""
 ABLATION_OPTIONS: tuple[str, ...] = tuple(
-    name for name, default in SHAPING_OPTIONS["dta"].items() if isinstance(default, bool)
+    name
+    for name, default in SHAPING_OPTIONS["dta"].items()
+    if isinstance(default, bool) and name not in SERIES_OPTIONS
 )
 """DTA's boolean options (the paper's open points and ``learn_from_demonstrations``), each
-switched in one ``--ablation`` method."""
+switched in one ``--ablation`` method; not ``chain_subgoals``, which changes nothing with the
+paper's one human (``dta+chain_subgoals`` names that method where there are several)."""
 ABLATION_METHODS: tuple[str, ...] = tuple(f"dta+{name}" for name in ABLATION_OPTIONS)
 """The methods ``--ablation`` adds: ``dta+update_on_failure`` and so on."""
 PAPER_RESULTS: Mapping[str, Mapping[str, float]] = {

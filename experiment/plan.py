@@ -75,6 +75,9 @@ _WORLD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
 )
 """The experiment's settings of the world at their defaults (the paper's world); left out of
 ``experiment.json`` there."""
+_EVAL_SETTINGS: tuple[str, ...] = ("eval_every", "eval_episodes")
+"""The settings of the evaluations during training, left out of ``experiment.json`` at their
+defaults."""
 
 
 def check_count(name: str, value: object, low: int) -> None:
@@ -97,6 +100,10 @@ class ExperimentConfig:
     """RL episodes per learning (>= 0)."""
     test_episodes: int = _TRAIN_DEFAULTS.test_episodes
     """Greedy test episodes per learning (>= 1)."""
+    eval_every: int = _TRAIN_DEFAULTS.eval_every
+    """RL episodes between the greedy evaluations during training (0: none; ``eval.csv``)."""
+    eval_episodes: int = _TRAIN_DEFAULTS.eval_episodes
+    """Held-out scenarios of each evaluation during training (>= 1)."""
     store_timeouts: bool = _TRAIN_DEFAULTS.store_timeouts
     """Every learning also learns from timeout episodes (CrowdNav and the default drop them)."""
     preset: str = "paper"
@@ -167,15 +174,21 @@ class ExperimentConfig:
             il_episodes=self.il_episodes,
             episodes=self.episodes,
             test_episodes=self.test_episodes,
+            eval_every=self.eval_every,
+            eval_episodes=self.eval_episodes,
             store_timeouts=self.store_timeouts,
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready settings (``preset`` left out when it is ``paper`` and each
-        world setting at its default: the paper's ``experiment.json`` stays as it was)."""
+        """JSON-ready settings (``preset`` left out when it is ``paper``, each world setting
+        and the evaluation settings at their defaults: the paper's ``experiment.json`` stays as
+        it was)."""
         data = {**dataclasses.asdict(self), "methods": list(self.methods)}
         if data["preset"] == "paper":
             del data["preset"]
+        for name in _EVAL_SETTINGS:
+            if data[name] == getattr(_TRAIN_DEFAULTS, name):
+                del data[name]
         for name, value in _WORLD_DEFAULTS.items():
             if data[name] == value:
                 del data[name]

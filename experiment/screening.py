@@ -61,6 +61,13 @@ SCREENING_COLUMNS: tuple[str, ...] = (
 """Columns of ``screening.csv``."""
 
 
+EVAL_EVERY = 50
+"""RL episodes between a screening learning's evaluations (training's default is 25)."""
+EVAL_EPISODES = 50
+"""Held-out scenarios per evaluation while screening (training's default is 100): screening
+is cheap; with several humans the evaluations would otherwise cost more than the learning."""
+
+
 def cell_args(
     out: Path,
     cell: str,
@@ -71,10 +78,12 @@ def cell_args(
     workers: int | None,
     progress: bool,
     episodes: int | None = None,
+    eval_every: int = EVAL_EVERY,
+    eval_episodes: int = EVAL_EPISODES,
 ) -> ReproduceArgs:
     """The ``reproduce`` arguments of one cell in ``out / cell`` (resumed when it exists;
     refused when it holds other settings); ``episodes``: RL episodes per learning instead of
-    the default 1001."""
+    the default 1001; ``eval_every`` / ``eval_episodes``: the evaluations during training."""
     if cell not in LADDER:
         raise ValueError(f"cell {cell!r} is not a screening cell; accepted: {', '.join(LADDER)}")
     requested = {
@@ -82,6 +91,8 @@ def cell_args(
         "methods": tuple(methods),
         "learnings": learnings,
         "test_episodes": test_episodes,
+        "eval_every": eval_every,
+        "eval_episodes": eval_episodes,
         **({} if episodes is None else {"episodes": episodes}),
     }
     folder = Path(out) / cell

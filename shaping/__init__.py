@@ -29,6 +29,7 @@ from crowdnav_pz.shaping.base import PHASES, NoShaper, SeriesShaper
 from crowdnav_pz.shaping.dta import DTAShaper
 from crowdnav_pz.shaping.factory import (
     RECORDED_WHEN_SET,
+    SERIES_OPTIONS,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     SHAPING_OPTIONS,
@@ -56,6 +57,7 @@ __all__ = [
     "MAX_ABSTRACT_STATES",
     "PHASES",
     "RECORDED_WHEN_SET",
+    "SERIES_OPTIONS",
     "SHAPING_METHODS",
     "SHAPING_OPTIONS",
     "SHAPING_OPTION_HELP",

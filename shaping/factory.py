@@ -30,6 +30,7 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
                 "zero_terminal_potential": False,
                 "shape_lookahead": False,
                 "learn_from_demonstrations": False,
+                "chain_subgoals": False,
             }
         ),
         "nrs": MappingProxyType(
@@ -37,13 +38,14 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
                 "eta": 1.0,
                 "zero_terminal_potential": False,
                 "shape_lookahead": False,
+                "chain_subgoals": False,
             }
         ),
     }
 )
 """Each method's options and their defaults (read-only)."""
 
-RECORDED_WHEN_SET: frozenset[str] = frozenset({"learn_from_demonstrations"})
+RECORDED_WHEN_SET: frozenset[str] = frozenset({"learn_from_demonstrations", "chain_subgoals"})
 """Options that :func:`resolve_options` leaves out of its result at their default, so that the
 records (a run's ``config.json``, a shaper's state) of runs that do not use them hold exactly the
 paper's options."""
@@ -58,6 +60,8 @@ SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
         "eta": "NRS: the potential of a subgoal state, a finite number",
         "learn_from_demonstrations": "DTA: learn V(z) from the imitation demonstrations too, "
         "before RL starts (else V is 0 until the learner first succeeds)",
+        "chain_subgoals": "several humans: pass behind human_0, then human_1, ... in turn (a "
+        "chain of subgoals) instead of behind each in any order (a partial order without edges)",
     }
 )
 """One line of help per option name, for a CLI."""
@@ -71,8 +75,13 @@ _CHECKS = MappingProxyType(
         "zero_terminal_potential": check_flag,
         "shape_lookahead": check_flag,
         "learn_from_demonstrations": check_flag,
+        "chain_subgoals": check_flag,
     }
 )
+
+SERIES_OPTIONS: frozenset[str] = frozenset({"chain_subgoals"})
+"""Options that choose the default subgoal series (:func:`make_shaper` builds it) rather than
+configure the shaper; a shaper's own ``options`` leave them out."""
 
 _CLASSES: Mapping[str, type[SeriesShaper]] = MappingProxyType(
     {"none": NoShaper, "dta": DTAShaper, "nrs": NRSShaper}
@@ -131,8 +140,10 @@ def make_shaper(
         method: one of :data:`SHAPING_METHODS`.
         gamma: the learner's per-step discount, ``0.9 ** (dt v_pref)``, in ``(0, 1]``.
         num_humans: number of humans in the robot's observation, >= 1; fixes the default
-            series (:func:`crowdnav_pz.shaping.series.default_series`).
-        series: a custom subgoal series instead of the default one.
+            series (:func:`crowdnav_pz.shaping.series.default_series`; with the option
+            ``chain_subgoals``, the humans in index order).
+        series: a custom subgoal series instead of the default one (it fixes its own order:
+            ``chain_subgoals`` is then refused).
         **options: the method's options (:data:`SHAPING_OPTIONS`); missing ones take the
             defaults.
 
@@ -144,9 +155,15 @@ def make_shaper(
         ValueError: on an unknown method or option, or a bad value (naming it and the range).
     """
     resolved = resolve_options(method, options)
+    chain = bool(resolved.pop("chain_subgoals", False))
     gamma = check_unit_interval("gamma", gamma)
     if series is None:
-        series = default_series(num_humans)
+        series = default_series(num_humans, chain=chain)
+    elif chain:
+        raise ValueError(
+            "chain_subgoals=True orders the default series; a custom series fixes its own order "
+            "(pass SubgoalSeries.chain(...) instead)"
+        )
     elif not isinstance(series, SubgoalSeries):
         raise ValueError(f"series={series!r} must be a SubgoalSeries or None")
     elif isinstance(num_humans, bool) or not isinstance(num_humans, int) or num_humans < 1:

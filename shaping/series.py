@@ -267,21 +267,26 @@ class SubgoalSeries:
         return table
 
 
-def default_series(num_humans: int) -> SubgoalSeries:
+def default_series(num_humans: int, *, chain: bool = False) -> SubgoalSeries:
     """The robot's default series: one subgoal ``"behind human_<i>"`` per human.
 
-    For the paper's single human this is the chain ``[behind human_0]``; for several humans
-    the subgoals are unordered (a DAG without edges: the robot may pass behind the humans in
-    any order, and its abstract state records which ones it has passed behind).
+    For the paper's single human this is the chain ``[behind human_0]``. For several humans
+    the subgoals are unordered by default (a partial order without edges: the robot may pass
+    behind the humans in any order, and its abstract state, one of ``2^n``, records which ones
+    it has passed behind); with ``chain`` they form the chain ``behind human_0 < behind
+    human_1 < ...`` (pass behind each human in turn, ``n + 1`` abstract states; one passed
+    out of turn does not count until its predecessors are).
 
     Raises:
         ValueError: unless ``1 <= num_humans`` and the series fits
-            :data:`MAX_ABSTRACT_STATES` (at most 12 humans).
+            :data:`MAX_ABSTRACT_STATES` (at most 12 humans unordered; any number chained).
     """
     if isinstance(num_humans, bool) or not isinstance(num_humans, int) or num_humans < 1:
         raise ValueError(f"num_humans={num_humans!r} must be an integer >= 1")
+    if not isinstance(chain, bool):
+        raise ValueError(f"chain={chain!r} must be True or False")
     subgoals = [behind_human_subgoal(i) for i in range(num_humans)]
-    if num_humans == 1:
+    if num_humans == 1 or chain:
         return SubgoalSeries.chain(subgoals)
     if 1 << num_humans > MAX_ABSTRACT_STATES:
         raise ValueError(

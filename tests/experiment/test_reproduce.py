@@ -214,6 +214,22 @@ def test_the_paper_world_is_left_out_of_experiment_json():
     assert paper.train_config("dta", 3).world == TrainConfig().world
 
 
+def test_evaluation_settings_reach_every_learning_and_are_recorded_only_when_set(tmp_path):
+    assert not {"eval_every", "eval_episodes"} & set(ExperimentConfig().to_dict())
+    default = ExperimentConfig().train_config("none", 0)
+    assert (default.eval_every, default.eval_episodes) == (25, 100)  # training's defaults
+    given = _parse(
+        "--out", str(tmp_path / "new"), "--eval-every", "40", "--eval-episodes", "30"
+    ).experiment
+    assert (given.eval_every, given.eval_episodes) == (40, 30)
+    assert {"eval_every": 40, "eval_episodes": 30}.items() <= given.to_dict().items()
+    assert ExperimentConfig.from_dict(given.to_dict()) == given
+    learning = given.train_config("dta", 4)
+    assert (learning.eval_every, learning.eval_episodes) == (40, 30)
+    with pytest.raises(ValueError, match="eval_episodes=0 must be"):
+        ExperimentConfig(eval_episodes=0)
+
+
 # ---------------------------------------------------------------------- resume
 def test_resume_runs_only_what_is_missing_then_only_aggregates(experiment, tmp_path):
     out = tmp_path / "exp"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
@@ -38,6 +39,12 @@ def test_a_smoke_screen_runs_resumes_and_tabulates(tmp_path: Path, capsys) -> No
     rows = list(csv.DictReader((out / "screening.csv").open()))
     assert [r["cell"] for r in rows] == ["robust_il0"] and rows[0]["learnings"] == "2"
     assert rows[0]["qualifies"] in ("true", "false")
+    stored = json.loads((out / "robust_il0" / "experiment.json").read_text())["experiment"]
+    assert (stored["eval_every"], stored["eval_episodes"]) == (50, 50)  # screening's defaults
+    run_config = json.loads(
+        (out / "robust_il0" / "runs" / "none_seed0" / "config.json").read_text()
+    )["train"]
+    assert (run_config["eval_every"], run_config["eval_episodes"]) == (50, 50)
     assert screening_row("robust_il0", out / "robust_il0").learnings == 2
     assert "| robust_il0 |" in (out / "screening.md").read_text()
     before = (out / "robust_il0" / "runs" / "none_seed0" / "model.pt").read_bytes()
@@ -54,6 +61,8 @@ def test_a_smoke_screen_runs_resumes_and_tabulates(tmp_path: Path, capsys) -> No
     [
         ("--cells", "nowhere", "nowhere is not a cell"),
         ("--methods", "dta", "must include none"),
+        ("--eval-episodes", "0", "--eval-episodes 0 must be >= 1"),
+        ("--eval-every", "-1", "--eval-every -1 must be >= 0"),
     ],
 )
 def test_bad_screen_arguments_exit_2(tmp_path: Path, capsys, option, value, message) -> None:

@@ -767,7 +767,7 @@ def _recorded_defaults(method):
 
 
 def test_options_added_later_are_recorded_only_when_set():
-    assert {"learn_from_demonstrations"} == RECORDED_WHEN_SET
+    assert {"learn_from_demonstrations", "chain_subgoals"} == RECORDED_WHEN_SET
     assert "learn_from_demonstrations" not in resolve_options("dta")
     set_ = resolve_options("dta", {"learn_from_demonstrations": True})
     assert set_["learn_from_demonstrations"] is True
