@@ -14,7 +14,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from crowdnav_pz.cli import diagnose, record, reproduce, rollout, screen, train
+from crowdnav_pz.cli import compare, diagnose, record, reproduce, rollout, screen, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     reproduce.add_parser(commands)
     screen.add_parser(commands)
+    compare.add_parser(commands)
     record.add_record_arguments(
         commands.add_parser(
             "record",
@@ -131,6 +132,7 @@ def _run(argv: Sequence[str] | None) -> int:
         "diagnose": diagnose.diagnose_main,
         "reproduce": reproduce.reproduce_main,
         "screen": screen.screen_main,
+        "compare": compare.compare_main,
     }
     try:
         return handlers[namespace.command](namespace)

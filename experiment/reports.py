@@ -8,23 +8,27 @@ atomically (:mod:`crowdnav_pz.files.atomic`), from an
   collision rate and total reward as ``mean ± standard error`` over learnings (``n/a`` for one
   learning), each next to the paper's number (in the paper's world only), and the first
   training episode at which the running mean of total reward reaches the threshold ("reached
-  in k/n: mean ± se"); then notes;
+  k/n; median m; mean ≥ x ± se": the Kaplan-Meier median and the mean over every learning,
+  one that never reaches it counted at its RL episodes); then notes;
 * ``table.csv``: the same numbers at full precision (``repr`` of the float; an empty cell for NaN
   or a missing paper number); columns ``method, label, learnings``, then per metric
   ``<metric>_mean, <metric>_se, <metric>_paper``, then ``first_reach_reached,
-  first_reach_mean, first_reach_se``;
+  first_reach_median, first_reach_mean, first_reach_se`` (median ``inf`` when not reached
+  by half the learnings; mean and se over every learning, censored ones at their budget);
 * ``curves.csv``: :data:`CURVE_COLUMNS`, one row per method and training episode (0-based)
   where the running mean exists: the mean and standard error over learnings of the running
   mean of total reward and of navigation time (s);
 * ``results.json`` (checksummed JSON): the window, the threshold, and per method its label,
   run directories (relative to the experiment directory), and per metric
   ``{"mean", "standard_error", "count", "values"[, "paper"]}`` (NaN as ``null``), with
-  ``first_reach`` also giving ``reached`` and the per-learning ``episodes`` (``null`` where
-  never reached);
+  ``first_reach`` also giving ``reached``, ``median`` and the per-learning ``episodes``
+  (``null`` where never reached; its ``values`` count those at their RL episodes);
 * ``comparisons.md``, ``comparisons.json`` (checksummed JSON): every ordered pair of methods
   on final success, total reward and first reach, paired by seed: the mean difference, its
-  bootstrap confidence interval, the p-value of the paired sign-flip test, and whether the
-  paper's ordering DTA >= CADRL > NRS holds at 5 % (:mod:`crowdnav_pz.experiment.comparisons`);
+  bootstrap confidence interval, the p-value of the paired sign-flip test (raw and
+  Holm-adjusted over the pair's metrics), the equivalence test within a margin, the log-rank
+  test of first reach, the verdict, and whether the paper's ordering DTA >= CADRL > NRS
+  holds, is contradicted or stays undetermined (:mod:`crowdnav_pz.experiment.comparisons`);
 * ``curves_total_reward.png``, ``curves_navigation_time.png``: one line (mean) and shaded band
   (± standard error) per method, drawn by :func:`crowdnav_pz.viz.plots.plot_curves`; the
   total-reward plot marks the threshold.
@@ -103,11 +107,27 @@ def _plus_minus(statistic: Statistic, decimals: int) -> str:
     return f"{statistic.mean:.{decimals}f} ± {error}"
 
 
+def _reached(summary: MethodSummary) -> int:
+    return sum(episode is not None for episode in summary.first_reach)
+
+
+def _median_text(median: float) -> str:
+    return "n/a" if math.isnan(median) else f"{median:.0f}" if math.isfinite(median) else "-"
+
+
 def _reach_text(summary: MethodSummary) -> str:
-    reached = f"{summary.reach.count}/{len(summary.first_reach)}"
-    if not summary.reach.count:
-        return f"reached in {reached}"
-    return f"reached in {reached}: {_plus_minus(summary.reach, 0)}"
+    reached, learnings = _reached(summary), len(summary.first_reach)
+    if not learnings:
+        return "n/a"
+    budget = max(summary.reach.values)
+    median = (
+        f"median > {budget:.0f}"
+        if math.isinf(summary.reach_median)
+        else f"median {_median_text(summary.reach_median)}"
+    )
+    mean = _plus_minus(summary.reach, 0)
+    bound = "≥ " if reached < learnings else ""
+    return f"reached {reached}/{learnings}; {median}; mean {bound}{mean}"
 
 
 def table_markdown(result: Aggregate) -> str:
@@ -141,9 +161,10 @@ def table_markdown(result: Aggregate) -> str:
         "navigation time (s) is the mean episode length with a timeout counted as the full 25 s "
         "(the paper's way); total reward is the mean discounted, unshaped return. The last "
         f"column: the first training episode (0-based) at which the running mean over "
-        f"{result.window} episodes of the total reward reaches {result.threshold:g}, as "
-        "'reached in k/n' and the mean ± standard error over those k learnings (learnings that "
-        "never reach it are left out of the mean)."
+        f"{result.window} episodes of the total reward reaches {result.threshold:g}: how many "
+        "learnings reach it, the Kaplan-Meier median (> budget: half of them or more never "
+        "reach it) and the mean ± standard error over every learning, one that never reaches "
+        "it counted at its RL episodes (censored: the mean is then a lower bound, ≥)."
         + (" Paper: Okudo & Yamada, arXiv 2104.06410." if with_paper else "")
         + _preset_note(result.preset, with_paper),
         "",
@@ -168,7 +189,7 @@ def table_csv(result: Aggregate) -> str:
     header = ["method", "label", "learnings"]
     for key, *_ in TABLE_METRICS:
         header += [f"{key}_mean", f"{key}_se", f"{key}_paper"]
-    header += ["first_reach_reached", "first_reach_mean", "first_reach_se"]
+    header += ["first_reach_reached", "first_reach_median", "first_reach_mean", "first_reach_se"]
     buffer = io.StringIO(newline="")
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(header)
@@ -183,7 +204,8 @@ def table_csv(result: Aggregate) -> str:
                 "" if paper is None else repr(float(paper)),
             ]
         row += [
-            str(summary.reach.count),
+            str(_reached(summary)),
+            repr(float(summary.reach_median)),
             _number(summary.reach.mean),
             _number(summary.reach.standard_error),
         ]
@@ -244,7 +266,8 @@ def results_record(result: Aggregate, base: Path | None = None) -> dict[str, Any
             "metrics": metrics,
             "first_reach": {
                 **statistic(summary.reach),
-                "reached": summary.reach.count,
+                "reached": _reached(summary),
+                "median": _json_number(summary.reach_median),
                 "episodes": list(summary.first_reach),
             },
         }
@@ -256,8 +279,10 @@ def results_record(result: Aggregate, base: Path | None = None) -> dict[str, Any
         "navigation_time": "mean episode length (s), a timeout counted as the full time limit",
         "first_reach": (
             "first training episode (0-based) whose running mean of total reward over `window` "
-            "episodes is >= threshold; null for a learning that never reaches it; mean and "
-            "standard_error over the learnings that reach it"
+            "episodes is >= threshold; episodes: null for a learning that never reaches it; "
+            "values, mean and standard_error over every learning, one that never reaches it "
+            "counted at its RL episodes (censored); median: Kaplan-Meier, null when half the "
+            "learnings or more never reach it (beyond the budget)"
         ),
         "methods": methods,
     }
@@ -282,7 +307,17 @@ def comparisons_record(result: Aggregate) -> dict[str, Any]:
                 "assignments"
             ),
             "level": round(1.0 - CONFIDENCE, 12),
-            "better": "the method favoured where p_value < level, else '-'",
+            "p_holm": "p_value Holm-adjusted over the metrics of the pair",
+            "better": "the method favoured where p_holm < level, else '-'",
+            "equivalence": (
+                "p_equivalence: two one-sided sign-flip tests (TOST) that the mean of A - B "
+                "lies within +/- margin"
+            ),
+            "log_rank": "first_reach: log-rank test, never-reached learnings censored",
+            "verdict": (
+                "'<method> better' (p_holm < level), 'equivalent' (p_equivalence < level) or "
+                "'not detected' (neither: not evidence of equality)"
+            ),
         },
         "first_reach": (
             "first training episode whose running mean of total reward reaches the threshold; "

@@ -13,12 +13,14 @@ unshaped discounted return of every RL episode, the "total reward") and ``naviga
   0-based, as in ``episodes.csv``; :func:`running_mean`). Per episode the curves give the mean
   and standard error over the learnings long enough to have it (:class:`MethodCurves`).
 * First reach: the first episode whose running mean of the total reward is
-  ``>= threshold`` (:func:`first_reach`); a learning that never reaches it counts as "not
-  reached" and is left out of the mean and standard error (``reach`` of
-  :class:`MethodSummary`: "reached in k/n").
+  ``>= threshold`` (:func:`first_reach`); a learning that never reaches it is censored at its
+  number of RL episodes, never left out: ``reach`` of :class:`MethodSummary` is the mean of
+  the censored values (a lower bound of the mean when any learning is censored) and
+  ``reach_median`` the Kaplan-Meier median (:mod:`crowdnav_pz.experiment.survival`; ``inf``
+  when half the learnings or more never reach it).
 * Comparisons: every ordered pair of methods, paired by seed, with bootstrap intervals
-  (:mod:`crowdnav_pz.experiment.comparisons`; there a learning that never reaches the
-  threshold counts as its number of RL episodes).
+  (:mod:`crowdnav_pz.experiment.comparisons`; there too a learning that never reaches the
+  threshold counts as its number of RL episodes, and the log-rank test marks it censored).
 
 :func:`aggregate` reads the run directories; :func:`aggregate_runs` is the same on data
 already read, with no file access.
@@ -42,6 +44,7 @@ from crowdnav_pz.agents.rundir import (
 from crowdnav_pz.experiment.comparisons import Comparison, compare_methods
 from crowdnav_pz.experiment.methods import PAPER_RESULTS, method_label
 from crowdnav_pz.experiment.plan import REACH_THRESHOLD, WINDOW, check_count
+from crowdnav_pz.experiment.survival import median_time
 
 TABLE_METRICS: tuple[tuple[str, str, int, int], ...] = (
     ("success_rate", "success", 2, 1),
@@ -162,9 +165,12 @@ class MethodSummary:
     first_reach: tuple[int | None, ...]
     """Per learning: first episode whose running mean of total reward reaches the threshold."""
     reach: Statistic
-    """The statistic of ``first_reach`` over the learnings that reach it."""
+    """The statistic of ``first_reach`` over every learning, one that never reaches the
+    threshold counted at its RL episodes (censored)."""
     paper: Mapping[str, float] | None
     """The paper's numbers for this method, or None."""
+    reach_median: float = float("nan")
+    """Kaplan-Meier median of ``first_reach`` (``inf``: not reached by half the learnings)."""
 
 
 @dataclass(frozen=True)
@@ -248,6 +254,11 @@ def aggregate_runs(
             for key in (*(m[0] for m in TABLE_METRICS), *EXTRA_METRICS)
         }
         reached = tuple(first_reach(run.returns, window, threshold) for run in data)
+        censored = [
+            float(len(run.returns) if episode is None else episode)
+            for run, episode in zip(data, reached, strict=True)
+        ]
+        observed = [episode is not None for episode in reached]
         summaries.append(
             MethodSummary(
                 method,
@@ -255,8 +266,9 @@ def aggregate_runs(
                 tuple(run.run_dir for run in data),
                 metrics,
                 reached,
-                Statistic.of(reached),
+                Statistic.of(censored),
                 PAPER_RESULTS.get(method) if paper_numbers else None,
+                median_time(censored, observed),
             )
         )
         curves.append(_curves(method, label, data, window))
@@ -264,10 +276,8 @@ def aggregate_runs(
             "success_rate": [_metric(run, "success_rate") for run in data],
             "total_reward": [_metric(run, "total_reward") for run in data],
             # never reached: censored at the learning's RL episodes
-            "first_reach": [
-                float(len(run.returns) if episode is None else episode)
-                for run, episode in zip(data, reached, strict=True)
-            ],
+            "first_reach": censored,
+            "first_reach_observed": observed,
         }
     return Aggregate(
         window, float(threshold), tuple(summaries), tuple(curves), compare_methods(paired)

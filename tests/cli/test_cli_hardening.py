@@ -84,6 +84,7 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...], bool]] = {
     "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs"), False),
     "--shape-lookahead": ("shape_lookahead", ("dta", "nrs"), False),
     "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",), False),
+    "--chain-subgoals": ("chain_subgoals", ("dta", "nrs"), False),
 }
 SHAPING = frozenset({"--shaping", *SHAPING_FLAGS})
 # train count option -> (TrainConfig field, lowest accepted value, highest drawn valid value)
@@ -1320,7 +1321,9 @@ def test_reproduce_args_take_the_given_values(
     if given_methods is not None:
         methods = [canonical(name) for name in given_methods.split(",")]
     if "--ablation" in options:
-        methods += [m for m in KNOWN_METHODS if m.startswith("dta+") and m not in methods]
+        # every boolean DTA option but chain_subgoals (the same series with the paper's one human)
+        ablation = [m for m in KNOWN_METHODS if m.startswith("dta+") and m != "dta+chain_subgoals"]
+        methods += [m for m in ablation if m not in methods]
     assert list(experiment.methods) == methods
     assert experiment.store_timeouts is ("--store-timeouts" in options)
     assert args.out == out

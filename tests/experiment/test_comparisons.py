@@ -14,12 +14,15 @@ from crowdnav_pz.experiment.comparisons import (
     bootstrap_interval,
     compare_methods,
     comparisons_markdown,
+    equivalence_p_value,
+    holm,
     paper_ordering,
     sign_flip_p_value,
     values_from_results,
 )
 from crowdnav_pz.experiment.reports import comparisons_record, results_record
 from crowdnav_pz.experiment.statistics import RunData, aggregate_runs
+from crowdnav_pz.experiment.survival import log_rank_p_value
 
 
 def _values(success, reward, reach):
@@ -82,23 +85,90 @@ def test_equal_methods_are_detected_different_at_most_5_percent_of_the_time():
 
 def test_compare_methods_names_the_favoured_method_per_metric_direction():
     values = {
-        "dta": _values([1.0] * 6, [0.4] * 6, [20.0, 30.0, 25.0, 19.0, 19.0, 40.0]),
+        "dta": _values([1.0] * 8, [0.4] * 8, [20.0, 30.0, 25.0, 19.0, 19.0, 40.0, 22.0, 18.0]),
         "none": _values(
-            [0.0] * 6, [0.4, 0.3, 0.5, 0.4, 0.4, 0.4], [120.0, 130.0, 90.0, 99.0, 1001.0, 41.0]
+            [0.0] * 8,
+            [0.4, 0.3, 0.5, 0.4, 0.4, 0.4, 0.4, 0.4],
+            [120.0, 130.0, 90.0, 99.0, 1001.0, 41.0, 300.0, 77.0],
         ),
     }
     found = {c.metric: c for c in compare_methods(values)}
     assert set(found) == {"success_rate", "total_reward", "first_reach"}
     assert found["success_rate"].better == "dta" and found["success_rate"].difference == 1.0
-    assert found["success_rate"].p_value == 2 / 64
-    assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0, 0, 0
+    assert found["success_rate"].p_value == 2 / 256
+    # Holm over the pair's three metrics: the two smallest p (2/256 each) times 3, then 2
+    # (kept monotone), the largest (total reward) times 1
+    assert found["success_rate"].p_holm == found["first_reach"].p_holm == 3 * 2 / 256
+    assert found["total_reward"].p_holm == found["total_reward"].p_value
+    assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0, 0, 0, 0, 0
+    # ... and not detected is not equal: within +/- 0.05 by TOST it is
+    assert found["total_reward"].verdict == "equivalent"
+    assert found["success_rate"].verdict == "dta better"
     # first reach: lower is better, so a negative difference favours the first method
-    assert found["first_reach"].difference == pytest.approx((153.0 - 1481.0) / 6)
-    assert found["first_reach"].p_value == 2 / 64 and found["first_reach"].better == "dta"
-    assert all(c.pairs == 6 and (c.first, c.second) == ("dta", "none") for c in found.values())
+    assert found["first_reach"].difference == pytest.approx((193.0 - 1858.0) / 8)
+    assert found["first_reach"].p_value == 2 / 256 and found["first_reach"].better == "dta"
+    assert all(c.pairs == 8 and (c.first, c.second) == ("dta", "none") for c in found.values())
     # a method with fewer learnings is paired over the seeds both have
     fewer = {"dta": values["dta"], "none": _values([0.0] * 5, [0.4] * 5, [1.0] * 5)}
     assert {c.pairs for c in compare_methods(fewer)} == {5}
+
+
+def test_six_seeds_detect_nothing_after_holm():
+    """With 6 seeds the sign-flip test's smallest p is 2/64: below 5 % alone, not after
+    Holm's factor 3 for the pair's three metrics."""
+    values = {"a": _values([1.0] * 6, [0.4] * 6, [1.0] * 6),
+              "b": _values([0.0] * 6, [0.0] * 6, [101.0] * 6)}  # fmt: skip
+    for c in compare_methods(values):
+        assert c.p_value == 2 / 64 and c.p_holm == pytest.approx(3 * 2 / 64)
+        assert c.better == "-" and c.verdict == "not detected"
+
+
+def test_holm_adjustment_by_hand():
+    assert holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    assert holm([0.5, 0.01]) == pytest.approx([0.5, 0.02])
+    adjusted = holm([float("nan"), 0.02, 0.2])
+    assert math.isnan(adjusted[0]) and adjusted[1:] == pytest.approx([0.04, 0.2])
+    assert holm([0.9, 0.8]) == pytest.approx([1.0, 1.0])  # 0.8 x 2 capped at 1, then monotone
+    assert holm([]) == []
+    multipletests = pytest.importorskip("statsmodels.stats.multitest").multipletests
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        p = rng.uniform(0, 0.2, size=int(rng.integers(1, 6)))
+        assert holm(p.tolist()) == pytest.approx(multipletests(p, method="holm")[1].tolist())
+
+
+def test_equivalence_is_two_one_sided_sign_flip_tests():
+    d = np.array([0.01, -0.02, 0.0, 0.015, -0.01, 0.005, 0.0, -0.005])
+    # by hand: both shifted samples are of one sign, so each one-sided p is 1 / 2^8
+    assert equivalence_p_value(d, 0.05) == pytest.approx(1 / 256)
+    brute = []
+    for shifted, upper in ((d + 0.012, True), (d - 0.012, False)):
+        observed = shifted.mean()
+        means = [np.dot(signs, shifted) / 8 for signs in itertools.product((1, -1), repeat=8)]
+        hits = [m >= observed - 1e-12 if upper else m <= observed + 1e-12 for m in means]
+        brute.append(np.mean(hits))
+    assert equivalence_p_value(d, 0.012) == pytest.approx(max(brute))
+    assert equivalence_p_value(d + 1.0, 0.05) == 1.0  # far outside the margin
+    assert equivalence_p_value(d, 0.0) == 1.0 and math.isnan(equivalence_p_value([], 0.1))
+    # identical methods on 3 seeds: p = 1/8 at best, never equivalent at 5 %
+    assert equivalence_p_value(np.zeros(3), 0.1) == pytest.approx(1 / 8)
+
+
+def test_log_rank_marks_censored_learnings_and_favours_the_faster_method():
+    early = _values([1.0] * 8, [0.1] * 8, [20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0, 55.0])
+    late = _values([1.0] * 8, [0.1] * 8, [500.0, 1001.0, 1001.0, 700.0, 1001.0, 1001.0, 800.0,
+                                           1001.0])  # fmt: skip
+    early["first_reach_observed"] = [True] * 8
+    late["first_reach_observed"] = [r < 1001 for r in late["first_reach"]]
+    found = {c.metric: c for c in compare_methods({"a": early, "b": late})}
+    expected = log_rank_p_value(early["first_reach"], early["first_reach_observed"],
+                                late["first_reach"], late["first_reach_observed"])  # fmt: skip
+    assert found["first_reach"].p_log_rank == expected < 0.001
+    assert math.isnan(found["success_rate"].p_log_rank)
+    # without the flags, no log-rank test
+    del early["first_reach_observed"]
+    assert math.isnan({c.metric: c for c in compare_methods({"a": early, "b": late})}[
+        "first_reach"].p_log_rank)  # fmt: skip
 
 
 def test_compare_methods_leaves_out_seeds_a_method_lacks():
@@ -113,30 +183,44 @@ def test_compare_methods_leaves_out_seeds_a_method_lacks():
     assert record["first"] == "a" and record["pairs"] == 2
 
 
-def test_paper_ordering_holds_only_when_cadrl_is_detected_better_than_nrs():
-    same = [0.5] * 6
+def test_paper_ordering_holds_contradicted_or_undetermined():
+    same = [0.5] * 8
     values = {
-        "none": _values([1.0] * 6, same, same),
-        "dta": _values([1.0] * 6, same, same),
-        "nrs": _values([0.0] * 6, same, same),
+        "none": _values([1.0] * 8, same, same),
+        "dta": _values([1.0] * 8, same, same),
+        "nrs": _values([0.0] * 8, same, same),
     }
     verdict = paper_ordering(compare_methods(values))
+    # equal successes: DTA equivalent to CADRL; CADRL detected better than NRS
     assert verdict["success_rate"] == {
-        "dta >= none": True, "dta > none": False, "none > nrs": True, "holds": True
+        "dta vs none": "equivalent", "none vs nrs": "none better", "ordering": "holds"
     }  # fmt: skip
-    # equal total rewards: DTA >= CADRL holds (no detected loss), CADRL > NRS does not
+    # equal total rewards everywhere: CADRL > NRS is contradicted by their equivalence
     assert verdict["total_reward"] == {
-        "dta >= none": True, "dta > none": False, "none > nrs": False, "holds": False
+        "dta vs none": "equivalent", "none vs nrs": "equivalent", "ordering": "contradicted"
     }  # fmt: skip
-    values["none"]["success_rate"] = [1.0] * 6
-    values["dta"]["success_rate"] = [0.0] * 6
-    assert not paper_ordering(compare_methods(values))["success_rate"]["dta >= none"]
-    values["dta"]["total_reward"] = [0.9] * 6
-    assert paper_ordering(compare_methods(values))["total_reward"]["dta > none"]
+    values["none"]["success_rate"] = [1.0] * 8
+    values["dta"]["success_rate"] = [0.0] * 8
+    ordering = paper_ordering(compare_methods(values))["success_rate"]
+    assert ordering["dta vs none"] == "none better" and ordering["ordering"] == "contradicted"
+    values["dta"]["total_reward"] = [0.9] * 8
+    assert paper_ordering(compare_methods(values))["total_reward"]["dta vs none"] == "dta better"
+    # noisy and few: nothing detected, nothing equivalent -> undetermined, never "holds"
+    noisy = {
+        "none": _values([0.0, 1.0, 0.0], [0.1, 0.9, 0.4], [10.0, 900.0, 400.0]),
+        "dta": _values([1.0, 0.0, 1.0], [0.8, 0.2, 0.5], [800.0, 20.0, 500.0]),
+        "nrs": _values([0.0, 0.0, 1.0], [0.3, 0.1, 0.6], [300.0, 100.0, 200.0]),
+    }
+    for metric, entry in paper_ordering(compare_methods(noisy)).items():
+        assert entry["ordering"] == "undetermined", metric
+        assert entry["dta vs none"] == "not detected"
     assert paper_ordering(compare_methods({"none": values["none"], "a": values["dta"]})) == {}
     text = comparisons_markdown(compare_methods(values), {"none": "CADRL", "dta": "CADRL+DTA"})
-    assert "| CADRL | CADRL+DTA | success_rate | 6 | 1 | [1, 1] | 0.0312 | CADRL |" in text
-    assert "success_rate: the paper's ordering DTA >= CADRL > NRS does not hold" in text
+    assert (
+        "| CADRL | CADRL+DTA | success_rate | 8 | 1 | [1, 1] | 0.00781 | 0.0234 | ±0.1 | 1 "
+        "|  | CADRL better |" in text
+    )
+    assert "success_rate: the paper's ordering DTA >= CADRL > NRS is contradicted" in text
 
 
 def _run(name: str, returns: list[float], success: float, reward: float) -> RunData:
@@ -172,7 +256,7 @@ def test_comparisons_from_results_json_equal_the_aggregates():
     }  # fmt: skip
     result = aggregate_runs(runs, window=2, threshold=0.08)
     again = compare_methods(values_from_results(results_record(result), rl_episodes=3))
-    assert again == result.comparisons
+    assert [c.to_dict() for c in again] == [c.to_dict() for c in result.comparisons]
     record = results_record(result)
     record["methods"]["dta"]["metrics"]["success_rate"]["values"].pop()  # a missing value
     with pytest.raises(ValueError, match="dta: 2 success_rate values for 3 learnings"):

@@ -161,7 +161,7 @@ def test_end_to_end_writes_every_output(experiment, capsys):
     assert header.count("| paper |") == 4 and "first episode with total reward >= 0.08" in header
     for number in ("17.2", "18.4", "22.7", "0.19", "0.17", "0.04"):
         assert number in markdown
-    assert "CADRL+NRS" in markdown and "reached in" in markdown
+    assert "CADRL+NRS" in markdown and "| reached " in markdown
 
 
 def test_local_backend_equals_direct_trainer_and_train_command(experiment, tmp_path):
@@ -319,7 +319,10 @@ def test_aggregation_of_hand_made_runs(tmp_path):
     assert dta.metrics["navigation_time_success"].values == (10.0,)  # None is left out
     # running means of a0: 0.05, 0.15, 0.25 -> first >= 0.08 at episode 2; a1 never
     assert dta.first_reach == (2, None)
-    assert dta.reach.count == 1 and dta.reach.mean == 2 and math.isnan(dta.reach.standard_error)
+    # a1 is censored at its 4 RL episodes, never left out: values 2, 4 (mean 3, se 1); the
+    # Kaplan-Meier estimate drops to 1/2 at episode 2
+    assert dta.reach.values == (2.0, 4.0) and (dta.reach.mean, dta.reach.standard_error) == (3, 1)
+    assert dta.reach_median == 2
     assert b.first_reach == (1,)  # (0.08 + 0.08) / 2 = 0.08 exactly counts as reached
     assert math.isnan(b.metrics["total_reward"].standard_error)  # n = 1: NaN
 
@@ -336,8 +339,13 @@ def test_aggregation_of_hand_made_runs(tmp_path):
     table = table_markdown(result)
     assert "| CADRL+DTA | `runs/dta_seed*` | 2 | 0.50 ± 0.50 | 0.5 | 17.5 ± 7.5 | 17.2 |" in table
     assert "none is CADRL, dta CADRL+DTA" in table
-    assert "reached in 1/2: 2 ± n/a" in table_markdown(result)
+    assert "| reached 1/2; median 2; mean ≥ 3 ± 1 |" in table_markdown(result)
+    assert "| reached 1/1; median 1; mean 1 ± n/a |" in table_markdown(result)
+    assert record["methods"]["dta"]["first_reach"]["median"] == 2.0
+    assert record["methods"]["dta"]["first_reach"]["reached"] == 1
     rows = list(csv.DictReader(io.StringIO(table_csv(result))))
+    assert (rows[0]["first_reach_reached"], rows[0]["first_reach_median"]) == ("1", "2.0")
+    assert rows[0]["first_reach_mean"] == "3.0"
     assert rows[1]["total_reward_se"] == "" and rows[1]["success_rate_paper"] == ""
     write_outputs(result, tmp_path)
     assert all((tmp_path / name).is_file() for name in OUTPUT_FILES)

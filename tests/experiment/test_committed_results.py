@@ -1,0 +1,50 @@
+"""Every committed experiment's tables recompute, byte for byte, from its committed records
+(``results.json``, ``experiment.json``): ``crowdnav-pz compare`` run on a copy changes
+nothing."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from crowdnav_pz.cli.main import main
+from crowdnav_pz.experiment.records import TABLE_FILES, aggregate_from_records
+
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+EXPERIMENTS = sorted(
+    path.parent.name
+    for path in RESULTS.glob("*/results.json")
+    if (path.parent / "experiment.json").exists()
+)
+
+
+def test_the_committed_experiments_are_found():
+    assert {"paper", "robust", "store_timeouts", "circle_crossing"} <= set(EXPERIMENTS)
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_committed_tables_recompute_from_the_committed_records(name, tmp_path, capsys):
+    copy = tmp_path / name
+    shutil.copytree(RESULTS / name, copy)
+    assert main(["compare", str(copy)]) == 0
+    assert f"{copy}: tables rewritten" in capsys.readouterr().out
+    for file in TABLE_FILES:
+        assert (copy / file).read_bytes() == (RESULTS / name / file).read_bytes(), file
+
+
+def test_compare_refuses_a_damaged_record_and_writes_nothing(tmp_path, capsys):
+    good, bad = tmp_path / "good", tmp_path / "bad"
+    shutil.copytree(RESULTS / "paper", good)
+    shutil.copytree(RESULTS / "paper", bad)
+    text = (bad / "results.json").read_text()
+    (bad / "results.json").write_text(text.replace('"reached": 3', '"reached": 4', 1))
+    before = {file: (good / file).read_bytes() for file in TABLE_FILES}
+    (good / "table.md").write_text("stale\n")
+    assert main(["compare", str(good), str(bad)]) == 2
+    assert "results.json" in capsys.readouterr().err
+    assert (good / "table.md").read_text() == "stale\n"  # checked all before writing any
+    assert all((good / f).read_bytes() == before[f] for f in TABLE_FILES if f != "table.md")
+    with pytest.raises(ValueError, match=r"no experiment\.json"):
+        aggregate_from_records(tmp_path)
