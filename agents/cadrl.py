@@ -9,13 +9,15 @@ with deep reinforcement learning" (2017), as packaged by CrowdNav and used by th
   radius1, da, radius_sum]`` (13 values; x along the direction to the goal, the human's
   position relative to the robot; theta relative to that direction for a unicycle, 0 for a
   holonomic robot, as CrowdNav);
-* a value network 13 -> 150 -> 100 -> 100 -> 1 (ReLU) scores it;
+* a value network scores the rotated states with each human, aggregated over the humans
+  (:class:`crowdnav_pz.agents.networks.StateValueNetwork`; by default CADRL's MLP
+  13 -> 150 -> 100 -> 100 -> 1 with ReLU, whose value with several humans is the minimum over
+  humans of the pairwise value, Chen et al. 2017: :mod:`crowdnav_pz.agents.mlp`);
 * the policy takes ``argmax_a r(s, a) + gamma^(dt v_pref) V(s')`` over 81 actions, where
   ``s'`` moves the robot by ``a`` and the humans by a model (constant velocity by default, or
   their ORCA reply), and ``r`` is the env's own reward
   (:func:`crowdnav_pz.transition.step_outcome`).
-  A step that ends the episode (collision, goal) scores its reward alone. With several
-  humans, ``V(s')`` is the minimum over humans of the pairwise value (Chen et al. 2017).
+  A step that ends the episode (collision, goal) scores its reward alone.
 
 All 81 candidates are scored with one batched call of the env's pure functions and one
 forward pass of the network.
@@ -23,7 +25,6 @@ forward pass of the network.
 
 from __future__ import annotations
 
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -32,6 +33,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from crowdnav_pz.agents.mlp import (  # noqa: F401 - LAYERS, evaluate: the CADRL API
+    LAYERS,
+    MLPValueNetwork,
+    evaluate,
+    forward_into,
+    hidden_buffers,
+    values_in_blocks,
+)
+from crowdnav_pz.agents.networks import StateValueNetwork, network_values
 from crowdnav_pz.agents.rotation import (  # noqa: F401 - JOINT_SIZE, action_*: the CADRL API
     HUMAN_MODELS,
     JOINT_SIZE,
@@ -58,103 +68,31 @@ from crowdnav_pz.transition import StepWork, step_outcome
 if TYPE_CHECKING:
     from crowdnav_pz.agents.orca import ORCAPolicy
 
-LAYERS: tuple[int, ...] = (ROTATED_SIZE, 150, 100, 100, 1)
-"""Widths of the value network, input to output."""
 _min = np.minimum.reduce
-
-
-class ValueNetwork(torch.nn.Module):
-    """CADRL's value network: 13 -> 150 -> 100 -> 100 -> 1 with ReLU between layers."""
-
-    def __init__(self, generator: torch.Generator | None = None) -> None:
-        super().__init__()
-        layers: list[torch.nn.Module] = []
-        for index, (width_in, width_out) in enumerate(itertools.pairwise(LAYERS)):
-            layers.append(torch.nn.Linear(width_in, width_out))
-            if index < len(LAYERS) - 2:
-                layers.append(torch.nn.ReLU())
-        self.layers = torch.nn.Sequential(*layers)
-        if generator is not None:
-            self.reset_parameters(generator)
-
-    def reset_parameters(self, generator: torch.Generator) -> None:
-        """PyTorch's default ``Linear`` init, drawn from ``generator`` (not the global RNG)."""
-        with torch.no_grad():
-            for layer in self.linears:
-                bound = 1.0 / math.sqrt(layer.in_features)
-                layer.weight.uniform_(-bound, bound, generator=generator)
-                layer.bias.uniform_(-bound, bound, generator=generator)
-
-    @property
-    def linears(self) -> list[torch.nn.Linear]:
-        """The four linear layers, input first."""
-        return [m for m in self.layers if isinstance(m, torch.nn.Linear)]
-
-    def forward(self, rotated: torch.Tensor) -> torch.Tensor:
-        """Values ``(..., 1)`` of rotated joint states ``(..., 13)``."""
-        return self.layers(rotated)
-
-
-def _detached_views(network: ValueNetwork) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """``(weight^T, bias)`` of each linear layer, detached views of the parameters (kept on the
-    network: they stay valid while the parameters are updated in place)."""
-    views = network.__dict__.get("_detached")
-    if views is None:
-        views = [(layer.weight.detach().t(), layer.bias.detach()) for layer in network.linears]
-        network.__dict__["_detached"] = views
-    return views
-
-
-def evaluate(network: ValueNetwork, rotated: np.ndarray) -> np.ndarray:
-    """Values of rotated joint states ``(..., 13)`` as float64 ``(...)``, without autograd.
-
-    Runs on detached views of the parameters (so no autograd bookkeeping and no context
-    manager), which stay valid while the parameters are updated in place.
-    """
-    flat = torch.from_numpy(
-        np.ascontiguousarray(rotated, dtype=np.float32).reshape(-1, ROTATED_SIZE)
-    )
-    views = _detached_views(network)
-    hidden = flat
-    last = len(views) - 1
-    for index, (weight_t, bias) in enumerate(views):
-        hidden = torch.addmm(bias, hidden, weight_t)
-        if index < last:
-            hidden = hidden.relu_()
-    return hidden.numpy().astype(np.float64).reshape(rotated.shape[:-1])
+ValueNetwork = MLPValueNetwork
+"""CADRL's value network (:class:`crowdnav_pz.agents.mlp.MLPValueNetwork`), under its first name."""
 
 
 def observation_values(
-    network: ValueNetwork, observations: np.ndarray, *, unicycle: bool = False
+    network: StateValueNetwork, observations: np.ndarray, *, unicycle: bool = False
 ) -> np.ndarray:
-    """CADRL's value of agents' observations ``(..., 9 + 5 H)`` as float64 ``(...)``.
+    """A value network's value of agents' observations ``(..., 9 + 5 H)`` as float64 ``(...)``.
 
-    The pairwise rule of :meth:`CADRLPolicy.scores`: the network's value of each rotated joint
-    state with one other agent, the minimum over the ``H`` others (the worst one decides).
+    The states :meth:`CADRLPolicy.scores` gives the network: the rotated joint state with each
+    of the ``H`` others (for CADRL's MLP, the minimum of the pairwise values: the worst one
+    decides).
     """
     rotated = rotate(joint_states(np.asarray(observations)), unicycle=unicycle)
-    return evaluate(network, rotated).min(axis=-1)
+    return network_values(network, rotated)
 
 
-def _forward(network: ValueNetwork, rotated: torch.Tensor, hidden: list[torch.Tensor]) -> None:
-    """Values of rotated states ``(N, 13)`` into preallocated ``hidden`` outputs.
-
-    The same ``addmm`` and in-place ReLU calls as :func:`evaluate` (so the same bits).
-
-    Args:
-        network: the value network.
-        rotated: float32 ``(N, 13)``.
-        hidden: one float32 ``(N, width)`` tensor per layer (fresh ``torch.empty`` ones:
-            MKL's products can depend on the output's alignment); the last, ``(N, 1)``,
-            receives the values.
-    """
-    views = _detached_views(network)
-    layer_input = rotated
-    last = len(views) - 1
-    for index, (weight_t, bias) in enumerate(views):
-        layer_input = torch.addmm(bias, layer_input, weight_t, out=hidden[index])
-        if index < last:
-            layer_input.relu_()
+def _lookahead_values(network: StateValueNetwork, work: _LookaheadWork) -> np.ndarray:
+    """Values ``(actions,)`` of the rotated states in ``work``: the MLP through ``work``'s
+    preallocated outputs, any other network in one forward pass."""
+    if type(network) is MLPValueNetwork:
+        return forward_into(network, work.rotated_tensor, work.hidden, work.humans)
+    states = work.rotated.out.reshape(work.actions, work.humans, ROTATED_SIZE)
+    return network_values(network, states)
 
 
 @dataclass
@@ -197,10 +135,8 @@ class _LookaheadWork:
         """:attr:`StepWork.position` as ``(actions, 1)``."""
         self.to_goal_column = step.to_goal[:, None]
         self.goal_distance_column = step.goal_distance[:, None]
-        self.hidden = [torch.empty(actions * humans, width) for width in LAYERS[1:]]
-        """The network's layer outputs, the last one the values."""
-        self.values = self.hidden[-1].numpy()
-        """The values, float32 ``(actions * humans, 1)`` (shared memory)."""
+        self.hidden = hidden_buffers(actions * humans)
+        """The MLP's layer outputs, the last one its pairwise values."""
 
     def __deepcopy__(self, memo: dict[int, object]) -> _LookaheadWork:
         # scratch space: a copy gets fresh buffers (a copied tensor would stop sharing memory
@@ -251,7 +187,7 @@ class CADRLPolicy:
     unicycle).
     """
 
-    network: ValueNetwork = field(default_factory=ValueNetwork)
+    network: StateValueNetwork = field(default_factory=MLPValueNetwork)
     """The value network (shared with a trainer, which updates it in place)."""
     time_step: float = 0.25
     """The env's ``dt`` (s)."""
@@ -397,10 +333,7 @@ class CADRLPolicy:
             goal_distance=work.goal_distance_column,
             work=work.rotated,
         )
-        _forward(self.network, work.rotated_tensor, work.hidden)
-        values = work.values  # float32 (81 H, 1)
-        # pairwise rule: the worst human decides
-        value = values[:, 0] if humans == 1 else _min(values.reshape(-1, humans), axis=1)
+        value = _lookahead_values(self.network, work)  # (81,), the humans aggregated
         discounted = np.multiply(value, actions.discount, dtype=np.float64)
         if outcome.quiet is not None:  # one reward for all, and no step ends the episode
             score = np.add(outcome.quiet.total, discounted, out=discounted)
@@ -573,11 +506,7 @@ class CADRLPolicy:
             unicycle=unicycle,
         )
         count = moving.shape[1]
-        values = self._values_batch(
-            torch.from_numpy(rotated.reshape(-1, ROTATED_SIZE)), count * humans
-        )
-        values = values.reshape(batch, count, humans)
-        value = values[..., 0] if humans == 1 else _min(values, axis=2)
+        value = self._values_batch(rotated, count, humans).reshape(batch, count)
         discounted = np.multiply(value, actions.discount, dtype=np.float64)
         general = outcome.reward + discounted * ~outcome.done  # a final step scores r alone
         quiet = StepWork.unbuffered().quiet_terms(dt, self.reward)
@@ -606,27 +535,14 @@ class CADRLPolicy:
         replies = self.orca.act_batch(their.reshape(-1, their.shape[-1]))
         return replies.astype(np.float64).reshape(batch, agents - 1, 2)
 
-    def _values_batch(self, rotated: torch.Tensor, rows: int) -> np.ndarray:
-        """Values ``(N,)`` float32 of rotated states ``(N, 13)``, ``N = B x rows``, with the bits
-        of :func:`_forward` on each block of ``rows`` (see :meth:`scores_batch`)."""
-        views = self.network.__dict__.get("_detached")
-        if views is None:
-            views = [
-                (layer.weight.detach().t(), layer.bias.detach()) for layer in self.network.linears
-            ]
-            self.network.__dict__["_detached"] = views
-        hidden = rotated
-        for weight_t, bias in views[:-1]:
-            hidden = torch.addmm(bias, hidden, weight_t).relu_()
-        weight_t, bias = views[-1]
-        block_in = torch.empty(rows, weight_t.shape[0])
-        block_out = torch.empty(rows, 1)
-        values = np.empty(len(hidden), dtype=np.float32)
-        for start in range(0, len(hidden), rows):
-            block_in.copy_(hidden[start : start + rows])
-            torch.addmm(bias, block_in, weight_t, out=block_out)
-            values[start : start + rows] = block_out.numpy()[:, 0]
-        return values
+    def _values_batch(self, rotated: np.ndarray, count: int, humans: int) -> np.ndarray:
+        """Values ``(B x count,)`` of rotated states ``(B, count, humans, 13)`` with the bits of
+        :meth:`scores` on each row of ``count`` candidates (see :meth:`scores_batch`)."""
+        if type(self.network) is MLPValueNetwork:
+            flat = torch.from_numpy(rotated.reshape(-1, ROTATED_SIZE))
+            return values_in_blocks(self.network, flat, count * humans, humans)
+        states = rotated.reshape(-1, count, humans, ROTATED_SIZE)
+        return np.concatenate([network_values(self.network, row) for row in states])
 
     def reset(self) -> None:
         """Nothing to reset between episodes (the policy is memoryless)."""

@@ -15,6 +15,7 @@ import numpy as np
 
 from crowdnav_pz import SCENARIOS, CrowdNavConfig, RewardConfig
 from crowdnav_pz.agents.linear import LinearPolicy
+from crowdnav_pz.agents.networks import DEFAULT_NETWORK, network_names
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.presets import check_preset
 from crowdnav_pz.agents.rotation import ROTATED_SIZE
@@ -22,7 +23,8 @@ from crowdnav_pz.config import human_name
 from crowdnav_pz.numbers import check_int
 
 if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
-    from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+    from crowdnav_pz.agents.cadrl import CADRLPolicy
+    from crowdnav_pz.agents.networks import StateValueNetwork
 
 HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
 """Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
@@ -34,6 +36,7 @@ _DEFAULT_OMITTED: dict[str, Any] = {
     "preset": "paper",
     "eval_every": 25,
     "eval_episodes": 100,
+    "network": DEFAULT_NETWORK,
 }
 """Settings left out of :meth:`TrainConfig.to_dict` at their default, so that the run files of
 a run that does not use them hold exactly the core settings."""
@@ -120,6 +123,10 @@ class TrainConfig:
     value_target: str = "td"
     """RL value targets: ``td`` (CrowdNav's ``r + gamma_step V_target(s')``, at push time) or
     ``monte_carlo`` (the discounted return of the rest of the stored episode)."""
+    network: str = DEFAULT_NETWORK
+    """The value network of every learner, by its name in
+    :data:`crowdnav_pz.agents.networks.NETWORKS`: ``mlp``, CADRL's 13-150-100-100-1 with the
+    minimum over humans."""
     shaping: str = "none"
     """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
     shaping_options: dict[str, Any] = field(default_factory=dict)
@@ -177,6 +184,7 @@ class TrainConfig:
             ("human_model", ("constant_velocity", "orca")),
             ("il_scenario", IL_SCENARIOS),
             ("value_target", VALUE_TARGETS),
+            ("network", network_names()),
         )
         for name, accepted in choices:
             if getattr(self, name) not in accepted:
@@ -256,7 +264,8 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         """Every setting as JSON-ready data (nested dataclasses as dicts); settings added
         of :data:`_DEFAULT_OMITTED` (``human_shaping``, ``il_scenario``, ``value_target``,
-        ``preset``, ``eval_every``, ``eval_episodes``) are left out at their default."""
+        ``preset``, ``eval_every``, ``eval_episodes``, ``network``) are left out at their
+        default."""
         data = dataclasses.asdict(self)
         for name, default in _DEFAULT_OMITTED.items():
             if data[name] == default:
@@ -331,19 +340,19 @@ def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
     return LinearPolicy(time_step=config.world.time_step)
 
 
-def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+def make_policy(config: TrainConfig, network: StateValueNetwork) -> CADRLPolicy:
     """The robot's CADRL policy of a run, on ``network`` (the run's kinematics and actions)."""
     kinematics = config.world.robot_kinematics
     return _cadrl_policy(config, network, kinematics, config.constrained_actions)
 
 
-def make_human_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:
+def make_human_policy(config: TrainConfig, network: StateValueNetwork) -> CADRLPolicy:
     """The CADRL policy of a learned human on ``network`` (holonomic, full circle)."""
     return _cadrl_policy(config, network, "holonomic", False)
 
 
 def _cadrl_policy(
-    config: TrainConfig, network: ValueNetwork, kinematics: str, constrained: bool
+    config: TrainConfig, network: StateValueNetwork, kinematics: str, constrained: bool
 ) -> CADRLPolicy:
     from crowdnav_pz.agents.cadrl import CADRLPolicy
 

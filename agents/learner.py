@@ -1,10 +1,12 @@
 """One CADRL learner: the value network and everything that trains it.
 
 The robot and every learned human each own one :class:`Learner` (built by
-:meth:`Learner.robot` and :meth:`Learner.human`): a value network and its target network, the
-fused SGD optimiser, a replay memory of (rotated joint state, value target) pairs, a
-``numpy.random.Generator`` for exploration and replay sampling, and a shaper. The training
-procedure that drives them is :class:`crowdnav_pz.agents.train.Trainer`.
+:meth:`Learner.robot` and :meth:`Learner.human`): a value network (the run's ``network``, built
+by :func:`~crowdnav_pz.agents.networks.make_network`) and its target network, its optimiser
+(:func:`~crowdnav_pz.agents.sgd.make_learner`: the fused SGD for CADRL's MLP), a replay
+memory of (rotated joint state, value target) pairs, a ``numpy.random.Generator`` for
+exploration and replay sampling, and a shaper. The training procedure that drives them is
+:class:`crowdnav_pz.agents.train.Trainer`.
 
 Which episodes are stored: those the agent ends in ``success`` or ``collision``; with
 ``store_timeouts`` also ``timeout`` and ``truncated`` (the robot's episode ended while the
@@ -22,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork, evaluate, joint_states, rotate
+from crowdnav_pz.agents.cadrl import CADRLPolicy, joint_states, rotate
 from crowdnav_pz.agents.config import (
     TrainConfig,
     make_human_policy,
@@ -30,9 +32,10 @@ from crowdnav_pz.agents.config import (
     seed_of,
 )
 from crowdnav_pz.agents.episodes import NoShaping, Shaper, returns_to_go
+from crowdnav_pz.agents.networks import StateValueNetwork, make_network, network_values
 from crowdnav_pz.agents.progress import progress_bar
 from crowdnav_pz.agents.replay import ReplayMemory
-from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.agents.sgd import AutogradLearner, ValueLearner, make_learner
 from crowdnav_pz.config import ROBOT, human_name
 
 STORED_OUTCOMES: tuple[str, ...] = ("success", "collision")
@@ -72,7 +75,7 @@ class Learner:
         agent_index: int,
         network_seed: int,
         rng: np.random.Generator,
-        make: Callable[[TrainConfig, ValueNetwork], CADRLPolicy],
+        make: Callable[[TrainConfig, StateValueNetwork], CADRLPolicy],
         discount: float,
         unicycle: bool,
         shaper: Shaper | None = None,
@@ -80,10 +83,10 @@ class Learner:
         self.config = config
         self.name = name
         self.agent_index = agent_index
-        self.network = ValueNetwork(torch.Generator().manual_seed(network_seed))
+        self.network = make_network(config, torch.Generator().manual_seed(network_seed))
         self.target = copy.deepcopy(self.network)
         self.policy = make(config, self.network)
-        self.sgd = ValueLearner(self.network, config.il_learning_rate, config.momentum)
+        self.sgd = make_learner(self.network, config.il_learning_rate, config.momentum)
         self.memory = ReplayMemory(config.capacity, config.world.num_humans)
         self.rng = rng
         self.shaper: Shaper = shaper if shaper is not None else NoShaping()
@@ -174,7 +177,7 @@ class Learner:
 
     def start_reinforcement(self) -> None:
         """At the first RL episode: a fresh optimiser at the RL learning rate."""
-        self.sgd = ValueLearner(self.network, self.config.rl_learning_rate, self.config.momentum)
+        self.sgd = make_learner(self.network, self.config.rl_learning_rate, self.config.momentum)
 
     def learn(
         self,
@@ -253,7 +256,10 @@ def memory_arrays(state: dict[str, Any]) -> dict[str, Any]:
 
 
 def sgd_batches(
-    learner: ValueLearner, memory: ReplayMemory, rng: np.random.Generator, config: TrainConfig
+    learner: ValueLearner | AutogradLearner,
+    memory: ReplayMemory,
+    rng: np.random.Generator,
+    config: TrainConfig,
 ) -> list[float]:
     """``config.train_batches`` SGD steps on batches sampled from ``memory``; their losses
     (none while the memory is empty)."""
@@ -266,7 +272,7 @@ def sgd_batches(
 
 
 def td_targets(
-    target: ValueNetwork,
+    target: StateValueNetwork,
     states: np.ndarray,
     rewards: np.ndarray,
     discount: float,
@@ -277,11 +283,12 @@ def td_targets(
     ``r_t + discount V_target(s_{t+1})`` for every step but the last, whose target is ``r_T``
     alone, or ``r_T + discount V_target(final_state)`` when the episode was cut (a stored
     timeout). ``states`` are the rotated states ``(T, H, 13)``, ``rewards`` the learner's
-    rewards (env reward plus shaping) ``(T,)``; ``V`` is the minimum over the humans.
+    rewards (env reward plus shaping) ``(T,)``; ``V`` is the network's value of the state
+    (for CADRL's MLP the minimum over the humans); ``final_state`` is ``(1, H, 13)``.
     """
     targets = np.array(rewards, dtype=np.float64)
     if len(states) > 1:
-        targets[:-1] += discount * evaluate(target, states[1:]).min(axis=-1)
+        targets[:-1] += discount * network_values(target, states[1:])
     if final_state is not None:
-        targets[-1] += discount * float(evaluate(target, final_state).min())
+        targets[-1] += discount * float(network_values(target, final_state)[0])
     return targets.astype(np.float32)

@@ -12,7 +12,7 @@ eval.csv            one row per greedy evaluation during training (:data:`EVAL_C
 checkpoint.pt       everything to continue exactly (format :data:`CHECKPOINT_FORMAT`): phase,
                     episode, networks, optimiser, replay memory, generator, the CSV rows as
                     text (and eval.csv's), shaper state, the learned humans' learners
-model.pt            the final value network (state dict)
+model.pt            the final value network (state dict; the network ``config.json`` names)
 model_human_<i>.pt  learned human ``i``'s final value network
 evaluation.json     the greedy test metrics, with a checksum
 ==================  =========================================================================
@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.cadrl import CADRLPolicy
 from crowdnav_pz.agents.config import (
     MAX_COUNT,
     PHASE_IL,
@@ -49,6 +49,7 @@ from crowdnav_pz.agents.config import (
     make_policy,
 )
 from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, AgentTrack, Episode, discounted
+from crowdnav_pz.agents.networks import StateValueNetwork, make_network
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.numbers import check_int, finite_float
@@ -323,7 +324,10 @@ LEARNER_FIELDS: tuple[str, ...] = ("network", "target", "learner", "memory", "rn
 
 OPTIMISER_FIELDS: tuple[str, ...] = ("learning_rate", "momentum", "weight_buffers", "bias_buffers")
 """The fields of a learner's optimiser state
-(:meth:`crowdnav_pz.agents.sgd.ValueLearner.state_dict`)."""
+(:meth:`crowdnav_pz.agents.sgd.ValueLearner.state_dict`, the MLP's fused SGD)."""
+AUTOGRAD_OPTIMISER_FIELDS: tuple[str, ...] = ("learning_rate", "momentum", "buffers")
+"""The fields of the optimiser state of any other network
+(:meth:`crowdnav_pz.agents.sgd.AutogradLearner.state_dict`)."""
 
 
 def check_checkpoint(data: Any) -> str | None:
@@ -381,12 +385,17 @@ def check_learner(state: dict[str, Any], prefix: str) -> str | None:
         if problem:
             return problem
     learner, where = state["learner"], f"{prefix}learner"
-    if not isinstance(learner, dict) or not set(OPTIMISER_FIELDS) <= set(learner):
+    fields = next(
+        (f for f in (OPTIMISER_FIELDS, AUTOGRAD_OPTIMISER_FIELDS)
+         if isinstance(learner, dict) and set(f) <= set(learner)),
+        None,
+    )  # fmt: skip
+    if fields is None:
         return f"{where} must be the optimiser's state (a dict of its rates and buffers)"
     for key in ("learning_rate", "momentum"):
         if finite_float(learner[key]) is None:
             return f"{where}.{key}={learner[key]!r} must be a finite number"
-    for key in ("weight_buffers", "bias_buffers"):
+    for key in fields[2:]:
         buffers = learner[key]
         if not isinstance(buffers, list) or not all(isinstance(b, torch.Tensor) for b in buffers):
             return f"{where}.{key} must be a list of tensors"
@@ -542,19 +551,24 @@ def settings_differences(stored: Any, wanted: dict[str, Any]) -> str:
     return ", ".join(f"{k}: {stored.get(k)!r} there, {wanted.get(k)!r} here" for k in keys[:3])
 
 
+def load_network(path: Path, config: TrainConfig) -> StateValueNetwork:
+    """The value network a run's settings name (``config.network``) with the weights of
+    ``path`` (a ``model.pt``): a ``ValueError`` naming the file when they are not a state dict
+    of finite tensors or do not fit the network."""
+    network = make_network(config)
+    state = read_torch(path, check_model)
+    try:
+        network.load_state_dict(state)
+    except RuntimeError as error:
+        raise ValueError(f"{path}: does not fit the value network ({one_line(error)})") from None
+    return network
+
+
 def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
     """The settings and the trained greedy policy of a finished run directory."""
     run_dir = Path(run_dir)
     config, _ = load_run_config(run_dir)
-    network = ValueNetwork()
-    state = read_torch(run_dir / MODEL_FILE, check_model)
-    try:
-        network.load_state_dict(state)
-    except RuntimeError as error:
-        raise ValueError(
-            f"{run_dir / MODEL_FILE}: does not fit the value network ({one_line(error)})"
-        ) from None
-    return config, make_policy(config, network)
+    return config, make_policy(config, load_network(run_dir / MODEL_FILE, config))
 
 
 def load_run_config(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:
@@ -581,13 +595,6 @@ def load_human_policies(run_dir: Path, config: TrainConfig) -> dict[str, CADRLPo
     """The learned humans' greedy policies of a finished run, by name (empty without)."""
     policies: dict[str, CADRLPolicy] = {}
     for index, name in enumerate(config.learned_humans):
-        path = Path(run_dir) / human_model_file(index)
-        network = ValueNetwork()
-        try:
-            network.load_state_dict(read_torch(path, check_model))
-        except RuntimeError as error:
-            raise ValueError(
-                f"{path}: does not fit the value network ({one_line(error)})"
-            ) from None
+        network = load_network(Path(run_dir) / human_model_file(index), config)
         policies[name] = make_human_policy(config, network)
     return policies

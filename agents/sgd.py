@@ -1,4 +1,12 @@
-"""A fused SGD-with-momentum trainer for the value network: forward, backward and update by hand.
+"""How a value network is trained: fused SGD for CADRL's MLP, autograd for any other network.
+
+:func:`make_learner` picks the trainer of a network: :class:`ValueLearner` (below) for
+:class:`~crowdnav_pz.agents.mlp.MLPValueNetwork`, :class:`AutogradLearner` (``loss.backward()``
+and ``torch.optim.SGD`` with the same momentum) for any other
+:class:`~crowdnav_pz.agents.networks.StateValueNetwork`. Both regress the network's values onto
+targets by mean squared error and take ``train_batch(states (B, H, 13), targets (B,))``.
+
+The fused SGD-with-momentum trainer of the MLP: forward, backward and update by hand.
 
 The network is small (13-150-100-100-1) and a learning takes ~10^5 steps of batch 100, so the
 per-call overhead of autograd and ``torch.optim`` dominates the arithmetic. This learner does
@@ -25,7 +33,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import ROTATED_SIZE, ValueNetwork
+from crowdnav_pz.agents.mlp import MLPValueNetwork
+from crowdnav_pz.agents.networks import StateValueNetwork
+from crowdnav_pz.agents.rotation import ROTATED_SIZE
 
 _ALIGN = 16
 """Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""
@@ -60,14 +70,21 @@ class _Workspace:
         """The minimum pairwise value ``(batch,)`` (several humans only)."""
 
 
+def _check_rates(learning_rate: float, momentum: float) -> None:
+    """Refuse a learning rate outside ``(0, inf)`` or a momentum outside ``[0, 1)``."""
+    if not (0.0 < learning_rate < np.inf):
+        raise ValueError(f"learning_rate={learning_rate!r} must be a finite number > 0")
+    if not (0.0 <= momentum < 1.0):
+        raise ValueError(f"momentum={momentum!r} must be in [0, 1)")
+
+
 class ValueLearner:
     """Mean-squared-error regression of ``min_h V(pair_h)`` onto targets, SGD with momentum."""
 
-    def __init__(self, network: ValueNetwork, learning_rate: float, momentum: float = 0.9) -> None:
-        if not (0.0 < learning_rate < np.inf):
-            raise ValueError(f"learning_rate={learning_rate!r} must be a finite number > 0")
-        if not (0.0 <= momentum < 1.0):
-            raise ValueError(f"momentum={momentum!r} must be in [0, 1)")
+    def __init__(
+        self, network: MLPValueNetwork, learning_rate: float, momentum: float = 0.9
+    ) -> None:
+        _check_rates(learning_rate, momentum)
         self.network = network
         self.learning_rate = float(learning_rate)
         self.momentum = float(momentum)
@@ -186,3 +203,101 @@ class ValueLearner:
                         f"the network needs {tuple(buffer.shape)}"
                     )
                 buffer.copy_(value)
+
+
+class AutogradLearner:
+    """Mean-squared-error regression of ``network(states)`` onto targets by autograd and
+    ``torch.optim.SGD`` with momentum (dampening 0, no Nesterov, no weight decay): any value
+    network (:class:`~crowdnav_pz.agents.networks.StateValueNetwork`).
+
+    Its :meth:`state_dict` holds the rates and one momentum buffer per parameter
+    (``buffers``, in ``network.parameters()`` order; zeros before the first step, which
+    continue as torch's absent buffer does: ``0.9 x 0 + g = g``).
+    """
+
+    def __init__(
+        self, network: StateValueNetwork, learning_rate: float, momentum: float = 0.9
+    ) -> None:
+        _check_rates(learning_rate, momentum)
+        self.network = network
+        self._parameters = list(network.parameters())
+        self._optimiser = torch.optim.SGD(
+            self._parameters, lr=float(learning_rate), momentum=float(momentum)
+        )
+
+    @property
+    def learning_rate(self) -> float:
+        """The SGD step size (settable: imitation and RL use different rates)."""
+        return float(self._optimiser.param_groups[0]["lr"])
+
+    @learning_rate.setter
+    def learning_rate(self, value: float) -> None:
+        _check_rates(value, self.momentum)
+        self._optimiser.param_groups[0]["lr"] = float(value)
+
+    @property
+    def momentum(self) -> float:
+        """The SGD momentum."""
+        return float(self._optimiser.param_groups[0]["momentum"])
+
+    def train_batch(self, states: np.ndarray, targets: np.ndarray) -> float:
+        """One SGD step on a batch; returns the batch's mean squared error before the step.
+
+        Args:
+            states: the network's input states, float32 ``(B, H, F)``.
+            targets: value targets, ``(B,)``.
+        """
+        x = torch.from_numpy(np.ascontiguousarray(states, dtype=np.float32))
+        target = torch.from_numpy(np.ascontiguousarray(targets, dtype=np.float32))
+        self._optimiser.zero_grad()
+        loss = torch.nn.functional.mse_loss(self.network(x), target)
+        loss.backward()
+        self._optimiser.step()
+        return float(loss.detach())
+
+    def state_dict(self) -> dict[str, object]:
+        """The rates and the momentum buffers (the network's own state is saved apart)."""
+        state = self._optimiser.state
+        return {
+            "learning_rate": self.learning_rate,
+            "momentum": self.momentum,
+            "buffers": [
+                state[p]["momentum_buffer"].clone()
+                if state[p].get("momentum_buffer") is not None
+                else torch.zeros_like(p.detach())
+                for p in self._parameters
+            ],
+        }
+
+    def load_state_dict(self, state: dict[str, object]) -> None:
+        """Restore what :meth:`state_dict` returned (a ``ValueError`` on a buffer that does not
+        fit)."""
+        buffers = state["buffers"]
+        if not isinstance(buffers, list) or len(buffers) != len(self._parameters):
+            raise ValueError(
+                f"optimiser state has {len(buffers) if isinstance(buffers, list) else 'no'} "
+                f"buffers; the network has {len(self._parameters)} parameters"
+            )
+        for parameter, value in zip(self._parameters, buffers, strict=True):
+            if parameter.shape != value.shape:
+                raise ValueError(
+                    f"optimiser state has a buffer of shape {tuple(value.shape)}; "
+                    f"the network needs {tuple(parameter.shape)}"
+                )
+        learning_rate, momentum = float(state["learning_rate"]), float(state["momentum"])  # type: ignore[arg-type]
+        _check_rates(learning_rate, momentum)
+        group = self._optimiser.param_groups[0]
+        group["lr"], group["momentum"] = learning_rate, momentum
+        for parameter, value in zip(self._parameters, buffers, strict=True):
+            self._optimiser.state[parameter]["momentum_buffer"] = value.detach().clone()
+
+
+def make_learner(
+    network: StateValueNetwork, learning_rate: float, momentum: float = 0.9
+) -> ValueLearner | AutogradLearner:
+    """The trainer of ``network``: the fused :class:`ValueLearner` for CADRL's MLP (exactly
+    that class, not a subclass that may change its forward), :class:`AutogradLearner` for any
+    other network."""
+    if type(network) is MLPValueNetwork:
+        return ValueLearner(network, learning_rate, momentum)
+    return AutogradLearner(network, learning_rate, momentum)

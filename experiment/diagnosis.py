@@ -2,11 +2,11 @@
 
 For one finished run directory, :func:`diagnose_run` writes into an output folder:
 
-* ``value_maps.png``: the robot's value ``V`` (CADRL's pairwise rule,
-  :func:`crowdnav_pz.agents.cadrl.observation_values`) over robot positions on the plane, at rest
-  (velocity 0), with the humans where the first test episode starts them; left after imitation
-  (the run's imitation replayed: it is deterministic, so this is the network the run's RL
-  started from), right after RL (``model.pt``). On each: the greedy robot's path in the first
+* ``value_maps.png``: the robot's value ``V`` (its value network's, by default CADRL's pairwise
+  rule, :func:`crowdnav_pz.agents.cadrl.observation_values`) over robot positions on the plane,
+  at rest (velocity 0), with the humans where the first test episode starts them; left after
+  imitation (the run's imitation replayed: it is deterministic, so this is the network the run's
+  RL started from), right after RL (``model.pt``). On each: the greedy robot's path in the first
   test episode (solid) and its humans' (dashed), over the scene's square widened to hold the
   robot's greedy paths (a human's path may leave it), and the robot's paths in the first
   imitation demonstrations (thin, grey). A greedy robot climbs ``V``; where ``V`` is highest
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import ROBOT, parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork, observation_values
+from crowdnav_pz.agents.cadrl import CADRLPolicy, observation_values
 from crowdnav_pz.agents.config import (
     PHASE_IL,
     PHASE_TEST,
@@ -45,6 +45,7 @@ from crowdnav_pz.agents.config import (
 from crowdnav_pz.agents.episodes import Episode, play_episode
 from crowdnav_pz.agents.evaluation import greedy_actors
 from crowdnav_pz.agents.learner import stores
+from crowdnav_pz.agents.networks import StateValueNetwork
 from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.rundir import read_episodes
 from crowdnav_pz.agents.train import Trainer
@@ -79,7 +80,7 @@ class ValueMap:
 
 
 def value_map(
-    network: ValueNetwork,
+    network: StateValueNetwork,
     observation: np.ndarray,
     bounds: tuple[float, float, float, float],
     resolution: int = RESOLUTION,
@@ -150,7 +151,7 @@ def _demonstration_paths(config: TrainConfig) -> tuple[list[np.ndarray], int]:
     return paths[:DEMONSTRATIONS_DRAWN], len(paths)
 
 
-def imitation_network(config: TrainConfig) -> ValueNetwork:
+def imitation_network(config: TrainConfig) -> StateValueNetwork:
     """The run's value network after imitation, by replaying its (deterministic) imitation."""
     trainer = Trainer(config, Path("unused"), shaper=build_shaper(config), progress=False)
     trainer.imitate()

@@ -243,7 +243,7 @@ def _check_fused_learner_against_autograd(humans):
         targets = rng.normal(size=batch).astype(np.float32)
         loss = learner.train_batch(states, targets)
         optimiser.zero_grad()
-        values = reference(torch.from_numpy(states))[..., 0].min(dim=1).values
+        values = reference(torch.from_numpy(states))  # the interface's forward: min over humans
         expected = torch.nn.functional.mse_loss(values, torch.from_numpy(targets))
         expected.backward()
         optimiser.step()
