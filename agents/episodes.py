@@ -31,6 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from crowdnav_pz import ROBOT, CrowdNavEnv
+from crowdnav_pz.shaping.base import NoShaper, SeriesShaper
 
 
 class HumanPolicy(Protocol):
@@ -39,96 +40,14 @@ class HumanPolicy(Protocol):
     def act_batch(self, observations: np.ndarray) -> np.ndarray: ...
 
 
-class Shaper(Protocol):
-    """A reward-shaping plug-in, called by the learner once per transition.
-
-    ``reset`` starts an episode at its first observation; ``step`` returns ``F`` for the
-    transition ``s -> s'`` with the env's reward ``r`` (``outcome`` is the robot's outcome on
-    the final step, else None); ``end_episode`` closes it. ``summary`` reports the episode
-    (``{"subgoals": int, "values": list}``), ``state_dict``/``load_state_dict`` carry its state
-    across a checkpoint, ``potential``/``potential_batch`` give ``Phi`` of the current and of
-    hypothetical next states, and ``lookahead_shaping`` their ``F`` (for shaping the lookahead,
-    ``shape_lookahead``). It never touches the environment.
-    """
-
-    def reset(self, observation: np.ndarray) -> None: ...
-
-    def step(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        *,
-        outcome: str | None = None,
-    ) -> float: ...
-
-    def end_episode(self, outcome: str) -> None: ...
-
-    def summary(self) -> dict[str, Any]: ...
-
-    def state_dict(self) -> dict[str, Any]: ...
-
-    def load_state_dict(self, state: dict[str, Any]) -> None: ...
-
-    def potential(self, observation: np.ndarray) -> float: ...
-
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray: ...
-
-    def lookahead_shaping(
-        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
-    ) -> np.ndarray: ...
-
-
-class NoShaping:
-    """The ``none`` method: ``F = 0`` always."""
-
-    def reset(self, observation: np.ndarray) -> None:
-        """Nothing to reset."""
-
-    def step(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        *,
-        outcome: str | None = None,
-    ) -> float:
-        """``F = 0``."""
-        return 0.0
-
-    def end_episode(self, outcome: str) -> None:
-        """Nothing to close."""
-
-    def summary(self) -> dict[str, Any]:
-        """No subgoals, no values."""
-        return {"subgoals": 0, "values": []}
-
-    def state_dict(self) -> dict[str, Any]:
-        """No state."""
-        return {}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """No state."""
-
-    def potential(self, observation: np.ndarray) -> float:
-        """``Phi = 0``."""
-        return 0.0
-
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray:
-        """``Phi = 0`` for every state."""
-        return np.zeros(len(next_observations))
-
-    def lookahead_shaping(
-        self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
-    ) -> np.ndarray:
-        """``F = 0`` for every candidate."""
-        return np.zeros(len(next_observations))
+Shaper = SeriesShaper
+"""A reward-shaping plug-in, called by the learner once per transition: the shapers' base class
+(:class:`crowdnav_pz.shaping.base.SeriesShaper`, whose lifecycle is the protocol: ``reset``,
+``step`` returning ``F``, ``end_episode``, ``summary``, ``state_dict``/``load_state_dict``,
+``potential``/``potential_batch``, ``lookahead_shaping``). It never touches the environment."""
+NoShaping = NoShaper
+"""The ``none`` method, ``F = 0`` (:class:`crowdnav_pz.shaping.base.NoShaper`; this name is
+where the learner's default once lived)."""
 
 
 RobotActor = Callable[[np.ndarray, np.ndarray], np.ndarray]

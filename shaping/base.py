@@ -1,7 +1,7 @@
 """The episode bookkeeping shared by every shaper, and the ``none`` shaper.
 
-A shaper follows the learner's structural protocol (``crowdnav_pz.agents.episodes.Shaper``,
-extended)::
+Every shaper derives from :class:`SeriesShaper`, whose lifecycle is the protocol the learner
+calls (``crowdnav_pz.agents.episodes.Shaper`` names it)::
 
     reset(observation)                                   # first robot observation s_0
     step(observation, reward, next_observation, done, *, outcome=None) -> F
@@ -172,7 +172,8 @@ class SeriesShaper:
         z_next = series.advance(self._z, next_observation) if series is not None else 0
         if z_next != self._z:
             self._count += len(series.achieved(z_next)) - len(series.achieved(self._z))
-        shaping = self._transition(observation, reward, next_observation, done, z_next, outcome)
+        shaping = self._shaping(observation, next_observation, done, z_next, outcome)
+        self._learn(reward, done, z_next)
         if done:
             self._phase = "terminal"
             self._z_next = z_next
@@ -216,17 +217,22 @@ class SeriesShaper:
     def potential_batch(
         self, next_observations: np.ndarray, terminal: np.ndarray | None = None
     ) -> np.ndarray:
-        """``Phi(s')`` of hypothetical next states ``(B, D)`` from the current internal state.
+        """``Phi(s')`` of hypothetical next states ``(B, D)`` from the current internal state,
+        by the rule of :meth:`_shaping`: 0 for a terminal candidate when the method zeroes a
+        terminal potential (a candidate ends the episode by a collision or the goal).
 
         Args:
             next_observations: candidate next observations, ``(B, D)``.
-            terminal: optional bool ``(B,)``: which candidates end the episode; used only
-                under ``zero_terminal_potential`` (their potential is then 0).
+            terminal: optional bool ``(B,)``: which candidates end the episode.
 
         Returns:
             float64 ``(B,)``.
         """
-        raise NotImplementedError
+        observations, terminal = _check_batch(next_observations, terminal)
+        potentials = self._candidate_potentials(observations)
+        if terminal is not None and self._zero_terminal_potential(None):
+            potentials = np.where(terminal, 0.0, potentials)
+        return potentials
 
     def lookahead_shaping(
         self, observation: np.ndarray, next_observations: np.ndarray, terminal: np.ndarray
@@ -307,18 +313,40 @@ class SeriesShaper:
     def _on_reset(self) -> None:
         """Subclass hook: start-of-episode bookkeeping."""
 
-    def _transition(
+    def _shaping(
         self,
         observation: np.ndarray,
-        reward: float,
         next_observation: np.ndarray,
         done: bool,
         z_next: int,
         outcome: str | None,
     ) -> float:
-        """Subclass hook: ``F`` of the step (``self._z`` is still ``z``); ``outcome`` is the
-        env's on a final step when the caller gave it, else None."""
+        """``F = gamma Phi(s') - Phi(s)`` of a step, the next-potential rule of every method:
+        ``Phi(s') = 0`` on the final step when :meth:`_zero_terminal_potential` says so for its
+        outcome, else :meth:`_next_potential`; ``Phi(s)`` is :meth:`potential` (``self._z`` is
+        still ``z``, and nothing is learned yet)."""
+        zero = done and self._zero_terminal_potential(outcome)
+        next_potential = 0.0 if zero else self._next_potential(next_observation, z_next)
+        return float(shaping_term(self._gamma, self.potential(observation), next_potential))
+
+    def _zero_terminal_potential(self, outcome: str | None) -> bool:
+        """Subclass hook: whether a terminal ``s'`` has potential 0, ``outcome`` the env's (None:
+        not known, or a lookahead candidate ending in a collision or at the goal). Here never
+        (the paper's methods keep it)."""
+        return False
+
+    def _next_potential(self, next_observation: np.ndarray, z_next: int) -> float:
+        """Subclass hook: ``Phi(s')`` of a step's ``s'`` (``(D,)``) in abstract state
+        ``z_next``; here :meth:`potential` of ``s'``."""
+        return self.potential(next_observation)
+
+    def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
+        """Subclass hook: ``Phi`` of candidate next states ``(B, D)`` from the current
+        internal state, float64 ``(B,)``, before the terminal rule of :meth:`potential_batch`."""
         raise NotImplementedError
+
+    def _learn(self, reward: float, done: bool, z_next: int) -> None:
+        """Subclass hook: learning on a step after its ``F`` (``self._z`` is still ``z``)."""
 
     def _terminal_update(self, outcome: str) -> None:
         """Subclass hook: learning at the end of an episode (``self._z_next`` is ``z'``)."""
@@ -354,22 +382,15 @@ class NoShaper(SeriesShaper):
         _check_observation("observation", observation)
         return 0.0
 
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray:
-        """Zeros, float64 ``(B,)``."""
-        return np.zeros(_check_batch(next_observations, terminal)[0].shape[0])
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """:meth:`SeriesShaper.load_state_dict`; an empty dict (the state of the learner's
+        default ``none`` shaper in checkpoints of earlier versions) restores an idle shaper."""
+        if isinstance(state, dict) and not state:
+            state = NoShaper(self._series, gamma=self._gamma).state_dict()
+        super().load_state_dict(state)
 
-    def _transition(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        z_next: int,
-        outcome: str | None,
-    ) -> float:
-        return 0.0
+    def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
+        return np.zeros(observations.shape[0])
 
 
 def _check_observation(name: str, observation: np.ndarray) -> None:

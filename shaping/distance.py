@@ -18,7 +18,6 @@ import numpy as np
 
 from crowdnav_pz.numbers import REALS, finite_float
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
-from crowdnav_pz.shaping.potential import shaping_term
 
 TERMINAL_OUTCOMES = ("success", "collision")
 """Outcomes whose final state is absorbing (potential 0); a timeout is a truncation."""
@@ -58,25 +57,12 @@ class GoalDistanceShaper(SeriesShaper):
             float(observation[6]) - float(observation[1]),
         )
 
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray:
-        """The potentials of ``(B, D)`` observations, 0 where ``terminal`` (bool ``(B,)``)."""
-        observations = np.asarray(next_observations, dtype=np.float64)
-        potentials = -self._scale * np.hypot(
+    def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
+        observations = np.asarray(observations, dtype=np.float64)
+        return -self._scale * np.hypot(
             observations[:, 5] - observations[:, 0], observations[:, 6] - observations[:, 1]
         )
-        return potentials if terminal is None else np.where(terminal, 0.0, potentials)
 
-    def _transition(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        z_next: int,
-        outcome: str | None,
-    ) -> float:
-        absorbing = done and (outcome is None or outcome in TERMINAL_OUTCOMES)
-        next_potential = 0.0 if absorbing else self.potential(next_observation)
-        return float(shaping_term(self._gamma, self.potential(observation), next_potential))
+    def _zero_terminal_potential(self, outcome: str | None) -> bool:
+        """A final ``s'`` is absorbing (potential 0) unless the episode timed out."""
+        return outcome is None or outcome in TERMINAL_OUTCOMES

@@ -44,8 +44,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation, _check_real
-from crowdnav_pz.shaping.potential import check_flag, check_unit_interval, shaping_term
+from crowdnav_pz.shaping.base import SeriesShaper, _check_observation, _check_real
+from crowdnav_pz.shaping.potential import check_flag, check_unit_interval
 from crowdnav_pz.shaping.series import SubgoalSeries
 
 
@@ -162,48 +162,33 @@ class DTAShaper(SeriesShaper):
         _check_observation("observation", observation)
         return float(self._values[self._z])
 
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray:
-        """``V(z'(s'_b))`` for candidate next states ``(B, D)`` from the current ``z``.
-
-        ``z'`` follows :meth:`SubgoalSeries.advance_batch`; terminal candidates get 0 under
-        ``zero_terminal_potential`` when ``terminal`` (bool ``(B,)``) is given.
-
-        Returns:
-            float64 ``(B,)``.
-        """
-        observations, terminal = _check_batch(next_observations, terminal)
+    def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
+        """``V(z'(s'_b))``, ``z'`` from the current ``z`` by
+        :meth:`SubgoalSeries.advance_batch`."""
         assert self._series is not None
-        potentials = self._values[self._series.advance_batch(self._z, observations)]
-        if self._zero_terminal and terminal is not None:
-            potentials = np.where(terminal, 0.0, potentials)
-        return potentials
+        return self._values[self._series.advance_batch(self._z, observations)]
+
+    def _zero_terminal_potential(self, outcome: str | None) -> bool:
+        return self._zero_terminal
+
+    def _next_potential(self, next_observation: np.ndarray, z_next: int) -> float:
+        """``V(z')``."""
+        return float(self._values[z_next])
 
     # ------------------------------------------------------------------ hooks
     def _on_reset(self) -> None:
         self._r_h = 0.0
         self._k = 0
 
-    def _transition(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        z_next: int,
-        outcome: str | None,
-    ) -> float:
-        values, z = self._values, self._z
-        next_potential = 0.0 if done and self._zero_terminal else float(values[z_next])
-        shaping = float(shaping_term(self._gamma, float(values[z]), next_potential))
+    def _learn(self, reward: float, done: bool, z_next: int) -> None:
+        """Steps 2 and 3 of the module docstring (after ``F``, step 1)."""
+        z = self._z
         self._r_h = float(self._r_h + self._gamma_v**self._k * reward)
         self._k += 1
         if z_next != z and not done:
-            self._update(z, self._r_h + self._gamma_v**self._k * float(values[z_next]))
+            self._update(z, self._r_h + self._gamma_v**self._k * float(self._values[z_next]))
             self._r_h = 0.0
             self._k = 0
-        return shaping
 
     def _terminal_update(self, outcome: str) -> None:
         z, z_next = self._z, self._z_next

@@ -17,8 +17,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from crowdnav_pz.shaping.base import SeriesShaper, _check_batch, _check_observation
-from crowdnav_pz.shaping.potential import check_finite, check_flag, shaping_term
+from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
+from crowdnav_pz.shaping.potential import check_finite, check_flag
 from crowdnav_pz.shaping.series import SubgoalSeries
 
 
@@ -75,30 +75,9 @@ class NRSShaper(SeriesShaper):
         assert self._series is not None
         return self._eta if bool(self._series.any_satisfied(observation)) else 0.0
 
-    def potential_batch(
-        self, next_observations: np.ndarray, terminal: np.ndarray | None = None
-    ) -> np.ndarray:
-        """``Phi(s'_b)`` for candidate next states ``(B, D)``; terminal candidates get 0 under
-        ``zero_terminal_potential`` when ``terminal`` (bool ``(B,)``) is given.
-
-        Returns:
-            float64 ``(B,)``.
-        """
-        observations, terminal = _check_batch(next_observations, terminal)
+    def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
         assert self._series is not None
-        inside = self._series.any_satisfied(observations)
-        if self._zero_terminal and terminal is not None:
-            inside = inside & ~terminal
-        return np.where(inside, self._eta, 0.0)
+        return np.where(self._series.any_satisfied(observations), self._eta, 0.0)
 
-    def _transition(
-        self,
-        observation: np.ndarray,
-        reward: float,
-        next_observation: np.ndarray,
-        done: bool,
-        z_next: int,
-        outcome: str | None,
-    ) -> float:
-        next_potential = 0.0 if done and self._zero_terminal else self.potential(next_observation)
-        return float(shaping_term(self._gamma, self.potential(observation), next_potential))
+    def _zero_terminal_potential(self, outcome: str | None) -> bool:
+        return self._zero_terminal

@@ -8,7 +8,7 @@ package (folder)           may import (besides the standard library and itself)
 =========================  ===================================================================
 crowdnav_pz (crowdnav_pz)  numpy, gymnasium, pettingzoo: the environment, never torch or rerun
 crowdnav_pz.files (files)  nothing else: the standard library only
-crowdnav_pz.agents         the env, files; numpy, torch, tqdm
+crowdnav_pz.agents         the env, files, shaping; numpy, torch, tqdm
 crowdnav_pz.shaping        the env; numpy
 crowdnav_pz.viz            the env, shaping, files; numpy, rerun(_cli), matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
@@ -71,7 +71,8 @@ THIRD_PARTY = {
 ALLOWED = {
     "crowdnav_pz": {"crowdnav_pz"},
     "crowdnav_pz.files": {"crowdnav_pz.files"},
-    "crowdnav_pz.agents": {"crowdnav_pz", "crowdnav_pz.files", "crowdnav_pz.agents"},
+    "crowdnav_pz.agents": {"crowdnav_pz", "crowdnav_pz.files", "crowdnav_pz.shaping",
+                           "crowdnav_pz.agents"},
     "crowdnav_pz.shaping": {"crowdnav_pz", "crowdnav_pz.shaping"},
     "crowdnav_pz.viz": {"crowdnav_pz", "crowdnav_pz.shaping", "crowdnav_pz.files",
                         "crowdnav_pz.viz"},
