@@ -22,12 +22,18 @@ import numpy as np
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.cadrl import CADRLPolicy
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.agents.episodes import play_episode
+from crowdnav_pz.agents.networks import make_network
 from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.agents.sgd import make_learner
 from crowdnav_pz.agents.train import Trainer
+
+
+def _network() -> object:
+    """The default run's value network (CADRL's MLP), seed 0."""
+    return make_network(TrainConfig(), torch.Generator().manual_seed(0))
 
 
 def best_us(function, number: int, repeat: int) -> float:
@@ -40,7 +46,7 @@ def bench_decision(number: int, repeat: int, num_humans: int = 1) -> float:
     scenario = "paper" if num_humans == 1 else "circle_crossing"
     env = parallel_env(scenario=scenario, num_humans=num_humans)
     observations, _ = env.reset(seed=0)
-    policy = CADRLPolicy(network=ValueNetwork(torch.Generator().manual_seed(0)))
+    policy = CADRLPolicy(network=_network())
     observation = observations["robot_0"]
     return best_us(lambda: policy.act(observation), number, repeat)
 
@@ -53,7 +59,7 @@ def bench_batch(number: int, repeat: int) -> float:
     a subnormal of a few ulps rounds back to itself), which makes every element-wise kernel
     several times slower than in a real learning.
     """
-    learner = ValueLearner(ValueNetwork(torch.Generator().manual_seed(0)), 0.001)
+    learner = make_learner(_network(), 0.001)  # the MLP's fused step
     rng = np.random.default_rng(0)
     batches = [
         (rng.normal(size=(100, 1, 13)).astype(np.float32), rng.normal(size=100).astype(np.float32))
@@ -66,7 +72,7 @@ def bench_batch(number: int, repeat: int) -> float:
 def bench_episode(repeat: int) -> tuple[float, int]:
     """Milliseconds per RL-style episode (epsilon 0.5, ORCA human, no training) and its steps."""
     env = parallel_env()
-    policy = CADRLPolicy(network=ValueNetwork(torch.Generator().manual_seed(0)))
+    policy = CADRLPolicy(network=_network())
     humans = ORCAPolicy()
     rng = np.random.default_rng(0)
 

@@ -66,9 +66,9 @@ def batched_speedup(world: dict[str, Any]) -> dict[str, float]:
     config = TrainConfig(seed=0, world=CrowdNavConfig(**world))
     import torch
 
-    from crowdnav_pz.agents.cadrl import ValueNetwork
+    from crowdnav_pz.agents.networks import make_network
 
-    network = ValueNetwork(torch.Generator().manual_seed(0))
+    network = make_network(config, torch.Generator().manual_seed(0))
     seeds = eval_seeds(config)
     start = time.process_time()
     play_batch(make_policy(config, network), config, seeds, human_policy(config), learned={})
