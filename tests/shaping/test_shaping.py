@@ -1021,6 +1021,20 @@ def test_state_of_a_shaper_without_series_round_trips_with_one_abstract_state():
         NoShaper().load_state_dict([state])
 
 
+def test_the_empty_state_of_the_former_learner_default_restores_an_idle_none_shaper():
+    """Checkpoints of earlier versions hold ``{}`` for a learner without a shaper."""
+    series = default_series(1)
+    shaper = NoShaper(series, gamma=GAMMA)
+    observation = np.zeros(14)
+    shaper.reset(observation)
+    shaper.load_state_dict({})
+    assert shaper.phase == "idle" and shaper.state_dict() == NoShaper(series).state_dict()
+    shaper.reset(observation)  # an episode starts from it
+    assert shaper.step(observation, 1.0, observation, True, outcome="success") == 0.0
+    with pytest.raises(ValueError, match="expected"):
+        DTAShaper(series, gamma=GAMMA).load_state_dict({})  # only the none method's
+
+
 def test_a_resumed_finished_episode_keeps_its_outcome_and_is_not_updated_again():
     """The final step gave its outcome, so the terminal update is done: the resumed shaper
     refuses another outcome and ``end_episode`` changes no value."""
