@@ -39,6 +39,7 @@ from crowdnav_pz.agents.mlp import (  # noqa: F401 - LAYERS, evaluate: the CADRL
     evaluate,
     forward_into,
     hidden_buffers,
+    pair_minimum,
     values_in_blocks,
 )
 from crowdnav_pz.agents.networks import StateValueNetwork, network_values
@@ -90,7 +91,8 @@ def _lookahead_values(network: StateValueNetwork, work: _LookaheadWork) -> np.nd
     """Values ``(actions,)`` of the rotated states in ``work``: the MLP through ``work``'s
     preallocated outputs, any other network in one forward pass."""
     if type(network) is MLPValueNetwork:
-        return forward_into(network, work.rotated_tensor, work.hidden, work.humans)
+        forward_into(network, work.rotated_tensor, work.hidden)
+        return pair_minimum(work.values, work.humans)
     states = work.rotated.out.reshape(work.actions, work.humans, ROTATED_SIZE)
     return network_values(network, states)
 
@@ -137,6 +139,8 @@ class _LookaheadWork:
         self.goal_distance_column = step.goal_distance[:, None]
         self.hidden = hidden_buffers(actions * humans)
         """The MLP's layer outputs, the last one its pairwise values."""
+        self.values = self.hidden[-1].numpy()
+        """The MLP's pairwise values, float32 ``(actions * humans, 1)`` (shared memory)."""
 
     def __deepcopy__(self, memo: dict[int, object]) -> _LookaheadWork:
         # scratch space: a copy gets fresh buffers (a copied tensor would stop sharing memory

@@ -8,8 +8,9 @@ the minimum over those pairwise values (the worst one decides). It follows
 Besides its autograd ``forward``, the MLP has fast paths that give the same bits: numpy
 evaluation on detached views of its parameters (:meth:`MLPValueNetwork.values`,
 :func:`evaluate`), forward passes into preallocated outputs (:func:`forward_into`, CADRL's
-lookahead), blocks with the last layer's row count fixed (:func:`values_in_blocks`), and the
-fused SGD step of :class:`crowdnav_pz.agents.sgd.ValueLearner`.
+lookahead, then :func:`pair_minimum`), blocks with the last layer's row count fixed
+(:func:`values_in_blocks`), and the fused SGD step of
+:class:`crowdnav_pz.agents.sgd.ValueLearner`.
 """
 
 from __future__ import annotations
@@ -122,22 +123,17 @@ def hidden_buffers(rows: int) -> list[torch.Tensor]:
 
 
 def forward_into(
-    network: MLPValueNetwork, rotated: torch.Tensor, hidden: list[torch.Tensor], humans: int
-) -> np.ndarray:
-    """Values float32 ``(N,)`` of ``N`` states of ``humans`` pairs, the pairs' rotated states
-    ``(N * humans, 13)`` in a row, through preallocated outputs.
+    network: MLPValueNetwork, rotated: torch.Tensor, hidden: list[torch.Tensor]
+) -> None:
+    """Pairwise values of rotated states ``(N, 13)`` into preallocated outputs.
 
     The same ``addmm`` and in-place ReLU calls as :func:`evaluate` (so the same bits).
 
     Args:
         network: the value network.
-        rotated: float32 ``(N * humans, 13)``.
-        hidden: :func:`hidden_buffers` of ``N * humans`` rows; the last, ``(N * humans, 1)``,
-            receives the pairwise values.
-        humans: pairs per state.
-
-    Returns:
-        the minimum over each state's pairs (a view of ``hidden[-1]`` for one human).
+        rotated: float32 ``(N, 13)``.
+        hidden: :func:`hidden_buffers` of ``N`` rows; the last, ``(N, 1)``, receives the
+            pairwise values (aggregate them with :func:`pair_minimum`).
     """
     views = detached_views(network)
     layer_input = rotated
@@ -146,7 +142,12 @@ def forward_into(
         layer_input = torch.addmm(bias, layer_input, weight_t, out=hidden[index])
         if index < last:
             layer_input.relu_()
-    values = hidden[-1].numpy()  # float32 (N * humans, 1), shared memory
+
+
+def pair_minimum(values: np.ndarray, humans: int) -> np.ndarray:
+    """The MLP's aggregation: the minimum over each state's ``humans`` pairwise values, from
+    values ``(N * humans, 1)`` (each state's pairs in a row) to ``(N,)`` (a view for one
+    human)."""
     return values[:, 0] if humans == 1 else _min(values.reshape(-1, humans), axis=1)
 
 
@@ -166,9 +167,9 @@ def values_in_blocks(
     weight_t, bias = views[-1]
     block_in = torch.empty(rows, weight_t.shape[0])
     block_out = torch.empty(rows, 1)
-    values = np.empty(len(hidden), dtype=np.float32)
+    values = np.empty((len(hidden), 1), dtype=np.float32)
     for start in range(0, len(hidden), rows):
         block_in.copy_(hidden[start : start + rows])
         torch.addmm(bias, block_in, weight_t, out=block_out)
-        values[start : start + rows] = block_out.numpy()[:, 0]
-    return values if humans == 1 else _min(values.reshape(-1, humans), axis=1)
+        values[start : start + rows] = block_out.numpy()
+    return pair_minimum(values, humans)
