@@ -23,7 +23,9 @@ and the batched worlds themselves, every agent acting (:mod:`crowdnav_pz.vector`
 The mechanics live in pure modules: :mod:`crowdnav_pz.dynamics` (kinematics),
 :mod:`crowdnav_pz.geometry` (closest approach, goal arrival), :mod:`crowdnav_pz.rewards`
 (reward presets), :mod:`crowdnav_pz.observation` (layout), :mod:`crowdnav_pz.scenarios`
-(starts and goals); :mod:`crowdnav_pz.crowdnav_v0` composes them into the env.
+(starts and goals); :mod:`crowdnav_pz.crowdnav_v0` composes them into the env, and
+:mod:`crowdnav_pz.vector` into ``N`` worlds at once, both by the rules of
+:mod:`crowdnav_pz.episode` (agents, action checks, outcomes, termination).
 """
 
 from __future__ import annotations

@@ -114,8 +114,6 @@ Version history
 
 from __future__ import annotations
 
-import dataclasses
-import reprlib
 import warnings
 from collections.abc import Mapping
 from typing import Any
@@ -126,21 +124,24 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils import parallel_to_aec, wrappers
 
+from crowdnav_pz import episode
 from crowdnav_pz import render as rendering
-from crowdnav_pz.config import MAX_STEPS, ROBOT, CrowdNavConfig
-from crowdnav_pz.geometry import as_complex
-from crowdnav_pz.numbers import check_int
-from crowdnav_pz.observation import SELF_SIZE, build_observations
-from crowdnav_pz.transition import pair_separation, row_min, start_state, world_step
-
-OUTCOMES: tuple[str, ...] = ("success", "collision", "timeout")
-"""The robot's episode outcomes, as reported in ``infos[agent]["outcome"]``."""
-
-_HUGE = 1e6
-"""Commands beyond this (m/s) are tamed before clipping (see ``CrowdNavEnv._tame``)."""
-
-# columns of the full state (the observation's own-state layout)
-_PX, _PY, _VX, _VY, _R, _GX, _GY, _VPREF, _THETA = range(SELF_SIZE)
+from crowdnav_pz.config import CrowdNavConfig
+from crowdnav_pz.episode import OUTCOMES as OUTCOMES  # re-exported: its public home
+from crowdnav_pz.episode import (
+    AgentTable,
+    WorldArrays,
+    agent_end,
+    build_config,
+    commands_from_mapping,
+    outcome_conditions,
+    rest_d_min,
+    robot_outcome,
+    step_world,
+    terminates,
+)
+from crowdnav_pz.observation import GOAL, POSITION, RADIUS, VELOCITY, build_observations
+from crowdnav_pz.transition import start_state
 
 
 class CrowdNavEnv(ParallelEnv, EzPickle):
@@ -167,7 +168,7 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         EzPickle.__init__(
             self, config=config, render_mode=render_mode, max_cycles=max_cycles, **overrides
         )
-        self.config = _build_config(config, max_cycles, overrides)
+        self.config = build_config(config, max_cycles, overrides)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             accepted = ", ".join(map(repr, [None, *self.metadata["render_modes"]]))
             raise ValueError(f"render_mode={render_mode!r} is not supported; accepted: {accepted}")
@@ -176,43 +177,16 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         self.metadata = {**type(self).metadata, "render_fps": 1.0 / self.config.time_step}
         config = self.config
 
-        self.possible_agents = list(config.agent_names)
-        self._index = {name: i for i, name in enumerate(self.possible_agents)}
-        self._num_agents = len(self.possible_agents)
+        self._agents = agents = AgentTable.from_config(config)
+        self.possible_agents = list(agents.names)
+        self._index = agents.index
+        self._num_agents = len(agents)
         self.agents: list[str] = []
-        self._observation_space = _observation_space(config)
-        holonomic = {
-            v_pref: _holonomic_action_space(v_pref)
-            for v_pref in {config.robot_v_pref, config.human_v_pref}
-        }
-        self._action_spaces = {
-            name: holonomic[config.human_v_pref] for name in self.possible_agents[1:]
-        }
-        self._action_spaces[ROBOT] = (
-            holonomic[config.robot_v_pref]
-            if config.robot_kinematics == "holonomic"
-            else _unicycle_action_space(config.robot_v_pref)
-        )
-        self.state_space = gymnasium.spaces.Box(
-            np.tile(self._observation_space.low[:SELF_SIZE], self._num_agents),
-            np.tile(self._observation_space.high[:SELF_SIZE], self._num_agents),
-            dtype=np.float32,
-        )
-
-        radius = np.full(self._num_agents, config.human_radius)
-        radius[0] = config.robot_radius
-        v_pref = np.full(self._num_agents, config.human_v_pref)
-        v_pref[0] = config.robot_v_pref
-        self._radius = radius
-        self._v_pref = v_pref
-        radius_sum = radius[:, None] + radius[None, :]
-        np.fill_diagonal(radius_sum, -np.inf)  # an agent is not its own neighbour
-        self._radius_sum = radius_sum
-        self._state = np.zeros((self._num_agents, SELF_SIZE))
-        # complex views (x + 1j y) into the state: position, velocity, goal
-        self._position = as_complex(self._state[:, _PX : _PY + 1])
-        self._velocity = as_complex(self._state[:, _VX : _VY + 1])
-        self._goal = as_complex(self._state[:, _GX : _GY + 1])
+        self._observation_space = episode.observation_space(config)
+        self._action_spaces = episode.action_spaces(config)
+        self.state_space = episode.state_space(self._observation_space, self._num_agents)
+        self._world = WorldArrays((self._num_agents,))
+        self._state = self._world.full
         self._finished = np.ones(self._num_agents, dtype=bool)
         self._steps = 0
         self._outcome: str | None = None
@@ -230,12 +204,12 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """The observation space of ``agent`` (the same object for every agent and call)."""
-        self._agent_index(agent)
+        self._agents.agent_index(agent)
         return self._observation_space
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """The action space of ``agent`` (the same object on every call)."""
-        self._agent_index(agent)
+        self._agents.agent_index(agent)
         return self._action_spaces[agent]
 
     # ------------------------------------------------------------------ API
@@ -261,16 +235,16 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if options:
             starts, goals = self._custom_layout(options, starts, goals)
         state = self._state
-        state[:] = start_state(starts, goals, self._radius, self._v_pref)
+        state[:] = start_state(starts, goals, self._agents.radius, self._agents.v_pref)
         self._finished[:] = False
         self._steps = 0
         self._outcome = None
         self._has_reset = True
         self.agents = self.possible_agents[:]
         if self.render_mode is not None:
-            self._trail = [state[:, _PX : _PY + 1].copy()]
+            self._trail = [state[:, POSITION].copy()]
 
-        d_min = row_min(pair_separation(self._position, 0j, self._radius_sum, 0.0))
+        d_min = rest_d_min(self._world.position, self._agents)
         observations = build_observations(state)
         zero = {"goal": 0.0, "collision": 0.0, "discomfort": 0.0}
         infos = {
@@ -300,47 +274,28 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         if not self.agents:
             raise ValueError("step() was called after the episode ended; call reset() first")
         live = self.agents
-        command = self._commands(actions, live)
+        command = commands_from_mapping(actions, live, self._agents)
         config = self.config
         state = self._state
-        step = world_step(
-            self._position,
-            self._goal,
-            state[:, _THETA],
-            command,
-            radius=self._radius,
-            radius_sum=self._radius_sum,
-            v_pref=self._v_pref,
-            robot_kinematics=config.robot_kinematics,
-            time_step=config.time_step,
-            reward=config.reward,
-        )
+        step = step_world(self._world, command, self._agents, config)
         separation, d_min, arrived, terms = (
             step.separation,
             step.d_min,
             step.reached_goal,
             step.terms,
         )
-        self._position[:] = step.position
-        self._velocity[:] = step.velocity
-        state[:, _THETA] = step.theta
         self._steps += 1
         if self.render_mode is not None:
-            self._trail.append(state[:, _PX : _PY + 1].copy())
+            self._trail.append(state[:, POSITION].copy())
 
         d_list = d_min.tolist()
         arrived_list = arrived.tolist()
-        if d_list[0] < 0.0:
-            outcome: str | None = "collision"
-        elif arrived_list[0]:
-            outcome = "success"
-        elif self._steps >= config.max_steps:
-            outcome = "timeout"
-        else:
-            outcome = None
+        outcome = robot_outcome(
+            outcome_conditions(d_list[0], arrived_list[0], self._steps, config.max_steps)
+        )
         self._outcome = outcome
         episode_over = outcome is not None
-        terminated_all = episode_over and outcome != "timeout"
+        terminated_all = terminates(outcome)
 
         observations = build_observations(state)
         goal_term = terms.goal.tolist()
@@ -355,14 +310,13 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         parked: list[int] = []
         for name in live:
             i = self._index[name]
-            # an agent that reaches its goal without colliding stops there and leaves
-            at_goal = arrived_list[i] and d_list[i] >= 0.0
+            at_goal, terminations[name], truncations[name] = agent_end(
+                episode_over, terminated_all, arrived_list[i], d_list[i]
+            )
             if at_goal:
                 parked.append(i)
             obs_out[name] = observations[i]
             rewards[name] = goal_term[i] + collision_term[i] + discomfort_term[i] + 0.0
-            terminations[name] = terminated_all or at_goal
-            truncations[name] = episode_over and not terminations[name]
             infos[name] = {
                 "outcome": outcome,
                 "d_min": d_list[i],
@@ -409,10 +363,10 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
             raise ValueError("render() was called before reset(); call reset() first")
         state = self._state
         frame = rendering.render_frame(
-            state[:, _PX : _PY + 1],
-            state[:, _VX : _VY + 1],
-            state[:, _R],
-            state[:, _GX : _GY + 1],
+            state[:, POSITION],
+            state[:, VELOCITY],
+            state[:, RADIUS],
+            state[:, GOAL],
             self.render_bounds,
             trails=np.stack(self._trail) if self._trail else None,
             size=self.FRAME_SIZE,
@@ -483,132 +437,6 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
     def _collisions(self, separation_row: np.ndarray) -> tuple[str, ...]:
         return tuple(self.possible_agents[j] for j in np.flatnonzero(separation_row < 0.0))
 
-    def _agent_index(self, agent: str) -> int:
-        try:
-            return self._index[agent]
-        except (KeyError, TypeError):
-            raise ValueError(
-                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
-            ) from None
-
-    def _commands(self, actions: Mapping[str, Any], live: list[str]) -> np.ndarray:
-        """The ``(num_agents, 2)`` float64 commands; finished agents get 0 (they stand still)."""
-        if not isinstance(actions, Mapping):
-            raise ValueError(
-                f"actions must be a dict from agent name to a (2,) action, got {type(actions)}"
-            )
-        try:
-            values = [actions[name] for name in live]
-            # fast path: arrays of real numbers (not complex, bool, text), finite and not huge
-            # (NaN fails every comparison); anything else is checked one by one
-            ok = all(
-                v.dtype.kind in "fiu"
-                if type(v) is np.ndarray
-                else type(v) in _PLAIN_PAIRS and len(v) == 2 and {type(v[0]), type(v[1])} <= _REALS
-                for v in values
-            )
-            if ok:
-                stacked = np.asarray(values, dtype=np.float64)
-                ok = stacked.shape == (len(live), 2) and all(
-                    -_HUGE < value < _HUGE for value in stacked.reshape(-1).tolist()
-                )
-        except (KeyError, TypeError, ValueError, OverflowError):
-            ok = False
-        if not ok or len(actions) != len(live):
-            self._check_actions(actions, live)  # raises on anything it cannot accept
-            stacked = self._tame(
-                live, np.asarray([actions[name] for name in live], dtype=np.float64)
-            )
-        if len(live) == self._num_agents:
-            return stacked
-        command = np.zeros((self._num_agents, 2))
-        command[[self._index[name] for name in live]] = stacked
-        return command
-
-    def _tame(self, live: list[str], stacked: np.ndarray) -> np.ndarray:
-        """Finite but huge commands brought to a size whose clipping cannot overflow.
-
-        A holonomic velocity is scaled down along its direction (which clipping keeps
-        anyway); a unicycle command is clipped per component (which clipping does anyway).
-        """
-        for row, name in enumerate(live):
-            largest = float(np.abs(stacked[row]).max())
-            if largest > _HUGE:
-                if name == ROBOT and self.config.robot_kinematics == "unicycle":
-                    stacked[row] = np.clip(stacked[row], -_HUGE, _HUGE)
-                else:
-                    stacked[row] *= _HUGE / largest
-        return stacked
-
-    def _check_actions(self, actions: Mapping[str, Any], live: list[str]) -> None:
-        """Raise a ValueError naming the first bad agent or action (slow path)."""
-        for name in actions:
-            self._agent_index(name)  # unknown names; finished agents' actions are ignored
-        for name in live:
-            if name not in actions:
-                raise ValueError(
-                    f"no action for live agent {name!r}; every agent in env.agents must act"
-                )
-            form = (
-                "(v, rotation) with v in m/s and rotation in rad"
-                if name == ROBOT and self.config.robot_kinematics == "unicycle"
-                else "(vx, vy) in m/s"
-            )
-            action = actions[name]
-            parts = action if isinstance(action, list | tuple) else ()
-            try:
-                if len(parts) == 2 and {type(part) for part in parts} <= _REALS:
-                    value = np.array([float(part) for part in parts])  # Python ints of any size
-                    real = True
-                else:
-                    value = np.asarray(action)
-                    real = value.dtype.kind in "fiu" and not any(
-                        isinstance(part, bool | np.bool_)
-                        for part in parts  # bool became 1.0
-                    )
-                    value = value.astype(np.float64) if real else value
-            except (TypeError, ValueError, OverflowError):
-                real = False
-            if not real:
-                raise ValueError(
-                    f"action for {name!r} is {reprlib.repr(actions[name])}; expected a finite "
-                    f"{form} of real numbers"
-                ) from None
-            if value.shape != (2,):
-                raise ValueError(
-                    f"action for {name!r} has shape {value.shape}; expected (2,): {form}"
-                )
-            if not np.isfinite(value).all():
-                raise ValueError(
-                    f"action for {name!r} is {value.tolist()}; expected finite values: {form}"
-                )
-
-
-_PLAIN_PAIRS = (tuple, list)
-_REALS = {float, int} | {np.dtype(code).type for code in "efdgbhilqBHILQ"}
-"""Types the fast path of ``step()`` takes as a coordinate: Python's and numpy's floats and
-integers (``bool`` is not one)."""
-
-
-def _build_config(
-    config: CrowdNavConfig | None, max_cycles: int | None, overrides: dict[str, Any]
-) -> CrowdNavConfig:
-    base = CrowdNavConfig() if config is None else config
-    if not isinstance(base, CrowdNavConfig):
-        raise ValueError(f"config must be a CrowdNavConfig, got {type(base).__name__}")
-    unknown = sorted(set(overrides) - set(CrowdNavConfig.field_names()))
-    if unknown:
-        raise ValueError(
-            f"unknown argument(s) {', '.join(unknown)}; accepted: "
-            f"{', '.join(CrowdNavConfig.field_names())}, max_cycles, render_mode"
-        )
-    if max_cycles is not None:
-        check_int("max_cycles", max_cycles, 1, MAX_STEPS, unit="steps")
-        step = overrides.get("time_step", base.time_step)
-        if isinstance(step, int | float) and not isinstance(step, bool):  # else refused below
-            overrides = {**overrides, "time_limit": max_cycles * step}
-    return dataclasses.replace(base, **overrides) if overrides else base
-
 
 def _render_bounds(config: CrowdNavConfig) -> tuple[float, float, float, float]:
     """The square ``render()`` shows (m): every start and goal ``reset()`` accepts, whole discs.
@@ -619,32 +447,6 @@ def _render_bounds(config: CrowdNavConfig) -> tuple[float, float, float, float]:
     reach = config.layout.extent() + 1.0 + max(config.robot_radius, config.human_radius)
     half = float(np.ceil(reach))
     return (-half, half, -half, half)
-
-
-def _observation_space(config: CrowdNavConfig) -> gymnasium.spaces.Box:
-    bound = config.position_bound
-    speed = config.max_v_pref
-    radius = max(config.robot_radius, config.human_radius)
-    own_low = [-bound, -bound, -speed, -speed, 0.0, -bound, -bound, 0.0, -np.pi]
-    own_high = [bound, bound, speed, speed, radius, bound, bound, speed, np.pi]
-    other_low = [-bound, -bound, -speed, -speed, 0.0]
-    other_high = [bound, bound, speed, speed, radius]
-    others = config.num_agents - 1
-    low = np.array(own_low + other_low * others, dtype=np.float32)
-    high = np.array(own_high + other_high * others, dtype=np.float32)
-    return gymnasium.spaces.Box(low, high, dtype=np.float32)
-
-
-def _holonomic_action_space(v_pref: float) -> gymnasium.spaces.Box:
-    return gymnasium.spaces.Box(-v_pref, v_pref, shape=(2,), dtype=np.float32)
-
-
-def _unicycle_action_space(v_pref: float) -> gymnasium.spaces.Box:
-    return gymnasium.spaces.Box(
-        np.array([-v_pref, -np.pi], dtype=np.float32),
-        np.array([v_pref, np.pi], dtype=np.float32),
-        dtype=np.float32,
-    )
 
 
 def parallel_env(config: CrowdNavConfig | None = None, **kwargs: Any) -> CrowdNavEnv:

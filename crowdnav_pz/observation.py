@@ -23,6 +23,20 @@ OTHER_FIELDS: tuple[str, ...] = ("px", "py", "vx", "vy", "radius")
 SELF_SIZE = len(SELF_FIELDS)
 OTHER_SIZE = len(OTHER_FIELDS)
 
+# The columns by name. An other agent's 5 values are the first 5 of the own state, so
+# ``PX`` .. ``RADIUS``, ``POSITION`` and ``VELOCITY`` index both ``own`` and each row of
+# ``others`` (see :func:`split_observation`), and the full state of every agent (the rows of
+# ``(A, 9)``, :func:`build_observations`).
+PX, PY, VX, VY, RADIUS, GX, GY, V_PREF, THETA = range(SELF_SIZE)
+"""Column indices: position (m), velocity (m/s), radius (m), goal (m), ``v_pref`` (m/s),
+heading (rad)."""
+POSITION = slice(PX, PY + 1)
+"""``px, py`` (m): own, or an other agent's."""
+VELOCITY = slice(VX, VY + 1)
+"""``vx, vy`` (m/s): own, or an other agent's."""
+GOAL = slice(GX, GY + 1)
+"""``gx, gy`` (m): own state only."""
+
 
 def observation_size(num_agents: int) -> int:
     """Length of each agent's observation in a world of ``num_agents`` agents."""

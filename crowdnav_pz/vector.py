@@ -69,24 +69,29 @@ import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
+from crowdnav_pz import episode
 from crowdnav_pz.config import CrowdNavConfig
-from crowdnav_pz.crowdnav_v0 import OUTCOMES, CrowdNavEnv, _build_config
-from crowdnav_pz.geometry import as_complex
+from crowdnav_pz.episode import REWARD_TERMS as REWARD_TERMS  # re-exported: its public home
+from crowdnav_pz.episode import (
+    AgentTable,
+    WorldArrays,
+    agent_end,
+    build_config,
+    codes_terminate,
+    commands_from_array,
+    outcome_codes,
+    outcome_conditions,
+    rest_d_min,
+    step_world,
+)
 from crowdnav_pz.numbers import check_int
-from crowdnav_pz.observation import SELF_SIZE, observation_index
-from crowdnav_pz.transition import pair_separation, row_min, start_state, world_step
+from crowdnav_pz.observation import observation_index
+from crowdnav_pz.transition import start_state
 
 MAX_WORLDS = 1_000_000
 """Largest ``num_envs`` accepted."""
 AUTORESET_MODES: tuple[AutoresetMode, ...] = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
 """Autoreset modes the vector envs implement."""
-
-_SUCCESS, _COLLISION, _TIMEOUT = (OUTCOMES.index(name) for name in OUTCOMES)
-_PX, _PY, _VX, _VY, _R, _GX, _GY, _VPREF, _THETA = range(SELF_SIZE)
-REWARD_TERMS: tuple[str, ...] = ("goal", "collision", "discomfort")
-"""The reward's terms, reported as ``infos["reward_<term>"]``."""
-_HUGE = 1e6
-"""Commands beyond this (m/s) are tamed before clipping, as the single env does."""
 
 
 def check_autoreset_mode(mode: AutoresetMode | str) -> AutoresetMode:
@@ -166,22 +171,17 @@ class CrowdNavVectorEnv:
         self.autoreset_mode = check_autoreset_mode(autoreset_mode)
         self.render_mode = None  # no rendering: record single episodes with the single env
         self.metadata = {"autoreset_mode": self.autoreset_mode, "render_modes": []}
-        self.config = config = _build_config(config, max_cycles, overrides)
-        template = CrowdNavEnv(config)  # the single env's spaces and per-agent constants
-        self.possible_agents: list[str] = list(template.possible_agents)
-        self.num_agents = len(self.possible_agents)
-        self._observation_space = template.observation_space(self.possible_agents[0])
-        self._action_spaces = {name: template.action_space(name) for name in self.possible_agents}
-        self.state_space = template.state_space
-        self._radius = template._radius
-        self._v_pref = template._v_pref
-        self._radius_sum = template._radius_sum
+        self.config = config = build_config(config, max_cycles, overrides)
+        self._agents = agents = AgentTable.from_config(config)  # the single env's, as arrays
+        self.possible_agents: list[str] = list(agents.names)
+        self.num_agents = len(agents)
+        self._observation_space = episode.observation_space(config)
+        self._action_spaces = episode.action_spaces(config)
+        self.state_space = episode.state_space(self._observation_space, self.num_agents)
         self._index = observation_index(self.num_agents)
         shape = (self.num_envs, self.num_agents)
-        self._state = np.zeros((*shape, SELF_SIZE))
-        self._position = as_complex(self._state[..., _PX : _PY + 1])
-        self._velocity = as_complex(self._state[..., _VX : _VY + 1])
-        self._goal = as_complex(self._state[..., _GX : _GY + 1])
+        self._world = WorldArrays(shape)
+        self._state = self._world.full
         self._finished = np.ones(shape, dtype=bool)
         self._ended = np.zeros(self.num_envs, dtype=bool)  # NEXT_STEP: reset on the next step
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
@@ -202,12 +202,12 @@ class CrowdNavVectorEnv:
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """The observation space of ``agent`` in one world (the single env's)."""
-        self._agent_index(agent)
+        self._agents.agent_index(agent)
         return self._observation_space
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
         """The action space of ``agent`` in one world (the single env's)."""
-        return self._action_spaces[self.possible_agents[self._agent_index(agent)]]
+        return self._action_spaces[self.possible_agents[self._agents.agent_index(agent)]]
 
     @property
     def np_random(self) -> list[np.random.Generator]:
@@ -257,12 +257,11 @@ class CrowdNavVectorEnv:
         self._reset_worlds(everyone)
         self._ended[:] = False  # a pending NEXT_STEP autoreset is done by this reset
         self._has_reset = True
-        separation = pair_separation(self._position, 0j, self._radius_sum, 0.0)
         shape = (self.num_envs, self.num_agents)
         zero = np.zeros(shape)
         infos = {
             "outcome": np.full(self.num_envs, -1, dtype=np.int8),
-            "d_min": row_min(separation),
+            "d_min": rest_d_min(self._world.position, self._agents),
             "reached_goal": np.zeros(shape, dtype=bool),
             "collisions": np.zeros((*shape, self.num_agents), dtype=bool),
             **{f"reward_{term}": zero.copy() for term in REWARD_TERMS},
@@ -288,39 +287,21 @@ class CrowdNavVectorEnv:
         config = self.config
         restarting = self._ended.copy() if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         live = ~self._finished
-        command = self._commands(actions, live)
-        state = self._state
-        step = world_step(
-            self._position,
-            self._goal,
-            state[..., _THETA],
-            command,
-            radius=self._radius,
-            radius_sum=self._radius_sum,
-            v_pref=self._v_pref,
-            robot_kinematics=config.robot_kinematics,
-            time_step=config.time_step,
-            reward=config.reward,
-        )
-        self._position[...] = step.position
-        self._velocity[...] = step.velocity
-        state[..., _THETA] = step.theta
+        command = commands_from_array(actions, live, self._agents)
+        step = step_world(self._world, command, self._agents, config)
         self._steps += 1
 
         d_min, arrived, terms = step.d_min, step.reached_goal, step.terms
-        robot_collided = d_min[:, 0] < 0.0
-        robot_arrived = arrived[:, 0]
-        timed_out = self._steps >= config.max_steps
-        outcome = np.where(
-            robot_collided,
-            _COLLISION,
-            np.where(robot_arrived, _SUCCESS, np.where(timed_out, _TIMEOUT, -1)),
-        ).astype(np.int8)
+        outcome = outcome_codes(
+            outcome_conditions(d_min[:, 0], arrived[:, 0], self._steps, config.max_steps)
+        )
         episode_over = outcome >= 0
-        terminated_all = episode_over & (outcome != _TIMEOUT)
-        at_goal = live & arrived & (d_min >= 0.0)
-        terminations = live & (terminated_all[:, None] | at_goal)
-        truncations = live & episode_over[:, None] & ~terminations
+        parked, terminated, truncated = agent_end(
+            episode_over[:, None], codes_terminate(outcome)[:, None], arrived, d_min
+        )
+        at_goal = live & parked
+        terminations = live & terminated
+        truncations = live & truncated
         total = terms.goal + terms.collision + terms.discomfort + 0.0
         rewards = np.where(live, total, 0.0)
         reward_terms = {
@@ -370,9 +351,8 @@ class CrowdNavVectorEnv:
         which = np.flatnonzero(worlds)
         self._reset_worlds(which)
         observations[which] = self._observations(which)
-        separation = pair_separation(self._position[which], 0j, self._radius_sum, 0.0)
         infos["d_min"] = infos["d_min"].copy()  # the step's arrays may be final_info's
-        infos["d_min"][which] = row_min(separation)
+        infos["d_min"][which] = rest_d_min(self._world.position[which], self._agents)
         for key in ("reached_goal", "collisions", "acted"):
             infos[key] = infos[key].copy()
             infos[key][which] = False
@@ -404,7 +384,7 @@ class CrowdNavVectorEnv:
             ]
             starts = np.stack([pair[0] for pair in drawn])
             goals = np.stack([pair[1] for pair in drawn])
-        self._state[which] = start_state(starts, goals, self._radius, self._v_pref)
+        self._state[which] = start_state(starts, goals, self._agents.radius, self._agents.v_pref)
         self._finished[which] = False
         self._steps[which] = 0
 
@@ -413,50 +393,6 @@ class CrowdNavVectorEnv:
         state = self._state if which is None else self._state[which]
         flat = state.reshape(state.shape[0], -1)
         return flat.take(self._index, axis=1).astype(np.float32)
-
-    def _commands(self, actions: Any, live: np.ndarray) -> np.ndarray:
-        """The ``(N, A, 2)`` float64 commands; agents that are not live get 0."""
-        shape = (self.num_envs, self.num_agents, 2)
-        try:
-            array = np.asarray(actions)
-        except (TypeError, ValueError):
-            array = None
-        if array is None or array.dtype.kind not in "fiu":
-            kind = "unknown" if array is None else str(array.dtype)
-            raise ValueError(
-                f"actions must be a real array of shape {shape} (worlds, agents, 2), got dtype "
-                f"{kind}"
-            )
-        if array.shape != shape:
-            raise ValueError(
-                f"actions have shape {array.shape}; expected {shape} (worlds, agents, 2): "
-                "every agent's (vx, vy) in m/s, or the unicycle robot's (v, rotation)"
-            )
-        command = np.where(live[..., None], array.astype(np.float64), 0.0)
-        if np.less(np.abs(command), _HUGE).all():  # finite and not huge (NaN fails it too)
-            return command
-        largest = np.abs(command).max(axis=-1)
-        if not np.isfinite(largest).all():
-            world, agent = np.argwhere(~np.isfinite(largest))[0]
-            raise ValueError(
-                f"action of {self.possible_agents[agent]!r} in world {world} is "
-                f"{array[world, agent].tolist()}; expected finite values for every live agent"
-            )
-        # as the single env: scale a huge velocity down, clip a huge unicycle command
-        huge = largest > _HUGE
-        scale = np.where(huge, _HUGE / np.where(huge, largest, 1.0), 1.0)
-        if self.config.robot_kinematics == "unicycle":
-            scale[:, 0] = 1.0
-            command[:, 0] = np.clip(command[:, 0], -_HUGE, _HUGE)
-        return np.where(huge[..., None], command * scale[..., None], command)
-
-    def _agent_index(self, agent: str) -> int:
-        try:
-            return self.possible_agents.index(agent)
-        except ValueError:
-            raise ValueError(
-                f"unknown agent {agent!r}; agents are {', '.join(self.possible_agents)}"
-            ) from None
 
     def __repr__(self) -> str:
         config = self.config

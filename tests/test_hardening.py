@@ -208,7 +208,7 @@ def assert_names_a_field(error: ValueError, names: set[str]) -> None:
 @example(drawn=({"time_step": 1e-320}, None), seed=0)
 # A Python int beyond every float: math.isfinite(10**400) raises OverflowError in
 # crowdnav_pz.config._positive (any numeric field), and max_cycles=10**400 overflows in
-# crowdnav_v0._build_config (max_cycles * time_step).
+# episode.build_config (max_cycles * time_step).
 @example(drawn=({"robot_radius": 10**400}, None), seed=0)
 @example(drawn=({"time_step": 0.25, "max_cycles": 10**400}, None), seed=0)
 # RewardConfig(success_reward="1") (or None, or 10**400): np.isfinite raises TypeError in
