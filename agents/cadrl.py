@@ -47,7 +47,15 @@ from crowdnav_pz.agents.rotation import (  # noqa: F401 - JOINT_SIZE, action_*: 
 from crowdnav_pz.dynamics import advance
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.observation import (
+    GOAL,
+    POSITION,
+    PX,
+    PY,
+    RADIUS,
     SELF_SIZE,
+    THETA,
+    V_PREF,
+    VELOCITY,
     build_observations,
     observation_index,
     split_observation,
@@ -224,17 +232,17 @@ def _next_observations(
         position: the agent's position after each candidate (m), complex ``(N,)``.
         velocities: the candidates (m/s), ``(N, 2)``.
         own: the agent's own state before the step ``(9,)``.
-        theta: the heading after each candidate (rad), ``(N, 1)``; ``None`` keeps ``own[8]``.
+        theta: the heading after each candidate (rad), ``(N, 1)``; ``None`` keeps ``own[THETA]``.
         others_next: the others' observable states after the step ``(H, 5)``.
     """
     count = len(velocities)
     next_observations = np.empty((count, SELF_SIZE + others_next.size))
-    next_observations[:, 0] = position.real
-    next_observations[:, 1] = position.imag
-    next_observations[:, 2:4] = velocities
-    next_observations[:, 4:9] = own[4:9]
+    next_observations[:, PX] = position.real
+    next_observations[:, PY] = position.imag
+    next_observations[:, VELOCITY] = velocities
+    next_observations[:, RADIUS:SELF_SIZE] = own[RADIUS:SELF_SIZE]
     if theta is not None:
-        next_observations[:, 8] = np.broadcast_to(theta, (count, 1))[:, 0]
+        next_observations[:, THETA] = np.broadcast_to(theta, (count, 1))[:, 0]
     next_observations[:, SELF_SIZE:] = others_next.reshape(-1)
     return next_observations
 
@@ -299,9 +307,9 @@ class CADRLPolicy:
 
     def candidate_velocities(self, own: np.ndarray) -> np.ndarray:
         """The 81 velocities ``(81, 2)`` available from an own state ``(9,)``."""
-        v_pref = float(own[7])
+        v_pref = float(own[V_PREF])
         if self.constrained:
-            return action_velocities(v_pref, constrained=True, heading=float(own[8]))
+            return action_velocities(v_pref, constrained=True, heading=float(own[THETA]))
         cached = self._velocities.get(v_pref)
         if cached is None:
             cached = self._velocities[v_pref] = action_velocities(v_pref)
@@ -314,7 +322,9 @@ class CADRLPolicy:
         speed = float(np.hypot(*velocity))
         if speed == 0.0:
             return np.zeros(2, dtype=np.float32)
-        rotation = math.remainder(math.atan2(velocity[1], velocity[0]) - float(own[8]), math.tau)
+        rotation = math.remainder(
+            math.atan2(velocity[1], velocity[0]) - float(own[THETA]), math.tau
+        )
         return np.array([speed, rotation], dtype=np.float32)
 
     def predict_others(
@@ -329,7 +339,7 @@ class CADRLPolicy:
         """
         _, others = split_observation(observation)
         if self.human_model == "constant_velocity":
-            return others[:, 2:4]
+            return others[:, VELOCITY]
         if world_state is None:
             raise ValueError("human_model='orca' needs the env's world_state (A, 9)")
         assert self.orca is not None
@@ -358,30 +368,30 @@ class CADRLPolicy:
         if work is None or work.humans != humans or work.actions != len(actions.moving):
             work = self.__dict__["_lookahead_work"] = _LookaheadWork(len(actions.moving), humans)
         dt = self.time_step
-        radius = float(own[4])
-        v_pref = float(own[7])
+        radius = float(own[RADIUS])
+        v_pref = float(own[V_PREF])
         unicycle = self.kinematics == "unicycle"
         if self.human_model == "constant_velocity":
-            others_moving = others[:, 2:4].view(np.complex128)[:, 0]
+            others_moving = others[:, VELOCITY].view(np.complex128)[:, 0]
         else:
             others_moving = as_complex(self.predict_others(observation, world_state, agent_index))
-        others_position = others[:, 0:2].view(np.complex128)[:, 0]
+        others_position = others[:, POSITION].view(np.complex128)[:, 0]
         outcome = step_outcome(
             actions.moving,
-            own[0:2].view(np.complex128)[0, ...],  # 0-d arrays: the cheapest operands
-            own[5:7].view(np.complex128)[0, ...],
+            own[POSITION].view(np.complex128)[0, ...],  # 0-d arrays: the cheapest operands
+            own[GOAL].view(np.complex128)[0, ...],
             radius,
             v_pref,
             others_position,
             others_moving,
-            others[:, 4],
+            others[:, RADIUS],
             time_step=dt,
             reward=self.reward,
             work=work.step,
         )
         # s': the agent moved by each candidate (81, 1), the others by the model (H,)
         moving = actions.moving_column
-        theta = np.where(moving != 0, np.angle(moving), float(own[8])) if unicycle else 0.0
+        theta = np.where(moving != 0, np.angle(moving), float(own[THETA])) if unicycle else 0.0
         moved = advance(others_position, others_moving, dt)
         rotated_state(
             position=work.position_column,  # outcome.position as (81, 1)
@@ -392,7 +402,7 @@ class CADRLPolicy:
             theta=theta,
             other_position=moved,
             other_velocity=others_moving,
-            other_radius=others[:, 4],
+            other_radius=others[:, RADIUS],
             unicycle=unicycle,
             goal_distance=work.goal_distance_column,
             work=work.rotated,
@@ -408,7 +418,7 @@ class CADRLPolicy:
             score = outcome.reward + discounted * ~outcome.done  # a final step scores r alone
         if self.lookahead_shaping is not None:
             others_next = np.stack(
-                [moved.real, moved.imag, others_moving.real, others_moving.imag, others[:, 4]],
+                [moved.real, moved.imag, others_moving.real, others_moving.imag, others[:, RADIUS]],
                 axis=1,
             )
             next_observations = _next_observations(
@@ -419,7 +429,7 @@ class CADRLPolicy:
 
     def _actions(self, own: np.ndarray) -> _Actions:
         """The candidate actions of an own state ``(9,)`` with their per-action constants."""
-        key = (float(own[7]), self.time_step, self.gamma)
+        key = (float(own[V_PREF]), self.time_step, self.gamma)
         if not self.constrained:
             cached = self.__dict__.get("_actions_cache")
             if cached is not None and cached.key == key:
@@ -519,9 +529,9 @@ class CADRLPolicy:
         observations = np.ascontiguousarray(observations, dtype=np.float64)
         own, others = split_observation(observations)  # (B, 9), (B, H, 5)
         batch, humans = others.shape[0], others.shape[1]
-        v_pref = float(own[0, 7])
-        radius = float(own[0, 4])
-        if not (np.all(own[:, 7] == v_pref) and np.all(own[:, 4] == radius)):
+        v_pref = float(own[0, V_PREF])
+        radius = float(own[0, RADIUS])
+        if not (np.all(own[:, V_PREF] == v_pref) and np.all(own[:, RADIUS] == radius)):
             raise ValueError("scores_batch() takes the observations of one agent kind (one v_pref "
                              "and radius)")  # fmt: skip
         action_sets = [self._actions(row) for row in own] if self.constrained else None
@@ -535,31 +545,31 @@ class CADRLPolicy:
             moving = np.stack([a.moving for a in action_sets])
         dt = self.time_step
         unicycle = self.kinematics == "unicycle"
-        others_position = others[..., 0:2].view(np.complex128)[..., 0]  # (B, H)
+        others_position = others[..., POSITION].view(np.complex128)[..., 0]  # (B, H)
         if self.human_model == "constant_velocity":
-            others_moving = others[..., 2:4].view(np.complex128)[..., 0]
+            others_moving = others[..., VELOCITY].view(np.complex128)[..., 0]
         else:
             others_moving = as_complex(self._predict_orca_batch(world_states, agent_index, batch))
-        position = own[:, 0:2].view(np.complex128)  # (B, 1)
+        position = own[:, POSITION].view(np.complex128)  # (B, 1)
         outcome = step_outcome(
             moving,
             position,
-            own[:, 5:7].view(np.complex128),
+            own[:, GOAL].view(np.complex128),
             radius,
             v_pref,
             others_position[:, None, :],
             others_moving[:, None, :],
-            others[:, None, :, 4],
+            others[:, None, :, RADIUS],
             time_step=dt,
             reward=self.reward,
         )
         moving_column = moving[..., None]  # (B, 81, 1)
         if unicycle:
-            theta = np.where(moving_column != 0, np.angle(moving_column), own[:, 8, None, None])
+            theta = np.where(moving_column != 0, np.angle(moving_column), own[:, THETA, None, None])
         else:
             theta = 0.0
         moved = advance(others_position, others_moving, dt)
-        to_goal = own[:, 5:7].view(np.complex128) - outcome.position  # (B, 81)
+        to_goal = own[:, GOAL].view(np.complex128) - outcome.position  # (B, 81)
         rotated = rotated_state(
             position=outcome.position[..., None],
             velocity=moving_column,
@@ -569,7 +579,7 @@ class CADRLPolicy:
             theta=theta,
             other_position=moved[:, None, :],
             other_velocity=others_moving[:, None, :],
-            other_radius=others[:, None, :, 4],
+            other_radius=others[:, None, :, RADIUS],
             unicycle=unicycle,
         )
         count = moving.shape[1]

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_pz.observation import split_observation
+from crowdnav_pz.observation import GOAL, POSITION, V_PREF, split_observation
 
 
 @dataclass(frozen=True)
@@ -45,9 +45,9 @@ class LinearPolicy:
         own, _ = split_observation(observations)
         if not np.isfinite(own).all():
             raise ValueError("observations must be finite; got a NaN or inf in the own state")
-        to_goal = own[:, 5:7] - own[:, 0:2]
+        to_goal = own[:, GOAL] - own[:, POSITION]
         distance = np.hypot(to_goal[:, 0], to_goal[:, 1])
-        speed = np.minimum(own[:, 7], distance / self.time_step)
+        speed = np.minimum(own[:, V_PREF], distance / self.time_step)
         with np.errstate(invalid="ignore", divide="ignore"):
             direction = np.where(distance[:, None] > 0, to_goal / distance[:, None], 0.0)
         return (direction * speed[:, None]).astype(np.float32)

@@ -14,7 +14,16 @@ import math
 import numpy as np
 
 from crowdnav_pz.geometry import as_complex
-from crowdnav_pz.observation import SELF_SIZE, split_observation
+from crowdnav_pz.observation import (
+    GOAL,
+    POSITION,
+    RADIUS,
+    SELF_SIZE,
+    THETA,
+    V_PREF,
+    VELOCITY,
+    split_observation,
+)
 
 JOINT_SIZE = 14
 """Length of a pairwise joint state (robot full state + one human's observable state)."""
@@ -53,17 +62,18 @@ def rotate(joint: np.ndarray, *, unicycle: bool = False) -> np.ndarray:
         radius1, da, radius_sum]``; lengths in m, speeds in m/s, theta in rad.
     """
     joint = np.asarray(joint, dtype=np.float64)
-    position = as_complex(joint[..., 0:2])
+    position = as_complex(joint[..., POSITION])
+    other = joint[..., SELF_SIZE:]
     return rotated_state(
         position=position,
-        velocity=as_complex(joint[..., 2:4]),
-        radius=joint[..., 4],
-        to_goal=as_complex(joint[..., 5:7]) - position,
-        v_pref=joint[..., 7],
-        theta=joint[..., 8],
-        other_position=as_complex(joint[..., 9:11]),
-        other_velocity=as_complex(joint[..., 11:13]),
-        other_radius=joint[..., 13],
+        velocity=as_complex(joint[..., VELOCITY]),
+        radius=joint[..., RADIUS],
+        to_goal=as_complex(joint[..., GOAL]) - position,
+        v_pref=joint[..., V_PREF],
+        theta=joint[..., THETA],
+        other_position=as_complex(other[..., POSITION]),
+        other_velocity=as_complex(other[..., VELOCITY]),
+        other_radius=other[..., RADIUS],
         unicycle=unicycle,
     )
 

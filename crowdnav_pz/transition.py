@@ -19,6 +19,15 @@ import numpy as np
 
 from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
+from crowdnav_pz.observation import (
+    GOAL,
+    POSITION,
+    RADIUS,
+    SELF_SIZE,
+    THETA,
+    V_PREF,
+    VELOCITY,
+)
 from crowdnav_pz.rewards import RewardConfig, RewardTerms, quiet_terms, reward_terms
 
 
@@ -85,14 +94,14 @@ def start_state(
     Returns:
         float64 ``W + (A, 9)`` in the layout of :mod:`crowdnav_pz.observation`.
     """
-    state = np.empty((*np.shape(starts)[:-1], 9))
-    state[..., 0:2] = starts
-    state[..., 2:4] = 0.0
-    state[..., 4] = radius
-    state[..., 5:7] = goals
-    state[..., 7] = v_pref
+    state = np.empty((*np.shape(starts)[:-1], SELF_SIZE))
+    state[..., POSITION] = starts
+    state[..., VELOCITY] = 0.0
+    state[..., RADIUS] = radius
+    state[..., GOAL] = goals
+    state[..., V_PREF] = v_pref
     heading = goals - starts
-    state[..., 8] = np.arctan2(heading[..., 1], heading[..., 0])
+    state[..., THETA] = np.arctan2(heading[..., 1], heading[..., 0])
     return state
 
 

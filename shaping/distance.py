@@ -17,6 +17,7 @@ from typing import ClassVar
 import numpy as np
 
 from crowdnav_pz.numbers import REALS, finite_float
+from crowdnav_pz.observation import GX, GY, PX, PY
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
 from crowdnav_pz.shaping.potential import shaping_term
 
@@ -54,8 +55,8 @@ class GoalDistanceShaper(SeriesShaper):
         """``-scale * |goal - position|`` of an observation ``(D,)``."""
         _check_observation("observation", observation)
         return -self._scale * math.hypot(
-            float(observation[5]) - float(observation[0]),
-            float(observation[6]) - float(observation[1]),
+            float(observation[GX]) - float(observation[PX]),
+            float(observation[GY]) - float(observation[PY]),
         )
 
     def potential_batch(
@@ -64,7 +65,7 @@ class GoalDistanceShaper(SeriesShaper):
         """The potentials of ``(B, D)`` observations, 0 where ``terminal`` (bool ``(B,)``)."""
         observations = np.asarray(next_observations, dtype=np.float64)
         potentials = -self._scale * np.hypot(
-            observations[:, 5] - observations[:, 0], observations[:, 6] - observations[:, 1]
+            observations[:, GX] - observations[:, PX], observations[:, GY] - observations[:, PY]
         )
         return potentials if terminal is None else np.where(terminal, 0.0, potentials)
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crowdnav_pz.config import human_name
-from crowdnav_pz.observation import split_observation
+from crowdnav_pz.observation import PX, PY, VX, VY, split_observation
 
 CONE_LOW_DEG = 135.0
 """Lower bound (inclusive) of the "behind the human" cone, degrees."""
@@ -78,8 +78,8 @@ def behind_angle(observations: np.ndarray, human: int = 0) -> np.ndarray:
         ValueError: on a malformed observation or a human index out of range.
     """
     own, other = _human_block(observations, human)
-    vx, vy = other[..., 2], other[..., 3]
-    dx, dy = own[..., 0] - other[..., 0], own[..., 1] - other[..., 1]
+    vx, vy = other[..., VX], other[..., VY]
+    dx, dy = own[..., PX] - other[..., PX], own[..., PY] - other[..., PY]
     angle = np.degrees(np.arctan2(vx * dy - vy * dx, vx * dx + vy * dy))
     angle = np.mod(angle, 360.0)
     angle = np.where(angle >= 360.0, 0.0, angle)  # mod of a tiny negative rounds up to 360

@@ -52,6 +52,7 @@ import rerun as rr
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from crowdnav_pz import ROBOT
+from crowdnav_pz.observation import GOAL, POSITION, RADIUS, VELOCITY
 from crowdnav_pz.shaping.subgoals import behind_human
 from crowdnav_pz.viz.blueprint import DESCRIPTION, EPISODES, EVENTS, METRICS, WORLD
 from crowdnav_pz.viz.scene import (
@@ -165,8 +166,8 @@ class RecordingWrapper(BaseParallelWrapper):
             self._log_static(state)
         if self.static_goals:
             if self._goals is None:
-                self._goals = state[:, 5:7].copy()
-            elif not np.array_equal(self._goals, state[:, 5:7]):
+                self._goals = state[:, GOAL].copy()
+            elif not np.array_equal(self._goals, state[:, GOAL]):
                 raise ValueError(
                     "this episode's goals differ from the recording's static goals; record "
                     "with static_goals=False for worlds whose goals change"
@@ -283,12 +284,16 @@ class RecordingWrapper(BaseParallelWrapper):
             label = agent + (" (learned)" if agent in self.learned else "")
             stream.log(
                 agent_path(agent),
-                rr.Points2D.from_fields(radii=[state[index, 4]], colors=[color], labels=[label]),
+                rr.Points2D.from_fields(
+                    radii=[state[index, RADIUS]], colors=[color], labels=[label]
+                ),
                 static=True,
             )
             if self.static_goals:
                 stream.log(
-                    f"{agent_path(agent)}/goal", _goal_marker(state[index, 5:7], color), static=True
+                    f"{agent_path(agent)}/goal",
+                    _goal_marker(state[index, GOAL], color),
+                    static=True,
                 )
         self._static_logged = True
 
@@ -323,13 +328,13 @@ class RecordingWrapper(BaseParallelWrapper):
         at_every, at_after = times(every), times(after)  # shared by most streams
         for index, agent in enumerate(self.possible_agents):
             path = agent_path(agent)
-            positions = states[:, index, 0:2]
+            positions = states[:, index, POSITION]
             stream.send_columns(path, indexes=at_every, columns=rr.Points2D.columns(
                 positions=positions))  # fmt: skip
             stream.send_columns(
                 f"{path}/velocity",
                 indexes=at_every,
-                columns=rr.Arrows2D.columns(origins=positions, vectors=states[:, index, 2:4]),
+                columns=rr.Arrows2D.columns(origins=positions, vectors=states[:, index, VELOCITY]),
             )
             stream.send_columns(
                 f"{path}/trajectory",
@@ -345,7 +350,7 @@ class RecordingWrapper(BaseParallelWrapper):
                     f"{path}/goal",
                     indexes=times(first),
                     columns=rr.Points2D.columns(
-                        positions=states[:1, index, 5:7],
+                        positions=states[:1, index, GOAL],
                         radii=[0.12],
                         colors=[self._color(agent)],
                     ),
@@ -423,7 +428,7 @@ class RecordingWrapper(BaseParallelWrapper):
         achieved: dict[str, int] = {}
         for index, human in enumerate(humans):
             outlines, defined = cone_polygons(
-                states[:, index + 1, 0:2], states[:, index + 1, 2:4], CONE_LENGTH
+                states[:, index + 1, POSITION], states[:, index + 1, VELOCITY], CONE_LENGTH
             )
             inside = behind_human(observations, index)
             inside[0] = False  # a subgoal is achieved by a step's next state, never by s_0

@@ -37,7 +37,15 @@ from crowdnav_pz.agents.orca.solver import (
     _rotation,
     _solve,
 )
-from crowdnav_pz.observation import OTHER_FIELDS, OTHER_SIZE, SELF_FIELDS, SELF_SIZE
+from crowdnav_pz.observation import (
+    GOAL,
+    OTHER_SIZE,
+    POSITION,
+    RADIUS,
+    SELF_SIZE,
+    V_PREF,
+    VELOCITY,
+)
 
 try:  # the decision loop in C, built at install when a C compiler is there (pyproject.toml)
     import crowdnav_pz.agents.orca._compiled as _compiled
@@ -54,27 +62,6 @@ _FLOAT32 = np.dtype(np.float32)
 RADIUS_MARGIN = 0.01
 """Metres CrowdNav adds to every radius before handing it to RVO2."""
 
-
-def _field_rows(fields: tuple[str, ...], *names: str) -> slice:
-    """The rows of ``names`` in a state of ``fields``, which must be adjacent and in that order.
-
-    Raises:
-        ValueError: when they are not (the solver reads x and y as one (2, ...) slice).
-    """
-    start = fields.index(names[0])
-    if fields[start : start + len(names)] != names:
-        raise ValueError(f"fields {names} must be adjacent in that order in {fields}")
-    return slice(start, start + len(names))
-
-
-_POSITION = _field_rows(SELF_FIELDS, "px", "py")
-_VELOCITY = _field_rows(SELF_FIELDS, "vx", "vy")
-_GOAL = _field_rows(SELF_FIELDS, "gx", "gy")
-_RADIUS = SELF_FIELDS.index("radius")
-_V_PREF = SELF_FIELDS.index("v_pref")
-_OTHER_POSITION = _field_rows(OTHER_FIELDS, "px", "py")
-_OTHER_VELOCITY = _field_rows(OTHER_FIELDS, "vx", "vy")
-_OTHER_RADIUS = OTHER_FIELDS.index("radius")
 
 _OBSERVATION_FORM = (
     "rows [px, py, vx, vy, r, gx, gy, v_pref, theta] + [px, py, vx, vy, r] per other agent"
@@ -278,7 +265,7 @@ class ORCAPolicy:
         width, batch = columns.shape
         count = (width - SELF_SIZE) // OTHER_SIZE
         if not batch:
-            return np.zeros((2, 0), dtype=np.float32), None, None, 0, columns[_V_PREF]
+            return np.zeros((2, 0), dtype=np.float32), None, None, 0, columns[V_PREF]
         others = columns[SELF_SIZE:].reshape(count, OTHER_SIZE, batch)
         others = others.transpose(1, 0, 2)  # (5, k, B): px, py, vx, vy, r of every other
         # CrowdNav works in double precision (the radius margins, the preferred velocity);
@@ -290,17 +277,17 @@ class ORCAPolicy:
             radii = radii + setup.safety_space
         radii = radii.astype(np.float32)  # own radius, then every other agent's
         lines, active = _agent_lines(
-            columns[_POSITION],
-            columns[_VELOCITY],
+            columns[POSITION],
+            columns[VELOCITY],
             radii[0:1],
-            others[_OTHER_POSITION],
-            others[_OTHER_VELOCITY],
+            others[POSITION],
+            others[VELOCITY],
             radii[1:],
             None,
             setup.lines,
         )
-        max_speed = columns[_V_PREF]
-        pref = _preferred_velocity(wide[_POSITION], wide[_GOAL], wide[_V_PREF], setup.rotation)
+        max_speed = columns[V_PREF]
+        pref = _preferred_velocity(wide[POSITION], wide[GOAL], wide[V_PREF], setup.rotation)
         velocity, fail_line, used_lp3 = _solve(
             lines, active, max_speed, pref.astype(np.float32), num_obstacle_lines=0
         )
@@ -345,11 +332,11 @@ def _observation_rows(width: int) -> tuple[FloatArray, IntArray, IntArray]:
     """
     rows = _OBSERVATION_ROWS.get(width)
     if rows is None:
-        others = np.arange(SELF_SIZE + _OTHER_RADIUS, width, OTHER_SIZE)
-        checked = np.r_[_RADIUS, _V_PREF, others]
+        others = np.arange(SELF_SIZE + RADIUS, width, OTHER_SIZE)
+        checked = np.r_[RADIUS, V_PREF, others]
         lower = np.full((width, 1), -_FLOAT32_MAX, dtype=np.float32)
         lower[checked] = 0.0
-        rows = (lower, np.r_[_RADIUS, others], checked)
+        rows = (lower, np.r_[RADIUS, others], checked)
         _OBSERVATION_ROWS[width] = rows
     return rows
 
@@ -402,7 +389,7 @@ def _raise_bad_observation(obs: NDArray[np.generic], columns: NDArray[np.float32
     checked = columns[rows]
     index, row = np.argwhere(checked < 0)[0]
     column = int(rows[index])
-    name = f"v_pref (index {_V_PREF})" if column == _V_PREF else f"radius (index {column})"
+    name = f"v_pref (index {V_PREF})" if column == V_PREF else f"radius (index {column})"
     raise ValueError(
         f"{name} must be >= 0, got {checked[index, row]} at observation {row}; "
         f"observations are {_OBSERVATION_FORM}"
