@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from crowdnav_pz.numbers import finite_float
 from crowdnav_pz.observation import GOAL, POSITION, V_PREF, split_observation
 
 
@@ -22,7 +23,8 @@ class LinearPolicy:
     """The env's step (s): within ``v_pref * time_step`` of its goal the agent slows down."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.time_step, int | float) and 0 < self.time_step < np.inf):
+        time_step = finite_float(self.time_step)
+        if time_step is None or time_step <= 0:
             raise ValueError(f"time_step={self.time_step!r} must be a finite number > 0 (s)")
 
     def act(self, observation: np.ndarray) -> np.ndarray:

@@ -10,15 +10,16 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_pz.agents.cadrl import ROTATED_SIZE
+from crowdnav_pz.numbers import bounded_int
 
 
 class ReplayMemory:
     """Preallocated float32 storage for ``capacity`` items of ``humans`` pairwise states."""
 
     def __init__(self, capacity: int, humans: int) -> None:
-        if isinstance(capacity, bool) or not isinstance(capacity, int) or capacity < 1:
+        if bounded_int(capacity, 1) is None:
             raise ValueError(f"capacity={capacity!r} must be an integer >= 1")
-        if isinstance(humans, bool) or not isinstance(humans, int) or humans < 1:
+        if bounded_int(humans, 1) is None:
             raise ValueError(f"humans={humans!r} must be an integer >= 1")
         self.capacity = capacity
         self.humans = humans

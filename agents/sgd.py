@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from crowdnav_pz.agents.cadrl import ROTATED_SIZE, ValueNetwork
+from crowdnav_pz.numbers import REALS, finite_float
 
 _ALIGN = 16
 """Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""
@@ -64,9 +65,11 @@ class ValueLearner:
     """Mean-squared-error regression of ``min_h V(pair_h)`` onto targets, SGD with momentum."""
 
     def __init__(self, network: ValueNetwork, learning_rate: float, momentum: float = 0.9) -> None:
-        if not (0.0 < learning_rate < np.inf):
+        rate = finite_float(learning_rate, REALS)
+        if rate is None or rate <= 0.0:
             raise ValueError(f"learning_rate={learning_rate!r} must be a finite number > 0")
-        if not (0.0 <= momentum < 1.0):
+        fraction = finite_float(momentum, REALS)
+        if fraction is None or not 0.0 <= fraction < 1.0:
             raise ValueError(f"momentum={momentum!r} must be in [0, 1)")
         self.network = network
         self.learning_rate = float(learning_rate)

@@ -29,6 +29,7 @@ from crowdnav_pz import HUMAN_NAV_ID, ROBOT_NAV_ID
 from crowdnav_pz.agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
+from crowdnav_pz.numbers import INTEGERS, bounded_int
 
 __all__ = ["HUMAN_NAV_ID", "ROBOT_NAV_ID", "HumanNavEnv", "PolicySpec", "RobotNavEnv"]
 
@@ -385,12 +386,12 @@ class HumanNavEnv(_AgentView):
         env = CrowdNavEnv(config, render_mode=render_mode, max_cycles=max_cycles, **overrides)
         world = env.config
         count = world.num_humans
-        if isinstance(human, bool) or not isinstance(human, int | np.integer):
+        if bounded_int(human, types=INTEGERS) is None:
             raise ValueError(
                 f"human={human!r} is a {type(human).__name__}, not the acting human's index; "
                 f"accepted: an integer in 0 .. {count - 1} (num_humans={count})"
             )
-        if not 0 <= human < count:
+        if bounded_int(human, 0, count - 1, INTEGERS) is None:
             raise ValueError(
                 f"human={human!r} is out of range; accepted: an integer in 0 .. {count - 1} "
                 f"(num_humans={count})"

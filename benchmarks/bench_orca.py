@@ -34,8 +34,20 @@ import pyrvo
 from crowdnav_pz import parallel_env
 from crowdnav_pz.agents.orca import ORCAPolicy, preferred_velocity
 from crowdnav_pz.agents.orca import policy as orca_policy
+from crowdnav_pz.observation import (
+    GOAL,
+    OTHER_SIZE,
+    POSITION,
+    PX,
+    PY,
+    RADIUS,
+    SELF_SIZE,
+    V_PREF,
+    VX,
+    VY,
+)
 
-OWN, OTHER = 9, 5
+OWN, OTHER = SELF_SIZE, OTHER_SIZE
 POLICY = ORCAPolicy()
 PARAMS = (POLICY.neighbor_dist, POLICY.max_neighbors, POLICY.time_horizon, 5.0)
 
@@ -60,7 +72,7 @@ def pair_observations(rng: np.random.Generator, count: int) -> np.ndarray:
     for _ in range(count):
         row = crowd_observations(rng, 2, 8.0)[0]
         angle, distance = rng.uniform(0, 2 * np.pi), rng.uniform(0.7, 5.0)
-        row[OWN : OWN + 2] = row[0:2] + distance * np.array([np.cos(angle), np.sin(angle)])
+        row[OWN : OWN + 2] = row[POSITION] + distance * np.array([np.cos(angle), np.sin(angle)])
         rows.append(row)
     return np.array(rows, dtype=np.float32)
 
@@ -69,7 +81,7 @@ def pyrvo_decision(observation: np.ndarray, pref: tuple[float, float]) -> tuple[
     """One decision as CrowdNav's ORCA.predict: fresh simulator, everyone in it, one step."""
     own = observation[:OWN].tolist()
     sim = pyrvo.RVOSimulator(POLICY.time_step, *PARAMS, 0.3, 1.0)
-    sim.add_agent((own[0], own[1]), *PARAMS, own[4] + 0.01, own[7], (own[2], own[3]))
+    sim.add_agent((own[PX], own[PY]), *PARAMS, own[RADIUS] + 0.01, own[V_PREF], (own[VX], own[VY]))
     others = observation[OWN:].reshape(-1, OTHER).tolist()
     for px, py, vx, vy, radius in others:
         sim.add_agent((px, py), *PARAMS, radius + 0.01, 1.0, (vx, vy))
@@ -85,7 +97,9 @@ def pyrvo_shared_crowd(observations: np.ndarray, prefs: list[tuple[float, float]
     """RVO2's best case for a crowd: one simulator with every agent, one step for all."""
     sim = pyrvo.RVOSimulator(POLICY.time_step, *PARAMS, 0.3, 1.0)
     for row, pref in zip(observations.tolist(), prefs, strict=True):
-        sim.add_agent((row[0], row[1]), *PARAMS, row[4] + 0.01, row[7], (row[2], row[3]))
+        sim.add_agent(
+            (row[PX], row[PY]), *PARAMS, row[RADIUS] + 0.01, row[V_PREF], (row[VX], row[VY])
+        )
         sim.set_agent_pref_velocity(sim.get_num_agents() - 1, pref)
     sim.do_step()
     return np.array([sim.get_agent_velocity(i).to_tuple() for i in range(len(observations))])
@@ -95,7 +109,7 @@ def preferred_velocities(observations: np.ndarray) -> list[tuple[float, float]]:
     """The policy's own preferred velocity (tie-break rotation included) of each observation,
     computed as the policy does: what RVO2 is given, so that both solve the same problem."""
     obs64 = observations.astype(np.float64)
-    prefs = preferred_velocity(obs64[:, 0:2].T, obs64[:, 5:7].T, obs64[:, 7], 1e-6).T
+    prefs = preferred_velocity(obs64[:, POSITION].T, obs64[:, GOAL].T, obs64[:, V_PREF], 1e-6).T
     return [tuple(pref) for pref in prefs.tolist()]
 
 
@@ -108,10 +122,10 @@ def pyrvo_persistent() -> Callable[[np.ndarray, tuple[float, float]], tuple[floa
 
     def decide(observation: np.ndarray, pref: tuple[float, float]) -> tuple[float, float]:
         own, other = observation[:OWN].tolist(), observation[OWN : OWN + OTHER].tolist()
-        sim.set_agent_position(0, (own[0], own[1]))
-        sim.set_agent_velocity(0, (own[2], own[3]))
-        sim.set_agent_position(1, (other[0], other[1]))
-        sim.set_agent_velocity(1, (other[2], other[3]))
+        sim.set_agent_position(0, (own[PX], own[PY]))
+        sim.set_agent_velocity(0, (own[VX], own[VY]))
+        sim.set_agent_position(1, (other[PX], other[PY]))
+        sim.set_agent_velocity(1, (other[VX], other[VY]))
         sim.set_agent_pref_velocity(0, pref)
         sim.set_agent_pref_velocity(1, (0.0, 0.0))
         sim.do_step()

@@ -1,5 +1,8 @@
 """One test of "a finite real number" and one of "an integer in a range" for every boundary
-that takes numbers."""
+that takes numbers.
+
+:func:`finite_float` and :func:`bounded_int` answer the question (the value, or None), so that a
+boundary keeps its own words in its error; :func:`check_int` raises with the standard ones."""
 
 from __future__ import annotations
 
@@ -29,6 +32,22 @@ def finite_float(value: object, types: tuple[type, ...] = PYTHON_REALS) -> float
     return number if math.isfinite(number) else None
 
 
+def bounded_int(
+    value: object,
+    low: int | None = None,
+    high: int | None = None,
+    types: tuple[type, ...] = PYTHON_INTEGERS,
+) -> int | None:
+    """``value`` as an int if it is an instance of ``types`` (never a bool) in ``low .. high``
+    (a bound that is None is not checked), else None."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, types):
+        return None
+    number = int(value)
+    if (low is not None and number < low) or (high is not None and number > high):
+        return None
+    return number
+
+
 def check_int(
     name: str,
     value: object,
@@ -48,9 +67,8 @@ def check_int(
     accepted = f">= {low}" if high is None else f">= {low} and <= {high}"
     if unit:
         accepted = f"{accepted} ({unit})"
-    if isinstance(value, bool | np.bool_) or not isinstance(value, types):
-        raise ValueError(f"{name}={value!r} must be an integer {accepted}")
-    number = int(value)
-    if number < low or (high is not None and number > high):
-        raise ValueError(f"{name}={value!r} must be {accepted}")
+    number = bounded_int(value, low, high, types)
+    if number is None:
+        kind = bounded_int(value, types=types) is None  # not an integer at all
+        raise ValueError(f"{name}={value!r} must be {'an integer ' if kind else ''}{accepted}")
     return number

@@ -19,15 +19,7 @@ import numpy as np
 
 from crowdnav_pz.dynamics import advance, holonomic_velocity, step_velocity
 from crowdnav_pz.geometry import as_complex, closest_separation, reached_goal
-from crowdnav_pz.observation import (
-    GOAL,
-    POSITION,
-    RADIUS,
-    SELF_SIZE,
-    THETA,
-    V_PREF,
-    VELOCITY,
-)
+from crowdnav_pz.observation import GOAL, POSITION, RADIUS, SELF_SIZE, THETA, V_PREF, VELOCITY
 from crowdnav_pz.rewards import RewardConfig, RewardTerms, quiet_terms, reward_terms
 
 

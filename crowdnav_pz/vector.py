@@ -84,7 +84,7 @@ from crowdnav_pz.episode import (
     rest_d_min,
     step_world,
 )
-from crowdnav_pz.numbers import check_int
+from crowdnav_pz.numbers import INTEGERS, bounded_int, check_int
 from crowdnav_pz.observation import observation_index
 from crowdnav_pz.transition import start_state
 
@@ -125,19 +125,18 @@ def world_seeds(seed: int | Sequence[int | None] | None, num_envs: int) -> list[
     """
     if seed is None:
         return [None] * num_envs
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-        if seed < 0:
+    number = bounded_int(seed, types=INTEGERS)
+    if number is not None:
+        if number < 0:
             raise ValueError(f"seed={seed!r} must be an integer >= 0 (or a list, or None)")
-        return [int(seed) + i for i in range(num_envs)]
+        return [number + i for i in range(num_envs)]
     if isinstance(seed, Sequence) and not isinstance(seed, str | bytes):
         if len(seed) != num_envs:
             raise ValueError(
                 f"seed is a list of {len(seed)} seeds; expected one per world ({num_envs})"
             )
         for value in seed:
-            if value is not None and (
-                isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0
-            ):
+            if value is not None and bounded_int(value, 0, types=INTEGERS) is None:
                 raise ValueError(f"seed list holds {value!r}; accepted: integers >= 0 or None")
         return [None if value is None else int(value) for value in seed]
     raise ValueError(f"seed={seed!r} must be an integer >= 0, a list of them, or None")

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from pettingzoo.utils import BaseParallelWrapper
 
-from crowdnav_pz.crowdnav_v0 import OUTCOMES
+from crowdnav_pz.episode import OUTCOMES
 
 
 class BlackDeath(BaseParallelWrapper):

@@ -26,6 +26,7 @@ import pettingzoo
 import crowdnav_pz
 from crowdnav_pz import ROBOT
 from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.observation import GOAL, POSITION, V_PREF
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ class EpisodeSummary:
 
 def straight_to_goal(observation: np.ndarray) -> np.ndarray:
     """Velocity ``(vx, vy)`` (m/s) towards the goal at ``v_pref``, from one observation."""
-    position, goal, v_pref = observation[0:2], observation[5:7], observation[7]
+    position, goal, v_pref = observation[POSITION], observation[GOAL], observation[V_PREF]
     to_goal = goal - position
     distance = float(np.hypot(*to_goal))
     return to_goal / distance * v_pref if distance > 0 else np.zeros(2, dtype=np.float32)

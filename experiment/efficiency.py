@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from crowdnav_pz.agents.rundir import read_eval_csv
+from crowdnav_pz.numbers import bounded_int
 
 REACH_LEVELS: tuple[float, ...] = (0.5, 0.9)
 """The success levels of :attr:`LearningScores.reach`."""
@@ -305,7 +306,7 @@ def student_t_quantile(p: float, df: int) -> float:
     :func:`student_t_cdf` (exact to about 1e-12)."""
     if not 0.0 < p < 1.0:
         raise ValueError(f"p={p} must lie in (0, 1)")
-    if isinstance(df, bool) or not isinstance(df, int) or df < 1:
+    if bounded_int(df, 1) is None:
         raise ValueError(f"df={df!r} must be an integer >= 1")
     if df == 1:
         return math.tan(math.pi * (p - 0.5))

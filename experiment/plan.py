@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +51,7 @@ from crowdnav_pz.config import CrowdNavConfig
 from crowdnav_pz.experiment.methods import PAPER_METHODS, parse_method
 from crowdnav_pz.files.atomic import holds_files
 from crowdnav_pz.files.checked_json import read_json
+from crowdnav_pz.numbers import bounded_int, finite_float
 from crowdnav_pz.rewards import RewardConfig
 
 WINDOW = 20
@@ -79,7 +79,7 @@ _WORLD_DEFAULTS: Mapping[str, Any] = MappingProxyType(
 
 def check_count(name: str, value: object, low: int) -> None:
     """A ``ValueError`` naming ``name`` unless ``value`` is an integer (not a bool) >= ``low``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+    if bounded_int(value, low) is None:
         raise ValueError(f"{name}={value!r} must be an integer >= {low}")
 
 
@@ -126,7 +126,7 @@ class ExperimentConfig:
         if not isinstance(self.store_timeouts, bool):
             raise ValueError(f"store_timeouts={self.store_timeouts!r} must be true or false")
         check_preset(self.preset)
-        if isinstance(self.num_humans, bool) or not isinstance(self.num_humans, int):
+        if bounded_int(self.num_humans) is None:
             raise ValueError(f"num_humans={self.num_humans!r} must be an integer")
         self.train_config(names[0], 0)  # TrainConfig and the world check the rest, naming it
 
@@ -241,7 +241,7 @@ class ReproduceArgs:
         if self.backend == "ray" and importlib.util.find_spec("ray") is None:
             raise ValueError(RAY_HINT)
         check_count("window", self.window, 1)
-        if not (isinstance(self.threshold, int | float) and math.isfinite(self.threshold)):
+        if finite_float(self.threshold) is None:
             raise ValueError(f"threshold={self.threshold!r} must be a finite number")
 
     @property

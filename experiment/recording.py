@@ -22,6 +22,7 @@ from crowdnav_pz.agents.episodes import play_episode
 from crowdnav_pz.agents.evaluation import greedy_actors
 from crowdnav_pz.experiment.runs import load_trained_run
 from crowdnav_pz.files.atomic import check_output_directory, remove_stale_temporaries
+from crowdnav_pz.numbers import bounded_int
 
 RECORDINGS = "recordings"
 """Subdirectory of a run directory that ``train --record-every`` writes to."""
@@ -69,7 +70,7 @@ def record_run(
         ValueError: on a bad count, a bad run directory or an unwritable ``out``.
         RecordingInterrupted: on Ctrl-C, after ``out`` kept what was recorded.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+    if bounded_int(episodes, 1) is None:
         raise ValueError(f"--episodes {episodes} must be >= 1")
     out = Path(out)
     if out.is_file() and not overwrite:
@@ -177,7 +178,7 @@ class TrainingRecorder:
         self, run_dir: Path, every: int, *, segment: int = 20, learned: tuple[str, ...] = ()
     ) -> None:
         for name, value in (("--record-every", every), ("segment", segment)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            if bounded_int(value, 1) is None:
                 raise ValueError(f"{name} {value!r} must be an integer >= 1")
         self.folder = Path(run_dir) / RECORDINGS
         self.every = every

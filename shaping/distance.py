@@ -16,13 +16,15 @@ from typing import ClassVar
 
 import numpy as np
 
+from crowdnav_pz.episode import TERMINATING_OUTCOMES
 from crowdnav_pz.numbers import REALS, finite_float
 from crowdnav_pz.observation import GX, GY, PX, PY
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
 from crowdnav_pz.shaping.potential import shaping_term
 
-TERMINAL_OUTCOMES = ("success", "collision")
-"""Outcomes whose final state is absorbing (potential 0); a timeout is a truncation."""
+TERMINAL_OUTCOMES = TERMINATING_OUTCOMES
+"""Outcomes whose final state is absorbing (potential 0); a timeout is a truncation (the env's
+:data:`crowdnav_pz.episode.TERMINATING_OUTCOMES`)."""
 
 
 class GoalDistanceShaper(SeriesShaper):

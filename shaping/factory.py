@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
+from crowdnav_pz.numbers import bounded_int
 from crowdnav_pz.shaping.base import NoShaper, SeriesShaper
 from crowdnav_pz.shaping.dta import DTAShaper
 from crowdnav_pz.shaping.nrs import NRSShaper
@@ -149,6 +150,6 @@ def make_shaper(
         series = default_series(num_humans)
     elif not isinstance(series, SubgoalSeries):
         raise ValueError(f"series={series!r} must be a SubgoalSeries or None")
-    elif isinstance(num_humans, bool) or not isinstance(num_humans, int) or num_humans < 1:
+    elif bounded_int(num_humans, 1) is None:
         raise ValueError(f"num_humans={num_humans!r} must be an integer >= 1")
     return _CLASSES[method](series, gamma=gamma, **resolved)  # type: ignore[arg-type]

@@ -27,6 +27,7 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
+from crowdnav_pz.numbers import INTEGERS, bounded_int
 from crowdnav_pz.shaping.subgoals import Subgoal, behind_human_subgoal
 
 MAX_ABSTRACT_STATES = 4096
@@ -239,11 +240,7 @@ class SubgoalSeries:
 
     # ------------------------------------------------------------------ helpers
     def _check_state(self, state: int) -> int:
-        if (
-            isinstance(state, bool)
-            or not isinstance(state, int | np.integer)
-            or not 0 <= state < len(self._masks)
-        ):
+        if bounded_int(state, 0, len(self._masks) - 1, INTEGERS) is None:
             raise ValueError(
                 f"abstract state {state!r} is out of range; accepted 0..{len(self._masks) - 1}"
             )
@@ -278,7 +275,7 @@ def default_series(num_humans: int) -> SubgoalSeries:
         ValueError: unless ``1 <= num_humans`` and the series fits
             :data:`MAX_ABSTRACT_STATES` (at most 12 humans).
     """
-    if isinstance(num_humans, bool) or not isinstance(num_humans, int) or num_humans < 1:
+    if bounded_int(num_humans, 1) is None:
         raise ValueError(f"num_humans={num_humans!r} must be an integer >= 1")
     subgoals = [behind_human_subgoal(i) for i in range(num_humans)]
     if num_humans == 1:

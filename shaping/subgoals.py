@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crowdnav_pz.config import human_name
+from crowdnav_pz.numbers import INTEGERS, bounded_int
 from crowdnav_pz.observation import PX, PY, VX, VY, split_observation
 
 CONE_LOW_DEG = 135.0
@@ -51,7 +52,7 @@ Predicate = Callable[[np.ndarray], np.ndarray]
 
 def _human_block(observations: np.ndarray, human: int) -> tuple[np.ndarray, np.ndarray]:
     """The observer's own state ``(..., 9)`` and human ``human``'s state ``(..., 5)``, float64."""
-    if isinstance(human, bool) or not isinstance(human, int | np.integer) or human < 0:
+    if bounded_int(human, 0, types=INTEGERS) is None:
         raise ValueError(f"human={human!r} must be an integer >= 0")
     own, others = split_observation(np.asarray(observations, dtype=np.float64))
     if human >= others.shape[-2]:
@@ -144,7 +145,7 @@ def behind_human_subgoal(human: int) -> Subgoal:
     Raises:
         ValueError: if ``human`` is not an integer >= 0.
     """
-    if isinstance(human, bool) or not isinstance(human, int | np.integer) or human < 0:
+    if bounded_int(human, 0, types=INTEGERS) is None:
         raise ValueError(f"human={human!r} must be an integer >= 0")
     index = int(human)
 

@@ -52,6 +52,7 @@ import rerun as rr
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from crowdnav_pz import ROBOT
+from crowdnav_pz.numbers import INTEGERS, bounded_int
 from crowdnav_pz.observation import GOAL, POSITION, RADIUS, VELOCITY
 from crowdnav_pz.shaping.subgoals import behind_human
 from crowdnav_pz.viz.blueprint import DESCRIPTION, EPISODES, EVENTS, METRICS, WORLD
@@ -115,7 +116,7 @@ class RecordingWrapper(BaseParallelWrapper):
             raise ValueError(f"RecordingWrapper needs a crowdnav-pz env, got {type(base).__name__}")
         if not isinstance(stream, rr.RecordingStream):
             raise ValueError(f"stream must be a rerun.RecordingStream, got {type(stream).__name__}")
-        if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
+        if bounded_int(episode, 0) is None:
             raise ValueError(f"episode={episode!r} must be an integer >= 0")
         unknown = sorted(set(learned) - set(base.possible_agents))
         if unknown:
@@ -175,9 +176,7 @@ class RecordingWrapper(BaseParallelWrapper):
         self._buffer = _EpisodeBuffer(
             episode=self._next_episode,
             first_step=self._next_step,
-            seed=int(seed)
-            if isinstance(seed, int | np.integer) and not isinstance(seed, bool)
-            else None,
+            seed=bounded_int(seed, types=INTEGERS),
             states=[state],
         )
         return observations, infos
@@ -237,7 +236,7 @@ class RecordingWrapper(BaseParallelWrapper):
         for name, value in (("episode number", number), ("first_step", first_step)):
             if value is None and name == "first_step":
                 continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            if bounded_int(value, 0) is None:
                 raise ValueError(f"{name} {value!r} must be an integer >= 0")
         self._next_episode = number
         if first_step is not None:

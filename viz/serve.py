@@ -28,6 +28,7 @@ import urllib.parse
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from crowdnav_pz.numbers import bounded_int
 from crowdnav_pz.viz.spawn import LOOPBACK, listening, start_rerun, stop_process
 
 DEFAULT_WEB_PORT = 9090
@@ -216,7 +217,7 @@ def _url_host(host: str) -> str:
 
 
 def _check_port(name: str, port: int) -> None:
-    if isinstance(port, bool) or not isinstance(port, int) or not 0 < port < 65535:
+    if bounded_int(port, 1, 65534) is None:
         raise ValueError(f"{name}={port!r} must be a port number in 1 .. 65534")
 
 
