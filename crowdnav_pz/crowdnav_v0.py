@@ -134,6 +134,7 @@ from crowdnav_pz.episode import (
     agent_end,
     build_config,
     commands_from_mapping,
+    may_end,
     outcome_conditions,
     rest_d_min,
     robot_outcome,
@@ -308,13 +309,17 @@ class CrowdNavEnv(ParallelEnv, EzPickle):
         truncations: dict[str, bool] = {}
         infos: dict[str, dict[str, Any]] = {}
         parked: list[int] = []
+        ending = may_end(episode_over, arrived_list)
         for name in live:
             i = self._index[name]
-            at_goal, terminations[name], truncations[name] = agent_end(
-                episode_over, terminated_all, arrived_list[i], d_list[i]
-            )
-            if at_goal:
-                parked.append(i)
+            if ending:
+                at_goal, terminations[name], truncations[name] = agent_end(
+                    episode_over, terminated_all, arrived_list[i], d_list[i]
+                )
+                if at_goal:
+                    parked.append(i)
+            else:  # agent_end's flags, all false
+                terminations[name] = truncations[name] = False
             obs_out[name] = observations[i]
             rewards[name] = goal_term[i] + collision_term[i] + discomfort_term[i] + 0.0
             infos[name] = {

@@ -14,7 +14,7 @@ for everything around the step itself (:func:`crowdnav_pz.transition.world_step`
   :func:`tame_commands` for both);
 * the robot's outcome and how an episode ends for each agent (:data:`OUTCOMES`,
   :func:`outcome_conditions`, :func:`robot_outcome`, :func:`outcome_codes`,
-  :func:`terminates`, :func:`agent_end`).
+  :func:`terminates`, :func:`agent_end`, :func:`may_end`).
 
 A new outcome, an obstacle or a new kind of agent is added here once; both envs follow. The
 rules are written so that one function serves a single world (Python bools and floats, the
@@ -50,6 +50,8 @@ REWARD_TERMS: tuple[str, ...] = ("goal", "collision", "discomfort")
 HUGE = 1e6
 """Commands beyond this (m/s) are tamed before clipping (:func:`tame_commands`)."""
 
+_PRIORITY_CODES = tuple(OUTCOMES.index(name) for name in OUTCOME_PRIORITY)
+"""The codes of :data:`OUTCOME_PRIORITY`, in its order."""
 _TERMINATES = np.array([name in TERMINATING_OUTCOMES for name in OUTCOMES] + [False])
 """Whether outcome code ``k`` terminates; ``[-1]`` (no outcome yet) is False."""
 _PLAIN_PAIRS = (tuple, list)
@@ -418,19 +420,16 @@ def outcome_conditions(
 def robot_outcome(conditions: tuple[bool, ...]) -> str | None:
     """The robot's outcome in one world: the first of :data:`OUTCOME_PRIORITY` whose
     condition holds (:func:`outcome_conditions`), or None while the episode goes on."""
-    for name, met in zip(OUTCOME_PRIORITY, conditions):  # noqa: B905 - one per outcome
-        if met:
-            return name
-    return None
+    return OUTCOME_PRIORITY[conditions.index(True)] if True in conditions else None
 
 
 def outcome_codes(conditions: tuple[np.ndarray, ...]) -> np.ndarray:
     """:func:`robot_outcome` over ``N`` worlds: the index into :data:`OUTCOMES`, -1 while the
     episode goes on, int8 ``(N,)``."""
     code: Any = -1
-    for name, met in reversed(tuple(zip(OUTCOME_PRIORITY, conditions, strict=True))):
-        code = np.where(met, OUTCOMES.index(name), code)
-    return np.asarray(code).astype(np.int8)
+    for index, met in zip(_PRIORITY_CODES[::-1], conditions[::-1], strict=True):
+        code = np.where(met, index, code)  # the first condition that holds decides
+    return code.astype(np.int8)
 
 
 def terminates(outcome: str | None) -> bool:
@@ -442,6 +441,13 @@ def terminates(outcome: str | None) -> bool:
 def codes_terminate(codes: np.ndarray) -> np.ndarray:
     """:func:`terminates` for outcome codes (:func:`outcome_codes`), bool of their shape."""
     return _TERMINATES[codes]
+
+
+def may_end(episode_over: bool, arrived: list[bool]) -> bool:
+    """Whether :func:`agent_end` can set any flag of a world's step: only if the episode is
+    over or someone reached a goal (``arrived``, one bool per agent); else every agent's
+    ``(parked, terminated, truncated)`` is all false (the single env's common step)."""
+    return episode_over or True in arrived
 
 
 def agent_end(

@@ -14,6 +14,7 @@ from crowdnav_pz.episode import (
     AgentTable,
     agent_end,
     codes_terminate,
+    may_end,
     outcome_codes,
     outcome_conditions,
     robot_outcome,
@@ -76,3 +77,14 @@ def test_the_agent_table_names_and_sizes_every_agent() -> None:
         agents.agent_index("human_2")
     with pytest.raises(ValueError, match=r"unknown agent \[1\]"):
         agents.agent_index([1])  # unhashable
+
+
+def test_no_flag_is_set_unless_the_episode_ends_or_someone_arrives() -> None:
+    for over, terminated_all, arrived, d_min in itertools.product(
+        [False, True], [False, True], [False, True], [-0.1, 0.0, 0.5]
+    ):
+        if terminated_all and not over:
+            continue  # a terminating outcome ends the episode
+        flags = agent_end(over, terminated_all, arrived, d_min)
+        if not may_end(over, [arrived]):
+            assert flags == (False, False, False)
