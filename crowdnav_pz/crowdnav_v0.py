@@ -24,6 +24,8 @@ The robot and every human are agents of the parallel env and receive actions eve
 humans are usually driven by ORCA (``crowdnav_pz.agents.orca.ORCAPolicy``), but a learned human is
 driven the same way. The mechanics are pure functions (``dynamics``, ``geometry``, ``rewards``,
 ``observation``) that ``step()`` only composes; a planner calls the same functions, batched.
+The rules around the step (action checks, outcomes, who terminates or is truncated) are
+``crowdnav_pz.episode``'s, which the vector env (``crowdnav_pz.vector``) follows too.
 
 Action space
 ------------

@@ -3,7 +3,8 @@
 ``CrowdNavVectorEnv(num_envs, **world)`` holds ``N`` independent worlds of one configuration
 (any scenario, 1 .. 1000 humans, holonomic or unicycle robot, any reward preset) as arrays,
 and steps all of their agents with one call of the same pure functions the single env
-composes (:func:`crowdnav_pz.transition.world_step`): no second copy of the physics. Every
+composes (:func:`crowdnav_pz.transition.world_step`), by the same rules for actions,
+outcomes and each agent's end (:mod:`crowdnav_pz.episode`): no second copy of either. Every
 agent acts, robot first; the robot's Gymnasium vector env with ORCA humans is
 ``gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=N)``
 (:class:`crowdnav_pz.agents.vector.RobotNavVectorEnv`), built on this one.
