@@ -11,7 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_pz.observation import split_observation
+from crowdnav_pz.numbers import finite_float
+from crowdnav_pz.observation import GOAL, POSITION, V_PREF, split_observation
 
 
 @dataclass(frozen=True)
@@ -22,7 +23,8 @@ class LinearPolicy:
     """The env's step (s): within ``v_pref * time_step`` of its goal the agent slows down."""
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.time_step, int | float) and 0 < self.time_step < np.inf):
+        time_step = finite_float(self.time_step)
+        if time_step is None or time_step <= 0:
             raise ValueError(f"time_step={self.time_step!r} must be a finite number > 0 (s)")
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -45,9 +47,9 @@ class LinearPolicy:
         own, _ = split_observation(observations)
         if not np.isfinite(own).all():
             raise ValueError("observations must be finite; got a NaN or inf in the own state")
-        to_goal = own[:, 5:7] - own[:, 0:2]
+        to_goal = own[:, GOAL] - own[:, POSITION]
         distance = np.hypot(to_goal[:, 0], to_goal[:, 1])
-        speed = np.minimum(own[:, 7], distance / self.time_step)
+        speed = np.minimum(own[:, V_PREF], distance / self.time_step)
         with np.errstate(invalid="ignore", divide="ignore"):
             direction = np.where(distance[:, None] > 0, to_goal / distance[:, None], 0.0)
         return (direction * speed[:, None]).astype(np.float32)

@@ -36,6 +36,7 @@ import torch
 from crowdnav_pz.agents.mlp import MLPValueNetwork
 from crowdnav_pz.agents.networks import StateValueNetwork
 from crowdnav_pz.agents.rotation import ROTATED_SIZE
+from crowdnav_pz.numbers import REALS, finite_float
 
 _ALIGN = 16
 """Float32 elements per 64 bytes: the alignment of each parameter's piece of the flat vectors."""
@@ -72,9 +73,11 @@ class _Workspace:
 
 def _check_rates(learning_rate: float, momentum: float) -> None:
     """Refuse a learning rate outside ``(0, inf)`` or a momentum outside ``[0, 1)``."""
-    if not (0.0 < learning_rate < np.inf):
+    rate = finite_float(learning_rate, REALS)
+    if rate is None or rate <= 0.0:
         raise ValueError(f"learning_rate={learning_rate!r} must be a finite number > 0")
-    if not (0.0 <= momentum < 1.0):
+    fraction = finite_float(momentum, REALS)
+    if fraction is None or not 0.0 <= fraction < 1.0:
         raise ValueError(f"momentum={momentum!r} must be in [0, 1)")
 
 

@@ -16,11 +16,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from crowdnav_pz.episode import TERMINATING_OUTCOMES
 from crowdnav_pz.numbers import REALS, finite_float
+from crowdnav_pz.observation import GX, GY, PX, PY
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
 
-TERMINAL_OUTCOMES = ("success", "collision")
-"""Outcomes whose final state is absorbing (potential 0); a timeout is a truncation."""
+TERMINAL_OUTCOMES = TERMINATING_OUTCOMES
+"""Outcomes whose final state is absorbing (potential 0); a timeout is a truncation (the env's
+:data:`crowdnav_pz.episode.TERMINATING_OUTCOMES`)."""
 
 
 class GoalDistanceShaper(SeriesShaper):
@@ -53,14 +56,14 @@ class GoalDistanceShaper(SeriesShaper):
         """``-scale * |goal - position|`` of an observation ``(D,)``."""
         _check_observation("observation", observation)
         return -self._scale * math.hypot(
-            float(observation[5]) - float(observation[0]),
-            float(observation[6]) - float(observation[1]),
+            float(observation[GX]) - float(observation[PX]),
+            float(observation[GY]) - float(observation[PY]),
         )
 
     def _candidate_potentials(self, observations: np.ndarray) -> np.ndarray:
         observations = np.asarray(observations, dtype=np.float64)
         return -self._scale * np.hypot(
-            observations[:, 5] - observations[:, 0], observations[:, 6] - observations[:, 1]
+            observations[:, GX] - observations[:, PX], observations[:, GY] - observations[:, PY]
         )
 
     def _zero_terminal_potential(self, outcome: str | None) -> bool:

@@ -52,6 +52,8 @@ import rerun as rr
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from crowdnav_pz import ROBOT
+from crowdnav_pz.numbers import INTEGERS, bounded_int
+from crowdnav_pz.observation import GOAL, POSITION, RADIUS, VELOCITY
 from crowdnav_pz.shaping.subgoals import behind_human
 from crowdnav_pz.viz.blueprint import DESCRIPTION, EPISODES, EVENTS, METRICS, WORLD
 from crowdnav_pz.viz.scene import (
@@ -114,7 +116,7 @@ class RecordingWrapper(BaseParallelWrapper):
             raise ValueError(f"RecordingWrapper needs a crowdnav-pz env, got {type(base).__name__}")
         if not isinstance(stream, rr.RecordingStream):
             raise ValueError(f"stream must be a rerun.RecordingStream, got {type(stream).__name__}")
-        if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
+        if bounded_int(episode, 0) is None:
             raise ValueError(f"episode={episode!r} must be an integer >= 0")
         unknown = sorted(set(learned) - set(base.possible_agents))
         if unknown:
@@ -165,8 +167,8 @@ class RecordingWrapper(BaseParallelWrapper):
             self._log_static(state)
         if self.static_goals:
             if self._goals is None:
-                self._goals = state[:, 5:7].copy()
-            elif not np.array_equal(self._goals, state[:, 5:7]):
+                self._goals = state[:, GOAL].copy()
+            elif not np.array_equal(self._goals, state[:, GOAL]):
                 raise ValueError(
                     "this episode's goals differ from the recording's static goals; record "
                     "with static_goals=False for worlds whose goals change"
@@ -174,9 +176,7 @@ class RecordingWrapper(BaseParallelWrapper):
         self._buffer = _EpisodeBuffer(
             episode=self._next_episode,
             first_step=self._next_step,
-            seed=int(seed)
-            if isinstance(seed, int | np.integer) and not isinstance(seed, bool)
-            else None,
+            seed=bounded_int(seed, types=INTEGERS),
             states=[state],
         )
         return observations, infos
@@ -236,7 +236,7 @@ class RecordingWrapper(BaseParallelWrapper):
         for name, value in (("episode number", number), ("first_step", first_step)):
             if value is None and name == "first_step":
                 continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            if bounded_int(value, 0) is None:
                 raise ValueError(f"{name} {value!r} must be an integer >= 0")
         self._next_episode = number
         if first_step is not None:
@@ -283,12 +283,16 @@ class RecordingWrapper(BaseParallelWrapper):
             label = agent + (" (learned)" if agent in self.learned else "")
             stream.log(
                 agent_path(agent),
-                rr.Points2D.from_fields(radii=[state[index, 4]], colors=[color], labels=[label]),
+                rr.Points2D.from_fields(
+                    radii=[state[index, RADIUS]], colors=[color], labels=[label]
+                ),
                 static=True,
             )
             if self.static_goals:
                 stream.log(
-                    f"{agent_path(agent)}/goal", _goal_marker(state[index, 5:7], color), static=True
+                    f"{agent_path(agent)}/goal",
+                    _goal_marker(state[index, GOAL], color),
+                    static=True,
                 )
         self._static_logged = True
 
@@ -323,13 +327,13 @@ class RecordingWrapper(BaseParallelWrapper):
         at_every, at_after = times(every), times(after)  # shared by most streams
         for index, agent in enumerate(self.possible_agents):
             path = agent_path(agent)
-            positions = states[:, index, 0:2]
+            positions = states[:, index, POSITION]
             stream.send_columns(path, indexes=at_every, columns=rr.Points2D.columns(
                 positions=positions))  # fmt: skip
             stream.send_columns(
                 f"{path}/velocity",
                 indexes=at_every,
-                columns=rr.Arrows2D.columns(origins=positions, vectors=states[:, index, 2:4]),
+                columns=rr.Arrows2D.columns(origins=positions, vectors=states[:, index, VELOCITY]),
             )
             stream.send_columns(
                 f"{path}/trajectory",
@@ -345,7 +349,7 @@ class RecordingWrapper(BaseParallelWrapper):
                     f"{path}/goal",
                     indexes=times(first),
                     columns=rr.Points2D.columns(
-                        positions=states[:1, index, 5:7],
+                        positions=states[:1, index, GOAL],
                         radii=[0.12],
                         colors=[self._color(agent)],
                     ),
@@ -423,7 +427,7 @@ class RecordingWrapper(BaseParallelWrapper):
         achieved: dict[str, int] = {}
         for index, human in enumerate(humans):
             outlines, defined = cone_polygons(
-                states[:, index + 1, 0:2], states[:, index + 1, 2:4], CONE_LENGTH
+                states[:, index + 1, POSITION], states[:, index + 1, VELOCITY], CONE_LENGTH
             )
             inside = behind_human(observations, index)
             inside[0] = False  # a subgoal is achieved by a step's next state, never by s_0
