@@ -8,25 +8,27 @@ The episode seeds (:func:`episode_seed`, one per phase and episode), the generat
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from crowdnav_pz import SCENARIOS, CrowdNavConfig, RewardConfig
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
 from crowdnav_pz.agents.presets import check_preset
+from crowdnav_pz.agents.registry import LEARNED, RegisteredNames, build_policy
 from crowdnav_pz.agents.rotation import ROTATED_SIZE
 from crowdnav_pz.config import human_name
 from crowdnav_pz.numbers import check_int
 
 if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
     from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
+    from crowdnav_pz.agents.policies import Policy
 
-HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear", "cadrl")
-"""Policies that can drive the humans: fixed ``orca`` or ``linear``, or ``cadrl`` (learned
-alongside the robot, one learner per human; ORCA during imitation)."""
+HUMAN_POLICIES: Sequence[str] = RegisteredNames(extra=(LEARNED,))
+"""Policies that can drive the humans: a fixed one of the registry (``orca``, ``linear``,
+:mod:`crowdnav_pz.agents.registry`, as it is when read), or ``cadrl`` (learned alongside the
+robot, one learner per human; ORCA during imitation)."""
 _DEFAULT_OMITTED: dict[str, Any] = {
     "human_shaping": "none",
     "il_scenario": "same",
@@ -324,11 +326,11 @@ def seed_of(*entropy: int) -> int:
     return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
 
 
-def human_policy(config: TrainConfig) -> ORCAPolicy | LinearPolicy:
-    """The fixed policy of the humans (for ``cadrl``: ORCA, what they imitate)."""
-    if config.humans in ("orca", "cadrl"):
-        return ORCAPolicy(time_step=config.world.time_step)
-    return LinearPolicy(time_step=config.world.time_step)
+def human_policy(config: TrainConfig) -> Policy:
+    """The fixed policy of the humans, built by the registry (for ``cadrl``: ORCA, what they
+    imitate)."""
+    name = "orca" if config.humans == "cadrl" else config.humans
+    return build_policy(name, config.world)
 
 
 def make_policy(config: TrainConfig, network: ValueNetwork) -> CADRLPolicy:

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from crowdnav_pz import ROBOT, CrowdNavEnv
+from crowdnav_pz.agents.policies import PolicyDriver
 
 
 class HumanPolicy(Protocol):
@@ -222,6 +223,10 @@ def play_episode(
     learned = dict(learned or {})
     human_shapers = dict(human_shapers or {})
     tracked = [name for name in env.possible_agents if name in learned or name in track]
+    agents = env.possible_agents
+    fixed = {name: humans for name in agents if name != ROBOT and name not in learned}
+    driver = PolicyDriver(fixed, agents, checked=False)  # all fixed humans in one call
+    learned_order = [name for name in agents if name in learned]
     observations, _ = env.reset(seed=seed)
     if shaper is not None:
         shaper.reset(observations[ROBOT])
@@ -233,17 +238,12 @@ def play_episode(
     while outcome is None:
         robot_observation = observations[ROBOT]
         world_state = env.world_state
+        live = env.agents
         actions = {ROBOT: robot(robot_observation, world_state)}
-        walking = [agent for agent in env.agents if agent != ROBOT]
-        fixed = [agent for agent in walking if agent not in learned] if learned else walking
-        if fixed:
-            replies = humans.act_batch(np.stack([observations[agent] for agent in fixed]))
-            actions.update(zip(fixed, replies, strict=True))
-        if learned:
-            for agent in walking:
-                actor = learned.get(agent)
-                if actor is not None:
-                    actions[agent] = actor(observations[agent], world_state)
+        actions.update(driver.actions(observations, live=live, world_state=world_state, dtype=None))
+        for agent in learned_order:
+            if agent in live:
+                actions[agent] = learned[agent](observations[agent], world_state)
         before = observations
         observations, step_rewards, _, _, infos = env.step(actions)
         info = infos[ROBOT]

@@ -34,8 +34,7 @@ from crowdnav_pz.agents.episodes import (
     play_episode,
     summarise,
 )
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies import PolicyDriver
 from crowdnav_pz.agents.progress import progress_bar
 from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.numbers import check_int
@@ -47,7 +46,7 @@ def evaluate_policy(
     config: TrainConfig,
     episodes: int,
     progress: bool = False,
-    humans: ORCAPolicy | LinearPolicy | None = None,
+    humans: HumanPolicy | None = None,
     env: Any = None,
     *,
     reuse: bool = True,
@@ -151,7 +150,11 @@ def play_batch(
         p.human_model == "orca" for p in learned.values()
     )
     learned_index = {1 + int(name.rsplit("_", 1)[1]): learned[name] for name in sorted(learned)}
-    fixed_humans = np.array([a not in learned_index for a in range(1, agents)], dtype=bool)
+    names = env.possible_agents
+    fixed = {
+        name: humans for index, name in enumerate(names) if index > 0 and index not in learned_index
+    }
+    driver = PolicyDriver(fixed, names, checked=False)  # every fixed human in one call
     running = np.ones(count, dtype=bool)
     seen: list[list[np.ndarray]] = [[] for _ in range(count)]
     rewards: list[list[float]] = [[] for _ in range(count)]
@@ -167,11 +170,9 @@ def play_batch(
         actions[live, 0] = policy.act_batch(robot_observations, states)
         if agents > 1:
             walking = infos["live"][live, 1:]  # humans not parked at their goal
-            which = walking & fixed_humans
-            if which.any():
-                rows, columns = np.nonzero(which)
-                replies = humans.act_batch(observations[live[rows], 1 + columns])
-                actions[live[rows], 1 + columns] = replies
+            walkers = np.zeros((count, agents), dtype=bool)
+            walkers[live, 1:] = walking
+            driver.act_into(observations, actions, walkers)
             for agent, human in learned_index.items():
                 acting = np.flatnonzero(walking[:, agent - 1])
                 if len(acting):

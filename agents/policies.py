@@ -7,12 +7,14 @@ k,)``: own ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` then ``[px, py, vx, vy
 other agent; m, m/s, rad) to that agent's action ``(2,)`` (a velocity ``(vx, vy)`` in m/s, or ``(v,
 rotation)`` for a unicycle robot), and a batch ``(B, 9 + 5 k)`` to ``(B, 2)``.
 
-* :func:`make_policy` builds one from a name (``"orca"``, ``"linear"``) or a trained run
-  directory; :func:`load_policy` loads a run directory and refuses one whose world does not
-  fit (another number of humans, other robot kinematics).
+* :func:`make_policy` builds one from a name of the registry (``"orca"``, ``"linear"``,
+  :mod:`crowdnav_pz.agents.registry`) or a trained run directory; :func:`load_policy` loads a
+  run directory and refuses one whose world does not fit (another number of humans, other
+  robot kinematics).
 * :class:`PolicyDriver` drives any subset of a parallel env's agents with given policies, the
   agents that share one policy object through one ``act_batch`` call, so that one agent can be
-  trained by an outside learner while the others run fixed policies::
+  trained by an outside learner while the others run fixed policies (and, with
+  :meth:`PolicyDriver.act_into`, the same agents of ``N`` worlds of a vector env at once)::
 
       driver = PolicyDriver({"human_0": orca, "human_1": orca}, env.possible_agents)
       observations, infos = env.reset(seed=0)
@@ -35,7 +37,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import DTypeLike
 
+from crowdnav_pz.agents.registry import POLICIES, RegisteredNames
 from crowdnav_pz.config import ROBOT, CrowdNavConfig
 from crowdnav_pz.observation import observation_size
 
@@ -51,8 +55,9 @@ __all__ = [
     "make_policy",
 ]
 
-POLICY_NAMES: tuple[str, ...] = ("orca", "linear")
-"""Policies :func:`make_policy` builds by name (besides a trained run directory)."""
+POLICY_NAMES: Sequence[str] = RegisteredNames()
+"""Policies :func:`make_policy` builds by name (besides a trained run directory): the names of
+the registry (:data:`crowdnav_pz.agents.registry.POLICIES`) as they are when read."""
 
 
 @runtime_checkable
@@ -177,12 +182,13 @@ def make_policy(
     Args:
         name_or_path: ``"orca"`` (:class:`~crowdnav_pz.agents.orca.ORCAPolicy`, CrowdNav's
             parameters), ``"linear"`` (:class:`~crowdnav_pz.agents.linear.LinearPolicy`,
-            straight to the goal), a trained run directory (:func:`load_policy`), or an object
-            satisfying :class:`Policy` (returned as it is).
+            straight to the goal) or another name of :data:`POLICY_NAMES` (the registry,
+            :mod:`crowdnav_pz.agents.registry`), a trained run directory (:func:`load_policy`),
+            or an object satisfying :class:`Policy` (returned as it is).
         world: the world (default: the paper's); its time step is ORCA's and the straight
             policy's, and a run directory must fit it.
-        agent: the agent to drive (default ``robot_0``). A velocity policy (``orca``,
-            ``linear``) driving a unicycle robot is wrapped in :class:`UnicycleAdapter`.
+        agent: the agent to drive (default ``robot_0``). A velocity policy (a registered
+            name) driving a unicycle robot is wrapped in :class:`UnicycleAdapter`.
 
     Raises:
         ValueError: an unknown name (the message lists the accepted values), a run directory
@@ -199,15 +205,8 @@ def make_policy(
             )
         return name_or_path
     unicycle = agent == ROBOT and world.robot_kinematics == "unicycle"
-    if isinstance(name_or_path, str) and name_or_path in POLICY_NAMES:
-        if name_or_path == "orca":
-            from crowdnav_pz.agents.orca import ORCAPolicy
-
-            policy: Policy = ORCAPolicy(time_step=world.time_step)
-        else:
-            from crowdnav_pz.agents.linear import LinearPolicy
-
-            policy = LinearPolicy(time_step=world.time_step)
+    if isinstance(name_or_path, str) and name_or_path in POLICIES:
+        policy = POLICIES[name_or_path](world)
         return UnicycleAdapter(policy) if unicycle else policy
     if Path(name_or_path).is_dir():
         return load_policy(name_or_path, world, agent=agent)
@@ -234,24 +233,49 @@ def _needs_world_state(policy: object) -> bool:
     )
 
 
+@dataclass(frozen=True)
+class _Group:
+    """The driven agents that share one policy object."""
+
+    policy: Policy
+    names: tuple[str, ...]
+    """Their names, in the env's order."""
+    index: np.ndarray
+    """Their rows in the env's agent order (``env.possible_agents``), int ``(k,)``."""
+    columns: slice | np.ndarray
+    """The same rows as a slice when they are consecutive (a view, not a copy), else ``index``."""
+    needs_world_state: bool
+    """A CADRL policy with ``human_model="orca"`` (when the driver was built): decided agent
+    by agent, with the full state."""
+
+
 class PolicyDriver:
     """Actions for a subset of a parallel env's agents from fixed policies, batched.
 
-    Agents that share one policy object are decided by one ``act_batch`` call per step (all
-    ORCA humans at once). A CADRL policy whose lookahead models the others by ORCA
-    (``human_model="orca"``) needs the env's full state and decides agent by agent.
+    The one loop that drives non-learning agents: the Gymnasium views, the training and test
+    episodes (:func:`~crowdnav_pz.agents.episodes.play_episode`), ``crowdnav-pz rollout``
+    (:meth:`actions`, one parallel env), the native vector env and the batched evaluations
+    (:meth:`act_into`, ``N`` worlds at once). Agents that share one policy object are decided
+    by one ``act_batch`` call per step (all ORCA humans at once). A CADRL policy whose
+    lookahead models the others by ORCA (``human_model="orca"``) needs the env's full state and
+    decides agent by agent.
 
     Args:
         policies: agent name -> :class:`Policy`, for the agents to drive (any subset).
         agents: every agent of the env, ``env.possible_agents`` (robot first): the names
             accepted, and the row order of ``env.world_state``.
+        checked: refuse a value that is not a :class:`Policy`; False takes any object with
+            ``act_batch`` (as :func:`~crowdnav_pz.agents.episodes.play_episode` takes its
+            humans), whose :meth:`reset` then must not be called.
 
     Raises:
         ValueError: a name not among ``agents`` (the message names it and lists the env's
             agents), or a value that is not a :class:`Policy`.
     """
 
-    def __init__(self, policies: Mapping[str, Policy], agents: Sequence[str]) -> None:
+    def __init__(
+        self, policies: Mapping[str, Policy], agents: Sequence[str], *, checked: bool = True
+    ) -> None:
         if not isinstance(policies, Mapping):
             raise ValueError(
                 f"policies must be a mapping from agent name to policy, got "
@@ -259,25 +283,31 @@ class PolicyDriver:
             )
         self._possible = tuple(agents)
         index = {name: i for i, name in enumerate(self._possible)}
+        accepted: set[int] = set()  # ids of the policy objects already checked
         for name, policy in policies.items():
             if name not in index:
                 raise ValueError(
                     f"unknown agent {name!r}; the env's agents are {', '.join(self._possible)}"
                 )
-            if not isinstance(policy, Policy):
-                raise ValueError(
-                    f"policy for {name!r} is a {type(policy).__name__}, which lacks "
-                    "act/act_batch/reset"
-                )
+            if checked and id(policy) not in accepted:
+                if not isinstance(policy, Policy):
+                    raise ValueError(
+                        f"policy for {name!r} is a {type(policy).__name__}, which lacks "
+                        "act/act_batch/reset"
+                    )
+                accepted.add(id(policy))
         # the driven agents in the env's order, grouped by policy object
         self._driven = tuple(name for name in self._possible if name in policies)
         self._policies = {name: policies[name] for name in self._driven}
         self._index = {name: index[name] for name in self._driven}
-        groups: dict[int, tuple[Policy, list[str]]] = {}
+        members: dict[int, tuple[Policy, list[str]]] = {}
         for name in self._driven:
             policy = self._policies[name]
-            groups.setdefault(id(policy), (policy, []))[1].append(name)
-        self._groups = [(policy, tuple(names)) for policy, names in groups.values()]
+            members.setdefault(id(policy), (policy, []))[1].append(name)
+        self._groups = tuple(
+            _group(policy, tuple(names), [index[name] for name in names])
+            for policy, names in members.values()
+        )
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -289,10 +319,15 @@ class PolicyDriver:
         """Agent name -> policy, for the driven agents (a copy)."""
         return dict(self._policies)
 
+    @property
+    def needs_world_state(self) -> bool:
+        """Whether a driven policy needs the env's full state (CADRL, ``human_model="orca"``)."""
+        return any(group.needs_world_state for group in self._groups)
+
     def reset(self) -> None:
         """Reset every distinct policy once (call at the start of an episode)."""
-        for policy, _ in self._groups:
-            policy.reset()
+        for group in self._groups:
+            group.policy.reset()
 
     def actions(
         self,
@@ -300,6 +335,7 @@ class PolicyDriver:
         *,
         live: Collection[str] | None = None,
         world_state: np.ndarray | None = None,
+        dtype: DTypeLike = np.float32,
     ) -> dict[str, np.ndarray]:
         """The actions ``(2,)`` of the driven agents that are live, by agent name.
 
@@ -311,18 +347,26 @@ class PolicyDriver:
                 finished on it, so pass ``live=env.agents`` to skip them.
             world_state: the env's full state ``env.world_state`` ``(A, 9)``; needed only by
                 a CADRL policy with ``human_model="orca"``.
+            dtype: the actions' dtype (float32); None: as each policy returns them.
 
         Returns:
-            A new dict, agent name -> float32 action ``(2,)``.
+            A new dict, agent name -> action ``(2,)``, in the env's agent order.
+
+        Raises:
+            ValueError: a CADRL policy with ``human_model="orca"`` and no ``world_state``, or
+                an ``act_batch`` reply of another shape than ``(agents, 2)``.
         """
         out: dict[str, np.ndarray] = {}
-        for policy, names in self._groups:
+        for group in self._groups:
             acting = [
-                name for name in names if name in observations and (live is None or name in live)
+                name
+                for name in group.names
+                if name in observations and (live is None or name in live)
             ]
             if not acting:
                 continue
-            if _needs_world_state(policy):
+            policy = group.policy
+            if group.needs_world_state:
                 if world_state is None:
                     raise ValueError(
                         f"the CADRL policy of {acting[0]!r} predicts the others by ORCA "
@@ -335,19 +379,76 @@ class PolicyDriver:
                             world_state=world_state,
                             agent_index=self._index[name],
                         ),
-                        dtype=np.float32,
+                        dtype=dtype,
                     )
                 continue
-            stacked = np.stack([np.asarray(observations[name]) for name in acting])
-            replies = np.asarray(policy.act_batch(stacked), dtype=np.float32)
-            if replies.shape != (len(acting), 2):
-                raise ValueError(
-                    f"{type(policy).__name__}.act_batch returned shape {replies.shape} for "
-                    f"{len(acting)} observation(s); expected ({len(acting)}, 2)"
-                )
+            stacked = np.stack([observations[name] for name in acting])
+            replies = np.asarray(_act_batch(policy, stacked), dtype=dtype)
             out.update(zip(acting, replies, strict=True))
         return out
+
+    def act_into(
+        self, observations: np.ndarray, commands: np.ndarray, acting: np.ndarray | None = None
+    ) -> None:
+        """The driven agents' actions in ``N`` worlds at once, written into ``commands``.
+
+        One ``act_batch`` call per policy object over all its agents of all worlds (the rows
+        in world order, then agent order).
+
+        Args:
+            observations: every agent's observation in each world, ``(N, A, 9 + 5 k)``, the
+                agents in the order of ``agents`` (a vector env's observations).
+            commands: ``(N, A, 2)``, the worlds' actions: the driven agents' entries that act
+                are written, the others left as they are.
+            acting: ``(N, A)`` bool, the entries that act (a running world's walking agent);
+                None: every driven agent of every world.
+
+        Raises:
+            ValueError: a CADRL policy with ``human_model="orca"`` (it needs each world's
+                full state), or an ``act_batch`` reply of another shape.
+        """
+        for group in self._groups:
+            if group.needs_world_state:
+                raise ValueError(
+                    f"the CADRL policy of {group.names[0]!r} predicts the others by ORCA "
+                    "(human_model='orca') and needs each world's full state"
+                )
+            columns = group.columns
+            if acting is None:
+                worlds = len(observations)
+                stacked = observations[:, columns].reshape(-1, observations.shape[-1])
+                replies = _act_batch(group.policy, stacked)
+                commands[:, columns] = replies.reshape(worlds, -1, 2)
+                continue
+            rows, which = np.nonzero(acting[:, columns])
+            if len(rows):
+                at = group.index[which]
+                commands[rows, at] = _act_batch(group.policy, observations[rows, at])
 
     def __repr__(self) -> str:
         parts = ", ".join(f"{name}: {type(p).__name__}" for name, p in self._policies.items())
         return f"PolicyDriver({{{parts}}})"
+
+
+def _group(policy: Policy, names: tuple[str, ...], rows: list[int]) -> _Group:
+    """The :class:`_Group` of ``policy``'s agents ``names`` at ``rows`` (ascending)."""
+    consecutive = rows == list(range(rows[0], rows[0] + len(rows)))
+    index = np.array(rows, dtype=np.intp)
+    return _Group(
+        policy=policy,
+        names=names,
+        index=index,
+        columns=slice(rows[0], rows[0] + len(rows)) if consecutive else index,
+        needs_world_state=_needs_world_state(policy),
+    )
+
+
+def _act_batch(policy: Policy, observations: np.ndarray) -> np.ndarray:
+    """``policy.act_batch(observations)`` ``(B, 2)``, checked for its shape."""
+    replies = np.asarray(policy.act_batch(observations))
+    if replies.shape != (len(observations), 2):
+        raise ValueError(
+            f"{type(policy).__name__}.act_batch returned shape {replies.shape} for "
+            f"{len(observations)} observation(s); expected ({len(observations)}, 2)"
+        )
+    return replies

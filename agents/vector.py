@@ -10,7 +10,8 @@
     observations, rewards, terminated, truncated, infos = envs.step(actions)   # actions (1024, 2)
 
 Each step, every human of every world is decided by one ``act_batch`` call of the humans'
-policy (ORCA by default: one batched solve over ``N x num_humans`` decisions), then
+policy (ORCA by default: one batched solve over ``N x num_humans`` decisions, through
+:meth:`crowdnav_pz.agents.policies.PolicyDriver.act_into`), then
 :class:`crowdnav_pz.vector.CrowdNavVectorEnv` steps all worlds at once. World ``i`` is,
 bit for bit, ``gymnasium.make("crowdnav_pz/RobotNav-v0")`` reset with seed ``s + i`` and
 given the same actions, across autoresets (tested). ``vectorization_mode="sync"`` still
@@ -26,7 +27,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from crowdnav_pz.agents.policies import Policy, _needs_world_state, make_policy
+from crowdnav_pz.agents.policies import Policy, PolicyDriver, make_policy
 from crowdnav_pz.agents.views import PolicySpec, check_keywords
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.vector import REWARD_TERMS, CrowdNavVectorEnv
@@ -41,7 +42,8 @@ class RobotNavVectorEnv(VectorEnv):
         num_envs: ``N``, 1 .. 1e6.
         config: the world, as for ``crowdnav_pz.parallel_env`` (default: the paper's).
         humans: the humans' policy, one object for every human of every world: ``"orca"``
-            (default), ``"linear"``, a trained run directory, or a
+            (default), ``"linear"`` (or another name of the policy registry), a trained run
+            directory, or a
             :class:`~crowdnav_pz.agents.policies.Policy` whose ``act_batch`` is a pure
             function of its observations (a CADRL policy with ``human_model="orca"`` needs
             each world's full state and is refused).
@@ -104,7 +106,9 @@ class RobotNavVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         policy = make_policy(humans, world.config, agent=human_name(0))
-        if _needs_world_state(policy):
+        agents = world.possible_agents
+        self._driver = PolicyDriver(dict.fromkeys(agents[1:], policy), agents)
+        if self._driver.needs_world_state:
             raise ValueError(
                 "humans: a CADRL policy with human_model='orca' needs each world's full state, "
                 "which the vector env does not pass; use gymnasium.make('crowdnav_pz/RobotNav-v0')"
@@ -138,7 +142,7 @@ class RobotNavVectorEnv(VectorEnv):
             ``(observations (N, 9 + 5 num_humans) float32, infos)``.
         """
         observations, infos = self._world.reset(seed=seed, options=options)
-        self._humans.reset()
+        self._driver.reset()
         self._observations = observations
         return observations[:, 0], self._robot_infos(infos)
 
@@ -164,10 +168,7 @@ class RobotNavVectorEnv(VectorEnv):
         observations = self._observations
         commands = self._commands
         commands[:, 0] = actions
-        if world.num_agents > 1:
-            size = observations.shape[-1]
-            decided = self._humans.act_batch(observations[:, 1:].reshape(-1, size))
-            commands[:, 1:] = np.asarray(decided).reshape(self.num_envs, -1, 2)
+        self._driver.act_into(observations, commands)  # every human of every world at once
         observations, rewards, terminations, truncations, infos = world.step(commands)
         self._observations = observations
         robot = self._robot_infos(infos)

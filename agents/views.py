@@ -34,9 +34,9 @@ __all__ = ["HUMAN_NAV_ID", "ROBOT_NAV_ID", "HumanNavEnv", "PolicySpec", "RobotNa
 
 
 PolicySpec = str | os.PathLike[str] | Policy
-"""A policy as the views take it: ``"orca"``, ``"linear"``, a trained run directory, or an
-object with ``act``/``act_batch``/``reset`` (see
-:func:`crowdnav_pz.agents.policies.make_policy`)."""
+"""A policy as the views take it: ``"orca"``, ``"linear"`` (or another name of the policy
+registry, :mod:`crowdnav_pz.agents.registry`), a trained run directory, or an object with
+``act``/``act_batch``/``reset`` (see :func:`crowdnav_pz.agents.policies.make_policy`)."""
 
 
 def check_keywords(name: str, overrides: dict[str, Any], own: tuple[str, ...]) -> None:

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
 from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies import PolicyDriver
+from crowdnav_pz.agents.registry import RegisteredNames, build_policy
 from crowdnav_pz.cli.options import add_renamed_option
 
-HUMAN_POLICIES: tuple[str, ...] = ("orca", "linear")
-"""Policies ``--humans`` accepts."""
+HUMAN_POLICIES: Sequence[str] = RegisteredNames()
+"""Policies ``--humans`` accepts: the policy registry's names, as they are when read."""
 
 
 @dataclass(frozen=True)
@@ -70,27 +72,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: RolloutArgs) -> RolloutResult:
     """Play one episode: a straight-to-goal robot, humans on ``args.humans``."""
     if args.humans not in HUMAN_POLICIES:
-        raise ValueError(f"--humans {args.humans!r} is unknown; accepted: orca, linear")
+        raise ValueError(
+            f"--humans {args.humans!r} is unknown; accepted: {', '.join(HUMAN_POLICIES)}"
+        )
     if isinstance(args.seed, bool) or not isinstance(args.seed, int) or args.seed < 0:
         raise ValueError(f"--seed {args.seed!r} must be an integer >= 0")
     config = CrowdNavConfig(scenario=args.scenario, num_humans=args.num_humans)
     env = parallel_env(config)
-    robot_policy = LinearPolicy(time_step=config.time_step)
-    human_policy = (
-        ORCAPolicy(time_step=config.time_step)
-        if args.humans == "orca"
-        else LinearPolicy(time_step=config.time_step)
-    )
+    robot = LinearPolicy(time_step=config.time_step)
+    humans = build_policy(args.humans, config)  # one object: every human in one batched call
+    driven = {ROBOT: robot, **dict.fromkeys(env.possible_agents[1:], humans)}
+    driver = PolicyDriver(driven, env.possible_agents)
     observations, infos = env.reset(seed=args.seed)
+    driver.reset()
     min_separation = infos[ROBOT]["d_min"]
     robot_return = 0.0
     outcome = None
     while env.agents:
-        actions = {ROBOT: robot_policy.act(observations[ROBOT])}
-        humans = [agent for agent in env.agents if agent != ROBOT]
-        if humans:  # every human in one batched call
-            replies = human_policy.act_batch(np.stack([observations[h] for h in humans]))
-            actions.update(zip(humans, replies, strict=True))
+        actions = driver.actions(observations, live=env.agents)
         observations, rewards, _, _, infos = env.step(actions)
         min_separation = min(min_separation, infos[ROBOT]["d_min"])
         robot_return += rewards[ROBOT]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +52,7 @@ TRAIN_COUNTS: tuple[str, ...] = (
     "eval_episodes",
 )
 """The integer settings of :class:`TrainConfig` offered as ``--<field>``."""
-TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
+TRAIN_CHOICES: dict[str, Sequence[str]] = {
     "shaping": SHAPING_METHODS,
     "humans": HUMAN_POLICIES,
     "human_shaping": SHAPING_METHODS,
@@ -60,7 +61,8 @@ TRAIN_CHOICES: dict[str, tuple[str, ...]] = {
     "il_scenario": IL_SCENARIOS,
     "value_target": VALUE_TARGETS,
 }
-"""The named settings of :class:`TrainConfig` and their choices."""
+"""The named settings of :class:`TrainConfig` and their choices (``humans``: the policy
+registry's names as they are when read, then ``cadrl``)."""
 TRAIN_FLAGS: tuple[str, ...] = ("constrained_actions", "store_timeouts")
 """The switches of :class:`TrainConfig` (given: True)."""
 WORLD_CHOICES: dict[str, tuple[str, ...]] = {"scenario": SCENARIOS, "reward": REWARD_PRESETS}
