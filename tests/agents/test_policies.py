@@ -252,3 +252,73 @@ def test_driver_gives_an_orca_model_cadrl_the_world_state() -> None:
 def test_load_policy_refuses_another_time_step(run_dir):
     with pytest.raises(ValueError, match=r"time_step=0\.1 s"):
         load_policy(run_dir, CrowdNavConfig(time_step=0.1))
+
+
+def test_driver_acts_for_every_world_of_a_vector_env_in_one_call_per_policy() -> None:
+    from crowdnav_pz.vector import CrowdNavVectorEnv
+
+    worlds = CrowdNavVectorEnv(4, scenario="circle_crossing", num_humans=3)
+    observations, _ = worlds.reset(seed=3)
+    agents = worlds.possible_agents
+    shared, alone = CountingPolicy(), CountingPolicy()
+    driver = PolicyDriver({"human_0": shared, "human_2": shared, "human_1": alone}, agents)
+    commands = np.full((4, 4, 2), 7.0)
+    driver.act_into(observations, commands)
+    assert shared.batches == [8] and alone.batches == [4]  # all worlds at once
+    np.testing.assert_array_equal(commands[:, 0], 7.0)  # the robots' entries untouched
+    for world in range(4):
+        one = driver.actions(dict(zip(agents, observations[world], strict=True)))
+        np.testing.assert_array_equal(commands[world, 1:], np.stack([one[a] for a in agents[1:]]))
+    # with a mask: only the acting entries are decided and written
+    acting = np.zeros((4, 4), dtype=bool)
+    acting[1, 2] = acting[3, 1] = acting[3, 3] = acting[2, 0] = True
+    shared.batches.clear()
+    alone.batches.clear()
+    masked = np.full((4, 4, 2), 7.0)
+    driver.act_into(observations, masked, acting)
+    assert shared.batches == [2] and alone.batches == [1]
+    written = acting.copy()
+    written[:, 0] = False  # the robot is not driven
+    np.testing.assert_array_equal(masked[written], commands[written])
+    np.testing.assert_array_equal(masked[~written], 7.0)
+
+
+def test_driver_refuses_an_orca_model_cadrl_over_worlds_and_a_bad_reply_shape() -> None:
+    from crowdnav_pz.vector import CrowdNavVectorEnv
+
+    worlds = CrowdNavVectorEnv(2, scenario="circle_crossing", num_humans=2)
+    observations, _ = worlds.reset(seed=0)
+    agents = worlds.possible_agents
+    driver = PolicyDriver({"human_1": CADRLPolicy(human_model="orca")}, agents)
+    assert driver.needs_world_state
+    with pytest.raises(ValueError, match="needs each world's full state"):
+        driver.act_into(observations, np.zeros((2, 3, 2)))
+
+    class Short(CountingPolicy):
+        def act_batch(self, observations: np.ndarray) -> np.ndarray:
+            return np.zeros((1, 2), dtype=np.float32)
+
+    short = PolicyDriver({"human_0": Short(), "human_1": Short()}, agents)
+    assert not short.needs_world_state
+    with pytest.raises(ValueError, match=r"Short.act_batch returned shape \(1, 2\) for 2 obs"):
+        short.act_into(observations, np.zeros((2, 3, 2)))
+
+
+def test_driver_keeps_the_policies_dtype_on_request_and_takes_bare_act_batch_unchecked():
+    class Float64:
+        """Only ``act_batch``, in float64 (as ``play_episode`` may be given its humans)."""
+
+        def act_batch(self, observations: np.ndarray) -> np.ndarray:
+            return np.full((len(observations), 2), 0.1)
+
+    env = crowdnav_pz.parallel_env(scenario="circle_crossing", num_humans=2)
+    observations, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match="'human_0' is a Float64, which lacks"):
+        PolicyDriver({"human_0": Float64()}, env.possible_agents)
+    bare = Float64()
+    driver = PolicyDriver(dict.fromkeys(env.possible_agents[1:], bare), env.possible_agents,
+                          checked=False)  # fmt: skip
+    kept = driver.actions(observations, dtype=None)
+    assert kept["human_0"].dtype == np.float64 and kept["human_1"][0] == 0.1
+    cast = driver.actions(observations)
+    assert cast["human_0"].dtype == np.float32 and cast["human_1"][0] == np.float32(0.1)
