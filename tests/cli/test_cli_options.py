@@ -11,7 +11,7 @@ import pytest
 from crowdnav_pz import CrowdNavConfig
 from crowdnav_pz.agents.config import TrainConfig
 from crowdnav_pz.cli.main import build_parser
-from crowdnav_pz.cli.options import field_default, field_docs, field_help, option_name
+from crowdnav_pz.cli.options import field_docs, field_help, option_name
 from crowdnav_pz.cli.train import (
     SHAPING_FLAGS,
     TRAIN_CHOICES,
@@ -19,7 +19,6 @@ from crowdnav_pz.cli.train import (
     TRAIN_FLAGS,
     add_train_arguments,
 )
-from crowdnav_pz.shaping import SHAPING_OPTIONS
 
 
 def _train_actions() -> dict[str, argparse.Action]:
@@ -37,27 +36,119 @@ def test_every_setting_has_a_one_line_doc() -> None:
             assert "``" not in field_help(cls, field.name)
 
 
+TRAIN_HELP: dict[str, str] = {
+    "--seed": "Seed of every generator of the run (default 0)",
+    "--episodes": "RL episodes (0 .. 10^7) (default 1001)",
+    "--il-episodes": "Imitation episodes with an ORCA-driven robot (0 .. 10^7) (default 300)",
+    "--test-episodes": "Greedy evaluation episodes after learning (1 .. 10^7) (default 500)",
+    "--il-epochs": "Epochs of SGD over the imitation memory (0 .. 10^7) (default 50)",
+    "--train-batches": "SGD batches after each RL episode (0 .. 10^7) (default 100)",
+    "--target-update": (
+        "RL episodes between copies of the network into the target network (1 .. 10^7) (default 50)"
+    ),
+    "--checkpoint-every": "RL episodes between checkpoints (1 .. 10^7) (default 20)",
+    "--capacity": "Replay memory capacity (>= 1) (default 100000)",
+    "--eval-every": (
+        "RL episodes between greedy evaluations during training (0: none; also after "
+        "imitation, at episode 0, and at the end), written to eval.csv (default 25)"
+    ),
+    "--eval-episodes": (
+        "Held-out scenarios of each evaluation during training (1 .. 100000) (default 100)"
+    ),
+    "--shaping": (
+        "Reward shaping method (none, or one of the shaping package: dta, nrs) (default none)"
+    ),
+    "--humans": (
+        "Policy of the humans: orca, linear or cadrl (learned, one learner each). (Run files "
+        "of earlier versions call it human; :meth:`from_dict` reads both.) (default orca)"
+    ),
+    "--human-shaping": (
+        "Reward shaping of learned humans (a method of the shaping package: none, dta, nrs; "
+        'its shapers check the name); needs humans="cadrl" (default none)'
+    ),
+    "--human-model": (
+        "The robot's lookahead model of the humans: constant_velocity or orca "
+        "(default constant_velocity)"
+    ),
+    "--epsilon-schedule": (
+        "Exploration schedule: paper (0.5 -> 0.4 over all) or authors (0.5 -> 0.1 / 500) "
+        "(default paper)"
+    ),
+    "--il-scenario": (
+        "Scenario of the imitation episodes: same (the world's) or a scenario name, e.g. "
+        "circle_crossing, whose random human starts make the demonstrations differ (the "
+        "paper's world repeats one demonstration il_episodes times) (default same)"
+    ),
+    "--value-target": (
+        "RL value targets: td (CrowdNav's r + gamma_step V_target(s'), at push time) or "
+        "monte_carlo (the discounted return of the rest of the stored episode) (default td)"
+    ),
+    "--constrained-actions": (
+        "Headings within +-pi/6 of the current one instead of the full circle"
+    ),
+    "--store-timeouts": (
+        "Also store timeout episodes (bootstrapped at the truncation); CrowdNav drops them"
+    ),
+}
+"""``train``'s options made from :class:`TrainConfig`'s fields and their help, as typed."""
+TRAIN_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
+    "--shaping": ("none", "dta", "nrs"),
+    "--humans": ("orca", "linear", "cadrl"),
+    "--human-shaping": ("none", "dta", "nrs"),
+    "--human-model": ("constant_velocity", "orca"),
+    "--epsilon-schedule": ("paper", "authors"),
+    "--il-scenario": ("same", "paper", "circle_crossing", "square_crossing"),
+    "--value-target": ("td", "monte_carlo"),
+}
+"""The named settings' choices, in their order."""
+
+
 def test_train_options_carry_the_fields_docs_and_defaults() -> None:
     actions = _train_actions()
-    for name in (*TRAIN_COUNTS, *TRAIN_CHOICES, *TRAIN_FLAGS):
-        action = actions[option_name(name)]
-        assert action.help == field_help(TrainConfig, name)
+    generated = [option_name(name) for name in (*TRAIN_COUNTS, *TRAIN_CHOICES, *TRAIN_FLAGS)]
+    assert generated == list(TRAIN_HELP)
+    for option, help_text in TRAIN_HELP.items():
+        action = actions[option]
+        assert action.help == help_text, option
         assert action.default is None  # not given: the stored or default setting stands
-        default = field_default(TrainConfig, name)
-        if not isinstance(default, bool):
-            assert action.help.endswith(f"(default {default})"), action.help
-    assert actions["--seed"].type is int
-    assert actions["--shaping"].choices == TRAIN_CHOICES["shaping"]
-    assert actions["--num-humans"].help == field_help(CrowdNavConfig, "num_humans")
-    assert actions["--reward"].help.endswith("(default paper)")
+        choices = TRAIN_OPTION_CHOICES.get(option)
+        assert (None if action.choices is None else tuple(action.choices)) == choices, option
+    for option in ("--seed", "--episodes", "--capacity", "--eval-every"):
+        assert actions[option].type is int
+    for option in ("--constrained-actions", "--store-timeouts"):
+        assert actions[option].const is True and actions[option].nargs == 0
+    assert actions["--num-humans"].help == (
+        "Number of humans, 1 .. 1000 (exactly 1 for the paper scenario) (default 1)"
+    )
+    assert actions["--reward"].help == (
+        "Reward parameters; a preset name (paper, crowdnav, scr) is accepted too (default paper)"
+    )
 
 
 def test_shaping_flags_show_the_methods_defaults() -> None:
     actions = _train_actions()
-    for flag, (name, methods) in SHAPING_FLAGS.items():
-        default = SHAPING_OPTIONS[methods[0]][name]
-        if not isinstance(default, bool):
-            assert actions[flag].help.endswith(f"(default {default})"), flag
+    expected = {
+        "--dta-alpha-v": (
+            "learning rate of DTA's abstract value table V(z), in (0, 1] (default 0.001)"
+        ),
+        "--dta-gamma-v": "per-step discount of DTA's abstract SMDP, in (0, 1] (default 0.9)",
+        "--dta-update-on-failure": (
+            "DTA: update V(z) towards r_h (terminal value 0) on collision/timeout"
+        ),
+        "--nrs-eta": "NRS: the potential of a subgoal state, a finite number (default 1.0)",
+        "--zero-terminal-potential": "the potential of a terminal state is 0 (so F = -Phi(s))",
+        "--shape-lookahead": "the learner adds F to its action lookahead (via potential_batch)",
+        "--dta-learn-from-demonstrations": (
+            "DTA: learn V(z) from the imitation demonstrations too, before RL starts (else V "
+            "is 0 until the learner first succeeds)"
+        ),
+    }
+    assert list(SHAPING_FLAGS) == list(expected)
+    for flag, help_text in expected.items():
+        assert actions[flag].help == help_text, flag
+    assert actions["--dta-alpha-v"].type is float and actions["--dta-gamma-v"].type is float
+    assert actions["--nrs-eta"].type is float
+    assert isinstance(actions["--shape-lookahead"], argparse.BooleanOptionalAction)
 
 
 def test_field_docs_read_the_docstring_under_each_field() -> None:
