@@ -64,7 +64,7 @@ mutated() {
 tests() {
     case "$1" in
         shaping)
-            local hardening=tests/test_hardening.py::test_
+            local hardening=tests/shaping/test_hardening_shaping.py::test_
             echo '"tests/shaping/test_shaping.py",' \
                 "\"${hardening}dta_values_stay_finite_and_within_the_bounds_the_rewards_imply\"," \
                 "\"${hardening}shapers_on_env_episodes_give_finite_bounded_shaping\"," \

@@ -547,7 +547,7 @@ LP3_LEAVES_THE_DISC = np.array(
     ]
 )
 """Full states ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` of a crowd of 4 (found by
-hypothesis in ``tests/test_hardening.py``)."""
+hypothesis in ``tests/agents/test_hardening_agents.py``)."""
 
 
 def test_act_batch_caps_a_linear_program3_velocity_that_leaves_the_disc() -> None:
