@@ -308,6 +308,8 @@ class PolicyDriver:
             _group(policy, tuple(names), [index[name] for name in names])
             for policy, names in members.values()
         )
+        # what :meth:`actions` reads every step, unpacked once
+        self._steps = tuple((g.policy, g.names, g.needs_world_state) for g in self._groups)
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -357,16 +359,14 @@ class PolicyDriver:
                 an ``act_batch`` reply of another shape than ``(agents, 2)``.
         """
         out: dict[str, np.ndarray] = {}
-        for group in self._groups:
-            acting = [
-                name
-                for name in group.names
-                if name in observations and (live is None or name in live)
-            ]
+        for policy, names, needs_world_state in self._steps:
+            if live is None:
+                acting = [name for name in names if name in observations]
+            else:
+                acting = [name for name in names if name in live and name in observations]
             if not acting:
                 continue
-            policy = group.policy
-            if group.needs_world_state:
+            if needs_world_state:
                 if world_state is None:
                     raise ValueError(
                         f"the CADRL policy of {acting[0]!r} predicts the others by ORCA "
@@ -382,8 +382,9 @@ class PolicyDriver:
                         dtype=dtype,
                     )
                 continue
-            stacked = np.stack([observations[name] for name in acting])
-            replies = np.asarray(_act_batch(policy, stacked), dtype=dtype)
+            replies = _act_batch(policy, np.stack([observations[name] for name in acting]))
+            if dtype is not None:
+                replies = np.asarray(replies, dtype=dtype)
             out.update(zip(acting, replies, strict=True))
         return out
 
@@ -445,7 +446,9 @@ def _group(policy: Policy, names: tuple[str, ...], rows: list[int]) -> _Group:
 
 def _act_batch(policy: Policy, observations: np.ndarray) -> np.ndarray:
     """``policy.act_batch(observations)`` ``(B, 2)``, checked for its shape."""
-    replies = np.asarray(policy.act_batch(observations))
+    replies = policy.act_batch(observations)
+    if type(replies) is not np.ndarray:
+        replies = np.asarray(replies)
     if replies.shape != (len(observations), 2):
         raise ValueError(
             f"{type(policy).__name__}.act_batch returned shape {replies.shape} for "
