@@ -81,15 +81,15 @@ def run(args: RolloutArgs) -> RolloutResult:
     env = parallel_env(config)
     robot = LinearPolicy(time_step=config.time_step)
     humans = build_policy(args.humans, config)  # one object: every human in one batched call
-    driven = {ROBOT: robot, **dict.fromkeys(env.possible_agents[1:], humans)}
-    driver = PolicyDriver(driven, env.possible_agents)
+    driver = PolicyDriver(dict.fromkeys(env.possible_agents[1:], humans), env.possible_agents)
     observations, infos = env.reset(seed=args.seed)
     driver.reset()
     min_separation = infos[ROBOT]["d_min"]
     robot_return = 0.0
     outcome = None
     while env.agents:
-        actions = driver.actions(observations, live=env.agents)
+        actions = {ROBOT: robot.act(observations[ROBOT])}
+        actions.update(driver.actions(observations, live=env.agents))
         observations, rewards, _, _, infos = env.step(actions)
         min_separation = min(min_separation, infos[ROBOT]["d_min"])
         robot_return += rewards[ROBOT]
