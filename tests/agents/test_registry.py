@@ -29,15 +29,16 @@ class StandStill:
     """A trivial human policy: it never moves (velocity ``(0, 0)``)."""
 
     time_step: float = 0.25
+    """The world's step (s), as every registered policy class takes it."""
 
     def act(self, observation: np.ndarray) -> np.ndarray:
-        return np.zeros(2, dtype=np.float32)
+        return self.act_batch(np.asarray(observation)[None])[0]
 
     def act_batch(self, observations: np.ndarray) -> np.ndarray:
         return np.zeros((len(observations), 2), dtype=np.float32)
 
     def reset(self) -> None:
-        pass
+        """Nothing to forget."""
 
 
 @pytest.fixture
