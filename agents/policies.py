@@ -264,9 +264,9 @@ class PolicyDriver:
         policies: agent name -> :class:`Policy`, for the agents to drive (any subset).
         agents: every agent of the env, ``env.possible_agents`` (robot first): the names
             accepted, and the row order of ``env.world_state``.
-        checked: refuse a value that is not a :class:`Policy`; False takes any object with
-            ``act_batch`` (as :func:`~crowdnav_pz.agents.episodes.play_episode` takes its
-            humans), whose :meth:`reset` then must not be called.
+        checked: refuse a value that is not a :class:`Policy` (default); False takes any
+            object with ``act_batch``, as :func:`~crowdnav_pz.agents.episodes.play_episode`
+            takes its humans (:meth:`reset` then needs their ``reset``).
 
     Raises:
         ValueError: a name not among ``agents`` (the message names it and lists the env's
