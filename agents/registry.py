@@ -51,8 +51,8 @@ policy's."""
 class PolicyClass:
     """The factory of a policy class taking the world's time step: ``cls(time_step=dt)``.
 
-    The class is imported on the first build (``module`` is imported then), and its other
-    parameters keep their defaults.
+    ``module`` is imported when a policy is built (not when the registry is read); the class's
+    other parameters keep their defaults.
     """
 
     module: str
