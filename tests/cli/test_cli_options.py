@@ -142,6 +142,10 @@ def test_shaping_flags_show_the_methods_defaults() -> None:
             "DTA: learn V(z) from the imitation demonstrations too, before RL starts (else V "
             "is 0 until the learner first succeeds)"
         ),
+        "--chain-subgoals": (
+            "several humans: pass behind human_0, then human_1, ... in turn (a chain of "
+            "subgoals) instead of behind each in any order (a partial order without edges)"
+        ),
     }
     assert list(SHAPING_FLAGS) == list(expected)
     for flag, help_text in expected.items():
@@ -149,6 +153,7 @@ def test_shaping_flags_show_the_methods_defaults() -> None:
     assert actions["--dta-alpha-v"].type is float and actions["--dta-gamma-v"].type is float
     assert actions["--nrs-eta"].type is float
     assert isinstance(actions["--shape-lookahead"], argparse.BooleanOptionalAction)
+    assert isinstance(actions["--chain-subgoals"], argparse.BooleanOptionalAction)
 
 
 def test_field_docs_read_the_docstring_under_each_field() -> None:
