@@ -17,17 +17,10 @@ from typing import Any
 
 from crowdnav_pz.experiment.comparisons import compare_methods, values_from_results
 from crowdnav_pz.experiment.plan import read_experiment
-from crowdnav_pz.experiment.reports import (
-    comparisons_record,
-    comparisons_text,
-    results_record,
-    table_csv,
-    table_markdown,
-)
+from crowdnav_pz.experiment.reports import results_record, write_tables
 from crowdnav_pz.experiment.statistics import Aggregate, MethodSummary, Statistic
 from crowdnav_pz.experiment.survival import median_time
-from crowdnav_pz.files.atomic import atomic_open
-from crowdnav_pz.files.checked_json import read_json, write_json
+from crowdnav_pz.files.checked_json import read_json
 
 TABLE_FILES: tuple[str, ...] = (
     "table.md",
@@ -126,22 +119,7 @@ def rewrite_tables(folder: Path) -> list[Path]:
     atomically; return their paths."""
     folder = Path(folder)
     result = aggregate_from_records(folder)
-    written = []
-    for name, text in (
-        ("table.md", table_markdown(result)),
-        ("table.csv", table_csv(result)),
-        ("comparisons.md", comparisons_text(result)),
-    ):
-        with atomic_open(folder / name) as handle:
-            handle.write(text)
-        written.append(folder / name)
-    for name, data in (
-        ("results.json", _with_runs(results_record(result), result)),
-        ("comparisons.json", comparisons_record(result)),
-    ):
-        write_json(folder / name, data)
-        written.append(folder / name)
-    return written
+    return write_tables(result, folder, _with_runs(results_record(result), result))
 
 
 def _with_runs(record: dict[str, Any], result: Aggregate) -> dict[str, Any]:

@@ -367,14 +367,13 @@ def distinguishable(bands: list[CurveBand]) -> list[CurveBand]:
     return out
 
 
-def write_outputs(result: Aggregate, out: Path) -> list[Path]:
-    """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
-    from crowdnav_pz.viz.plots import CurveBand, plot_curves
-
+def write_tables(result: Aggregate, out: Path, results: dict[str, Any]) -> list[Path]:
+    """Write the tables (``table.md``, ``table.csv``, ``comparisons.md``), ``results``
+    as ``results.json`` and ``comparisons.json`` into ``out``, each atomically; return their
+    paths."""
     out = Path(out)
     written = []
     for name, text in (
-        ("curves.csv", curves_csv(result)),
         ("table.md", table_markdown(result)),
         ("table.csv", table_csv(result)),
         ("comparisons.md", comparisons_text(result)),
@@ -382,10 +381,21 @@ def write_outputs(result: Aggregate, out: Path) -> list[Path]:
         with atomic_open(out / name) as handle:
             handle.write(text)
         written.append(out / name)
-    write_json(out / "results.json", results_record(result, base=out))
-    written.append(out / "results.json")
-    write_json(out / "comparisons.json", comparisons_record(result))
-    written.append(out / "comparisons.json")
+    for name, data in (("results.json", results), ("comparisons.json", comparisons_record(result))):
+        write_json(out / name, data)
+        written.append(out / name)
+    return written
+
+
+def write_outputs(result: Aggregate, out: Path) -> list[Path]:
+    """Write :data:`OUTPUT_FILES` into ``out``, each atomically; return their paths."""
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves
+
+    out = Path(out)
+    with atomic_open(out / "curves.csv") as handle:
+        handle.write(curves_csv(result))
+    written = [out / "curves.csv"]
+    written += write_tables(result, out, results_record(result, base=out))
     note = (
         f"running mean of {result.window} episodes; line: mean, band: ± standard error "
         "over learnings"
