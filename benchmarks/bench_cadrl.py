@@ -22,13 +22,13 @@ import numpy as np
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.networks import make_network
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.sgd import make_learner
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.policies.networks import make_network
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.sgd import make_learner
+from crowdnav_pz.agents.training.train import Trainer
 
 
 def _network() -> object:

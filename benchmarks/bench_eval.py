@@ -17,10 +17,15 @@ from pathlib import Path
 from typing import Any
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz.agents.config import TrainConfig, eval_seeds, human_policy, make_policy
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.evaluation import play_batch
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.evaluation import play_batch
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import (
+    TrainConfig,
+    eval_seeds,
+    human_policy,
+    make_robot_policy,
+)
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.experiment.shapers import build_shaper
 
 WORLDS: dict[str, dict[str, Any]] = {
@@ -66,16 +71,16 @@ def batched_speedup(world: dict[str, Any]) -> dict[str, float]:
     config = TrainConfig(seed=0, world=CrowdNavConfig(**world))
     import torch
 
-    from crowdnav_pz.agents.networks import make_network
+    from crowdnav_pz.agents.policies.networks import make_network
 
     network = make_network(config, torch.Generator().manual_seed(0))
     seeds = eval_seeds(config)
     start = time.process_time()
-    play_batch(make_policy(config, network), config, seeds, human_policy(config), learned={})
+    play_batch(make_robot_policy(config, network), config, seeds, human_policy(config), learned={})
     batched = time.process_time() - start
     env, policy, humans = (
         parallel_env(config.world),
-        make_policy(config, network),
+        make_robot_policy(config, network),
         human_policy(config),
     )
     start = time.process_time()

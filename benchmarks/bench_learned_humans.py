@@ -16,12 +16,12 @@ from pathlib import Path
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.config import TrainConfig, make_human_policy, make_policy
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.evaluation import greedy_actors
-from crowdnav_pz.agents.networks import make_network
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.networks import make_network
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.evaluation import greedy_actors
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import TrainConfig, make_human_policy, make_robot_policy
+from crowdnav_pz.agents.training.train import Trainer
 
 
 def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]:
@@ -49,7 +49,7 @@ def rl_episode_ms(human: str, episodes: int, repeat: int) -> tuple[float, float]
 def greedy_step_us(repeat: int) -> dict[str, float]:
     """Microseconds per step of a greedy episode (CADRL robot), ORCA vs CADRL human."""
     config = TrainConfig(humans="cadrl")
-    robot_policy = make_policy(config, make_network(config, torch.Generator().manual_seed(1)))
+    robot_policy = make_robot_policy(config, make_network(config, torch.Generator().manual_seed(1)))
     human_policy = make_human_policy(config, make_network(config, torch.Generator().manual_seed(2)))
     env, orca = parallel_env(), ORCAPolicy()
 

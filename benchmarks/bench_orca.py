@@ -1,4 +1,4 @@
-"""Time the numpy ORCA (``crowdnav_pz.agents.orca``) against RVO2 (pyrvo), per decision.
+"""Time the numpy ORCA (``crowdnav_pz.agents.policies.orca``) against RVO2 (pyrvo), per decision.
 
 Run with ``python -m crowdnav_pz.benchmarks.bench_orca`` (pyrvo is the test oracle: ``pip install
 --no-deps pyrvo==0.4.3``). RVO2 is timed the way CrowdNav's ``ORCA.predict`` uses it: per
@@ -32,8 +32,8 @@ import numpy as np
 import pyrvo
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.orca import ORCAPolicy, preferred_velocity
-from crowdnav_pz.agents.orca import policy as orca_policy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy, preferred_velocity
+from crowdnav_pz.agents.policies.orca import policy as orca_policy
 from crowdnav_pz.observation import (
     GOAL,
     OTHER_SIZE,

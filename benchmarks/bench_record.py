@@ -20,10 +20,10 @@ from pathlib import Path
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.experiment.recording import training_recorder
 from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.viz.rrd import recorded_env

@@ -4,8 +4,9 @@ For 1 and 5 ORCA humans (the paper's world; circle_crossing), per world-step (us
 
 * the single ``crowdnav_pz/RobotNav-v0`` step (its humans' ``act_batch`` included): the anchor;
 * Gymnasium's ``SyncVectorEnv`` of 16 single envs (``make_vec(..., vectorization_mode="sync")``);
-* the native vector env (``make_vec(...)``, :class:`crowdnav_pz.agents.vector.RobotNavVectorEnv`)
-  at ``N`` = 1, 16, 256, 1024, 4096 worlds.
+* the native vector env (``make_vec(...)``,
+  :class:`crowdnav_pz.agents.views.vector_envs.RobotNavVectorEnv`) at ``N`` = 1, 16, 256, 1024, 4096
+  worlds.
 
 The ratio column is the time per world-step over the single env's, so ``1 / ratio`` is the
 throughput multiple (target at N = 1024 with 1 human: at least 50x, a ratio <= 0.02). Robot

@@ -30,9 +30,9 @@ import numpy as np
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.files.atomic import atomic_open
 

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS
-from crowdnav_pz.agents.presets import PRESET_NAMES
+from crowdnav_pz.agents.training.presets import PRESET_NAMES
 from crowdnav_pz.cli.options import field_docs
 from crowdnav_pz.experiment.methods import ABLATION_METHODS, PAPER_METHODS, parse_method
 from crowdnav_pz.experiment.plan import (

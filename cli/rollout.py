@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from crowdnav_pz import ROBOT, SCENARIOS, CrowdNavConfig, parallel_env
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.policies import PolicyDriver
-from crowdnav_pz.agents.registry import RegisteredNames, build_policy
+from crowdnav_pz.agents.policies.driver import PolicyDriver
+from crowdnav_pz.agents.policies.linear import LinearPolicy
+from crowdnav_pz.agents.policies.registry import RegisteredNames, build_policy
 from crowdnav_pz.cli.options import add_renamed_option
 
 HUMAN_POLICIES: Sequence[str] = RegisteredNames()

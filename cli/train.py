@@ -14,20 +14,20 @@ from pathlib import Path
 from typing import Any
 
 from crowdnav_pz import REWARD_PRESETS, SCENARIOS, CrowdNavConfig
-from crowdnav_pz.agents.config import (
+from crowdnav_pz.agents.policies.rotation import HUMAN_MODELS
+from crowdnav_pz.agents.training.presets import (
+    PRESET_NAMES,
+    PRESETS,
+    check_preset,
+    preset_shaping_options,
+)
+from crowdnav_pz.agents.training.settings import (
     EPSILON_SCHEDULES,
     HUMAN_POLICIES,
     IL_SCENARIOS,
     VALUE_TARGETS,
     TrainConfig,
 )
-from crowdnav_pz.agents.presets import (
-    PRESET_NAMES,
-    PRESETS,
-    check_preset,
-    preset_shaping_options,
-)
-from crowdnav_pz.agents.rotation import HUMAN_MODELS
 from crowdnav_pz.cli.options import add_field_option, add_renamed_option, field_help
 from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import read_json
@@ -141,7 +141,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 def config_from_arguments(namespace: argparse.Namespace) -> TrainConfig:
     """The run's settings: stored ones on ``--resume``, defaults otherwise; given options win."""
     base = TrainConfig()
-    stored_path = namespace.out / "config.json"  # crowdnav_pz.agents.rundir.CONFIG_FILE
+    stored_path = namespace.out / "config.json"  # crowdnav_pz.agents.training.rundir.CONFIG_FILE
     if namespace.resume and stored_path.exists():
         record = read_json(stored_path)
         if not isinstance(record, dict) or "train" not in record:
@@ -216,7 +216,7 @@ def train_main(namespace: argparse.Namespace) -> int:
     namespace.out = check_output_directory(namespace.out)  # before the replay memory is made
     import torch
 
-    from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+    from crowdnav_pz.agents.training.train import Trainer, TrainingInterrupted
     from crowdnav_pz.experiment.recording import training_recorder
     from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper
 
@@ -249,8 +249,8 @@ def train_main(namespace: argparse.Namespace) -> int:
 
 def evaluate_main(namespace: argparse.Namespace) -> int:
     """Run ``evaluate``: greedy test episodes of a trained run, printed as JSON."""
-    from crowdnav_pz.agents.evaluation import evaluate_policy
-    from crowdnav_pz.experiment.runs import load_trained_run
+    from crowdnav_pz.agents.training.evaluation import evaluate_policy
+    from crowdnav_pz.experiment.trained_runs import load_trained_run
 
     run = load_trained_run(namespace.run)  # with its shaped lookahead when it trained with one
     config = run.config

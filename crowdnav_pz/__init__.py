@@ -7,7 +7,7 @@ warning)::
     import crowdnav_pz, pettingzoo
     env = pettingzoo.make("parallel", "crowdnav_pz/CrowdNav-v0")
 
-and two single-agent views with Gymnasium's (``crowdnav_pz.agents.views``; imported only by
+and two single-agent views with Gymnasium's (``crowdnav_pz.agents.views.envs``; imported only by
 ``make``)::
 
     import crowdnav_pz, gymnasium
@@ -44,17 +44,17 @@ ENV_ID = "crowdnav_pz/CrowdNav-v0"
 """The id under which the env is registered with PettingZoo (both ``aec`` and ``parallel``):
 the package's one namespace, as the Gymnasium ids'."""
 ROBOT_NAV_ID = "crowdnav_pz/RobotNav-v0"
-"""Gymnasium id of ``crowdnav_pz.agents.views.RobotNavEnv`` (the robot acts)."""
+"""Gymnasium id of ``crowdnav_pz.agents.views.envs.RobotNavEnv`` (the robot acts)."""
 HUMAN_NAV_ID = "crowdnav_pz/HumanNav-v0"
-"""Gymnasium id of ``crowdnav_pz.agents.views.HumanNavEnv`` (one human acts)."""
+"""Gymnasium id of ``crowdnav_pz.agents.views.envs.HumanNavEnv`` (one human acts)."""
 GYMNASIUM_IDS: dict[str, str] = {
-    ROBOT_NAV_ID: "crowdnav_pz.agents.views:RobotNavEnv",
-    HUMAN_NAV_ID: "crowdnav_pz.agents.views:HumanNavEnv",
+    ROBOT_NAV_ID: "crowdnav_pz.agents.views.envs:RobotNavEnv",
+    HUMAN_NAV_ID: "crowdnav_pz.agents.views.envs:HumanNavEnv",
 }
 """Gymnasium ids of the single-agent views and their entry points (strings: registering them
 imports nothing from ``agents``)."""
 VECTOR_ENTRY_POINTS: dict[str, str] = {
-    ROBOT_NAV_ID: "crowdnav_pz.agents.vector:RobotNavVectorEnv",
+    ROBOT_NAV_ID: "crowdnav_pz.agents.views.vector_envs:RobotNavVectorEnv",
 }
 """Native vector envs: ``gymnasium.make_vec(id, num_envs=N)`` builds these (N worlds in one
 call) instead of a ``SyncVectorEnv`` of single envs."""

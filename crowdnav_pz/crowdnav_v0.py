@@ -21,10 +21,10 @@ The world of Okudo & Yamada, "Reward Shaping with Subgoals for Social Navigation
 CrowdNav, Chen et al. 2019): discs on an open plane, each with a start, a goal and a preferred
 speed. By default one robot crosses from (0, -4) to (0, 4) while one human crosses its path.
 The robot and every human are agents of the parallel env and receive actions every step; the
-humans are usually driven by ORCA (``crowdnav_pz.agents.orca.ORCAPolicy``), but a learned human is
-driven the same way. The mechanics are pure functions (``dynamics``, ``geometry``, ``rewards``,
-``observation``) that ``step()`` only composes; a planner calls the same functions, batched.
-The rules around the step (action checks, outcomes, who terminates or is truncated) are
+humans are usually driven by ORCA (``crowdnav_pz.agents.policies.orca.ORCAPolicy``), but a learned
+human is driven the same way. The mechanics are pure functions (``dynamics``, ``geometry``,
+``rewards``, ``observation``) that ``step()`` only composes; a planner calls the same functions,
+batched. The rules around the step (action checks, outcomes, who terminates or is truncated) are
 ``crowdnav_pz.episode``'s, which the vector env (``crowdnav_pz.vector``) follows too.
 
 Action space

@@ -7,7 +7,7 @@ composes (:func:`crowdnav_pz.transition.world_step`), by the same rules for acti
 outcomes and each agent's end (:mod:`crowdnav_pz.episode`): no second copy of either. Every
 agent acts, robot first; the robot's Gymnasium vector env with ORCA humans is
 ``gymnasium.make_vec("crowdnav_pz/RobotNav-v0", num_envs=N)``
-(:class:`crowdnav_pz.agents.vector.RobotNavVectorEnv`), built on this one.
+(:class:`crowdnav_pz.agents.views.vector_envs.RobotNavVectorEnv`), built on this one.
 
 Arrays (``N`` worlds, ``A = 1 + num_humans`` agents, ``D = 9 + 5 num_humans``)
 -----------------------------------------------------------------------------

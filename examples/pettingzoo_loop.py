@@ -1,9 +1,10 @@
 """The plain PettingZoo parallel loop: a straight-to-goal robot among ORCA humans.
 
 Every agent of the parallel env acts each step: the robot heads for its goal at its preferred
-speed (read from its own observation), and ORCA (``crowdnav_pz.agents.orca.ORCAPolicy``) decides
-every live human in one batched call. A human that reaches its goal leaves ``env.agents`` (it stands
-there) while the robot's episode goes on; the loop runs while ``env.agents`` is not empty.
+speed (read from its own observation), and ORCA (``crowdnav_pz.agents.policies.orca.ORCAPolicy``)
+decides every live human in one batched call. A human that reaches its goal leaves ``env.agents``
+(it stands there) while the robot's episode goes on; the loop runs while ``env.agents`` is not
+empty.
 
 Run it (needs only ``pip install -e .``)::
 
@@ -25,7 +26,7 @@ import pettingzoo
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.observation import GOAL, POSITION, V_PREF
 
 

@@ -45,7 +45,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from tqdm import tqdm
 
 from crowdnav_pz import OUTCOMES
-from crowdnav_pz.agents.vector import RobotNavVectorEnv
+from crowdnav_pz.agents.views.vector_envs import RobotNavVectorEnv
 from crowdnav_pz.files.atomic import atomic_open, check_output_directory
 from crowdnav_pz.integrations.sb3 import SB3VecEnv
 from crowdnav_pz.integrations.shaping import WRAPPER_METHODS, ShapedRewardVector

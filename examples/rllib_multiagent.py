@@ -234,7 +234,7 @@ def _policies(run: Path, trust: bool) -> tuple[dict[str, Any], dict[str, Any]]:
 def play(settings: dict[str, Any], policies: dict[str, Any], env: Any, seed: int) -> dict:
     """One greedy episode on ``env`` (a parallel env, possibly recorded); the robot's outcome,
     its time and how many humans reached their goal."""
-    from crowdnav_pz.agents.orca import ORCAPolicy
+    from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
     orca = ORCAPolicy(time_step=env.unwrapped.config.time_step)
     human = policies.get("human") if settings["learned_humans"] else None

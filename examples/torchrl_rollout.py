@@ -36,7 +36,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
 import crowdnav_pz
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.wrappers import NumericInfos
 
 

@@ -1,7 +1,7 @@
 """Experiments on top of the learner, the shapers and the recorder.
 
 * :mod:`crowdnav_pz.experiment.shapers`: the shapers a run's settings name;
-* :mod:`crowdnav_pz.experiment.runs`: a trained run loaded for use (policies, shaper state);
+* :mod:`crowdnav_pz.experiment.trained_runs`: a trained run loaded for use (policies, shaper state);
 * :mod:`crowdnav_pz.experiment.recording`: recordings during training and of a trained run;
 * the paper's experiment (``crowdnav-pz reproduce``):
   :mod:`~crowdnav_pz.experiment.methods` (the methods compared),

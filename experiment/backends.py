@@ -1,12 +1,12 @@
 """Running the learnings of an experiment: on a local process pool or on Ray, with Ctrl-C.
 
-Every learning (:class:`Learning`: a method, its :class:`~crowdnav_pz.agents.config.TrainConfig`
-and its run directory) is an independent process: with :class:`LocalBackend` a worker of a
-spawn-context process pool (``workers`` processes, by default the cores this process may use,
-:func:`default_workers`), with :class:`RayBackend` a Ray task with ``num_cpus=1``. Both call the
-same :func:`run_learning` (torch single-threaded in each worker, then
-``Trainer.run(resume=True)``), so results are byte-identical. A finished learning is one with
-``evaluation.json``; it is never retrained.
+Every learning (:class:`Learning`: a method, its
+:class:`~crowdnav_pz.agents.training.settings.TrainConfig` and its run directory) is an independent
+process: with :class:`LocalBackend` a worker of a spawn-context process pool (``workers`` processes,
+by default the cores this process may use, :func:`default_workers`), with :class:`RayBackend` a Ray
+task with ``num_cpus=1``. Both call the same :func:`run_learning` (torch single-threaded in each
+worker, then ``Trainer.run(resume=True)``), so results are byte-identical. A finished learning is
+one with ``evaluation.json``; it is never retrained.
 
 :func:`execute` runs the pending learnings, at most ``backend.slots`` at once, with a progress
 bar on stderr, and reports what each did (:class:`ExecutionReport`). Ctrl-C asks every running
@@ -38,9 +38,9 @@ from typing import Any, Protocol
 
 import torch
 
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.rundir import EVALUATION_FILE
-from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+from crowdnav_pz.agents.training.rundir import EVALUATION_FILE
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.train import Trainer, TrainingInterrupted
 from crowdnav_pz.experiment.local_ray import start_local_ray
 from crowdnav_pz.experiment.plan import RAY_HINT, ReproduceArgs, run_name
 from crowdnav_pz.experiment.shapers import build_shaper

@@ -3,8 +3,8 @@
 For one finished run directory, :func:`diagnose_run` writes into an output folder:
 
 * ``value_maps.png``: the robot's value ``V`` (its value network's, by default CADRL's pairwise
-  rule, :func:`crowdnav_pz.agents.cadrl.observation_values`) over robot positions on the plane,
-  at rest (velocity 0), with the humans where the first test episode starts them; left after
+  rule, :func:`crowdnav_pz.agents.policies.cadrl.observation_values`) over robot positions on the
+  plane, at rest (velocity 0), with the humans where the first test episode starts them; left after
   imitation (the run's imitation replayed: it is deterministic, so this is the network the run's
   RL started from), right after RL (``model.pt``). On each: the greedy robot's path in the first
   test episode (solid) and its humans' (dashed), over the scene's square widened to hold the
@@ -34,25 +34,25 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import ROBOT, parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy, observation_values
-from crowdnav_pz.agents.config import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy, observation_values
+from crowdnav_pz.agents.policies.networks import StateValueNetwork
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.evaluation import greedy_actors
+from crowdnav_pz.agents.training.learner import stores
+from crowdnav_pz.agents.training.play import Episode, play_episode
+from crowdnav_pz.agents.training.rundir import read_episodes
+from crowdnav_pz.agents.training.settings import (
     PHASE_IL,
     PHASE_TEST,
     TrainConfig,
     episode_seed,
     human_policy,
 )
-from crowdnav_pz.agents.episodes import Episode, play_episode
-from crowdnav_pz.agents.evaluation import greedy_actors
-from crowdnav_pz.agents.learner import stores
-from crowdnav_pz.agents.networks import StateValueNetwork
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.rundir import read_episodes
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.experiment.diagnosis_defaults import DIAGNOSIS_FILES, RESOLUTION, WINDOW
-from crowdnav_pz.experiment.runs import TrainedRun, load_trained_run
 from crowdnav_pz.experiment.shapers import build_shaper
 from crowdnav_pz.experiment.statistics import running_mean
+from crowdnav_pz.experiment.trained_runs import TrainedRun, load_trained_run
 from crowdnav_pz.files.atomic import check_output_directory
 from crowdnav_pz.files.checked_json import write_json
 from crowdnav_pz.numbers import check_int

@@ -2,8 +2,8 @@
 intervals (Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice").
 
 A learning's evaluation curve is its ``eval.csv``: the greedy success rate on the same held-out
-scenarios after ``0, K, 2K, ...`` RL episodes and after the last (:mod:`crowdnav_pz.agents.train`).
-From it, per learning (:func:`learning_scores`):
+scenarios after ``0, K, 2K, ...`` RL episodes and after the last
+(:mod:`crowdnav_pz.agents.training.train`). From it, per learning (:func:`learning_scores`):
 
 * ``auc``: the area under the success curve over ``[0, budget]`` RL episodes (trapezoids between
   evaluation points), divided by ``budget``: in ``[0, 1]``, 1 for a learning that succeeds
@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crowdnav_pz.agents.rundir import read_eval_csv
+from crowdnav_pz.agents.training.rundir import read_eval_csv
 from crowdnav_pz.numbers import bounded_int
 
 REACH_LEVELS: tuple[float, ...] = (0.5, 0.9)

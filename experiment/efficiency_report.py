@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_pz.agents.rundir import EVAL_FILE
+from crowdnav_pz.agents.training.rundir import EVAL_FILE
 from crowdnav_pz.experiment.efficiency import (
     CONFIDENCE,
     EvalCurve,

@@ -4,7 +4,7 @@ The experiment (SPEC, "The experiment to reproduce"): the methods of
 :mod:`crowdnav_pz.experiment.methods` (by default CADRL, CADRL+DTA and CADRL+NRS), ``learnings``
 learnings each (seeds ``0 .. learnings - 1``) in the paper's world (or another: ``scenario``,
 ``num_humans``, ``reward``), with the paper's budget
-(:class:`~crowdnav_pz.agents.config.TrainConfig`'s defaults) unless overridden.
+(:class:`~crowdnav_pz.agents.training.settings.TrainConfig`'s defaults) unless overridden.
 
 * :class:`ExperimentConfig`: what to run (methods, learnings, budget); recorded, and a resume
   with other settings is refused;
@@ -29,7 +29,7 @@ Layout of the experiment directory ``out``:
   differ from the paper's; ``aggregation`` holds the defaults of later resumed aggregations (a
   resume may pass others);
 * ``runs/<method>_seed<S>/``: one ordinary run directory per learning
-  (:mod:`crowdnav_pz.agents.rundir`), exactly what ``crowdnav-pz train --shaping <method>
+  (:mod:`crowdnav_pz.agents.training.rundir`), exactly what ``crowdnav-pz train --shaping <method>
   --seed S`` makes; a method ``dta+OPTION`` is ``--shaping dta`` with that option switched;
 * the tables and curves of :mod:`crowdnav_pz.experiment.reports`.
 """
@@ -45,8 +45,8 @@ from types import MappingProxyType
 from typing import Any
 
 from crowdnav_pz import __version__
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.presets import check_preset, preset_shaping_options
+from crowdnav_pz.agents.training.presets import check_preset, preset_shaping_options
+from crowdnav_pz.agents.training.settings import TrainConfig
 from crowdnav_pz.config import CrowdNavConfig
 from crowdnav_pz.experiment.methods import PAPER_METHODS, parse_method
 from crowdnav_pz.files.atomic import holds_files

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.config import PHASE_TEST, episode_seed, human_policy
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.evaluation import greedy_actors
-from crowdnav_pz.experiment.runs import load_trained_run
+from crowdnav_pz.agents.training.evaluation import greedy_actors
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import PHASE_TEST, episode_seed, human_policy
+from crowdnav_pz.experiment.trained_runs import load_trained_run
 from crowdnav_pz.files.atomic import check_output_directory, remove_stale_temporaries
 from crowdnav_pz.numbers import bounded_int
 

@@ -10,10 +10,10 @@ from pathlib import Path
 from typing import Any
 
 from crowdnav_pz import ROBOT, human_name
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import Shaper
-from crowdnav_pz.agents.rundir import CHECKPOINT_FILE, check_checkpoint, read_torch
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.training.play import Shaper
+from crowdnav_pz.agents.training.rundir import CHECKPOINT_FILE, check_checkpoint, read_torch
+from crowdnav_pz.agents.training.settings import TrainConfig
 from crowdnav_pz.shaping import (
     Subgoal,
     SubgoalSeries,

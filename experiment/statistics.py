@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_pz.agents.rundir import (
+from crowdnav_pz.agents.training.rundir import (
     EPISODES_FILE,
     EVALUATION_FILE,
     read_episodes,
@@ -206,8 +206,8 @@ class Aggregate:
     comparisons: tuple[Comparison, ...] = ()
     """Every ordered pair of methods, paired by seed (:mod:`crowdnav_pz.experiment.comparisons`)."""
     preset: str = "paper"
-    """The learnings' preset (:mod:`crowdnav_pz.agents.presets`), named in the table's notes
-    unless it is ``paper``."""
+    """The learnings' preset (:mod:`crowdnav_pz.agents.training.presets`), named in the table's
+    notes unless it is ``paper``."""
 
 
 def aggregate(

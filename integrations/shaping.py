@@ -41,7 +41,7 @@ from gymnasium.vector import AutoresetMode, VectorWrapper
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from crowdnav_pz import ROBOT
-from crowdnav_pz.agents.episodes import human_outcome, shaper_outcome
+from crowdnav_pz.agents.training.play import human_outcome, shaper_outcome
 from crowdnav_pz.shaping import SHAPING_METHODS, DTAShaper, SeriesShaper, make_shaper
 from crowdnav_pz.shaping.distance import GoalDistanceShaper
 from crowdnav_pz.wrappers import outcome_name
@@ -257,7 +257,7 @@ class ShapedParallelEnv(BaseParallelWrapper):
 
     A human's episode ends when it reaches its goal (the env parks it) or with the robot's;
     its shaper is told ``success``, ``collision`` (if it was in the robot's collision) or
-    ``timeout`` (:func:`crowdnav_pz.agents.episodes.human_outcome`, as the CADRL trainer).
+    ``timeout`` (:func:`crowdnav_pz.agents.training.play.human_outcome`, as the CADRL trainer).
     ``infos[agent]`` gains ``env_reward`` and ``shaping`` for every shaped agent.
 
     Args:

@@ -10,7 +10,7 @@
 #
 # Modules: shaping (shaping/), rewards (crowdnav_pz/rewards.py), geometry
 # (crowdnav_pz/geometry.py), transition (crowdnav_pz/transition.py), solver (the ORCA kernels,
-# agents/orca/solver.py).
+# agents/policies/orca/solver.py).
 #
 # mutmut imports the mutated code from a folder of its own, by file path; this repository's
 # folders install beneath crowdnav_pz (pyproject's package-dir), so each run first lays the
@@ -58,7 +58,7 @@ mutated() {
         rewards) echo '"crowdnav_pz/rewards.py"' ;;
         geometry) echo '"crowdnav_pz/geometry.py"' ;;
         transition) echo '"crowdnav_pz/transition.py"' ;;
-        solver) echo '"crowdnav_pz/agents/orca/solver.py"' ;;
+        solver) echo '"crowdnav_pz/agents/policies/orca/solver.py"' ;;
     esac
 }
 tests() {
@@ -90,7 +90,7 @@ stage() {
     done
     cp -rp tests "$dir/tests"
     find "$dir" -name __pycache__ -prune -exec rm -rf {} +
-    ls "$dir"/crowdnav_pz/agents/orca/_compiled*.so >/dev/null 2>&1 \
+    ls "$dir"/crowdnav_pz/agents/policies/orca/_compiled*.so >/dev/null 2>&1 \
         || echo "note: the compiled ORCA loop is not built; ORCA runs on numpy alone" >&2
     cat > "$dir/pyproject.toml" <<EOF
 # Written by scripts/mutation.sh for the mutation run of '$module'.

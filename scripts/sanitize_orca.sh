@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The compiled ORCA loop under AddressSanitizer and UndefinedBehaviorSanitizer (not the default
-# build, not in CI): builds agents/orca/_compiled.c with -fsanitize=address,undefined into a
+# build, not in CI): builds agents/policies/orca/_compiled.c with -fsanitize=address,undefined into a
 # temporary folder, then runs scripts/sanitize_orca_fuzz.py (hypothesis: the compiled loop
 # against the numpy kernels, and hostile direct calls) with that build loaded and libasan
 # preloaded into Python, and optionally the ORCA test files with the same build.
@@ -39,7 +39,7 @@ MODULE=$BUILD/_compiled$SUFFIX
 # to an integer or float that cannot hold it); every finding is fatal (-fno-sanitize-recover).
 "$CC" -shared -fPIC -O2 -g -ffp-contract=off -fno-fast-math -fno-omit-frame-pointer \
     -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -Wall -Wextra \
-    -I"$INCLUDE" agents/orca/_compiled.c -o "$MODULE" -lm
+    -I"$INCLUDE" agents/policies/orca/_compiled.c -o "$MODULE" -lm
 echo "built $MODULE with -fsanitize=address,undefined,float-cast-overflow ($("$CC" --version | head -1))"
 
 LIBASAN=$("$CC" -print-file-name=libasan.so)

@@ -1,6 +1,6 @@
 """Fuzz ORCAPolicy's compiled loop against the numpy kernels, meant to run under ASan/UBSan.
 
-Run by ``scripts/sanitize_orca.sh``, which builds ``agents/orca/_compiled.c`` with
+Run by ``scripts/sanitize_orca.sh``, which builds ``agents/policies/orca/_compiled.c`` with
 ``-fsanitize=address,undefined`` into a temporary folder and starts this script with
 ``LD_PRELOAD`` of libasan; this script loads that build in place of the installed one
 (``--module PATH``) and checks, with hypothesis drawing the inputs:
@@ -36,8 +36,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.orca import policy as orca_policy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import policy as orca_policy
 
 COUNTS: dict[str, int] = {"policy": 0, "raw": 0, "rows": 0, "nan_rows": 0, "refused": 0}
 MISMATCHES: list[str] = []
@@ -197,7 +197,9 @@ def check_raw(arguments: tuple[object, int, bytes, object]) -> None:
 
 def load(path: Path) -> ModuleType:
     """The sanitized build at ``path``, installed as the policy's compiled loop."""
-    spec = importlib.util.spec_from_file_location("crowdnav_pz.agents.orca._compiled", path)
+    spec = importlib.util.spec_from_file_location(
+        "crowdnav_pz.agents.policies.orca._compiled", path
+    )
     assert spec is not None and spec.loader is not None, path
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

@@ -9,10 +9,10 @@ import os
 
 import pytest
 
-from crowdnav_pz.agents.orca import policy as orca_policy
+from crowdnav_pz.agents.policies.orca import policy as orca_policy
 
 PATH = os.environ["CROWDNAV_PZ_COMPILED_ORCA"]
-_spec = importlib.util.spec_from_file_location("crowdnav_pz.agents.orca._compiled", PATH)
+_spec = importlib.util.spec_from_file_location("crowdnav_pz.agents.policies.orca._compiled", PATH)
 assert _spec is not None and _spec.loader is not None, PATH
 SANITIZED = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(SANITIZED)

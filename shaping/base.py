@@ -1,7 +1,7 @@
 """The episode bookkeeping shared by every shaper, and the ``none`` shaper.
 
 Every shaper derives from :class:`SeriesShaper`, whose lifecycle is the protocol the learner
-calls (``crowdnav_pz.agents.episodes.Shaper`` names it)::
+calls (``crowdnav_pz.agents.training.play.Shaper`` names it)::
 
     reset(observation)                                   # first robot observation s_0
     step(observation, reward, next_observation, done, *, outcome=None) -> F

@@ -17,7 +17,7 @@ import pytest
 from support import load_example
 
 import crowdnav_pz
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")

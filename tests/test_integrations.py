@@ -12,8 +12,8 @@ from support import load_example
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT_NAV_ID
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.vector import RobotNavVectorEnv
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.views.vector_envs import RobotNavVectorEnv
 from crowdnav_pz.integrations.shaping import ShapedReward, ShapedRewardVector, shaper_factory
 from crowdnav_pz.shaping import make_shaper
 from crowdnav_pz.shaping.distance import GoalDistanceShaper
@@ -374,7 +374,7 @@ def test_the_vector_wrapper_keeps_its_own_copy_of_the_observations():
 
 @pytest.mark.parametrize("method", ["dta", "nrs"])
 def test_parallel_wrapper_shapes_each_chosen_agent_with_its_own_shaper(method):
-    from crowdnav_pz.agents.episodes import human_outcome, shaper_outcome
+    from crowdnav_pz.agents.training.play import human_outcome, shaper_outcome
     from crowdnav_pz.integrations.shaping import ShapedParallelEnv
 
     shaped_agents = ("robot_0", "human_1")

@@ -190,6 +190,6 @@ def test_the_layering_reads_every_module() -> None:
     # the test above sees what it should: every package has modules, and a known edge is found
     for package in OURS:
         assert any(_package_of(module) == package for module in MODULES), package
-    assert "crowdnav_pz.agents.cadrl" in _imports(MODULES["crowdnav_pz.agents.train"]) | {
-        m for m in _imports(MODULES["crowdnav_pz.agents.learner"])
-    }
+    assert "crowdnav_pz.agents.policies.cadrl" in _imports(
+        MODULES["crowdnav_pz.agents.training.train"]
+    ) | {m for m in _imports(MODULES["crowdnav_pz.agents.training.learner"])}

@@ -1,8 +1,9 @@
 """One import name: the wheel and the editable install expose ``crowdnav_pz`` and nothing else.
 
-The repository keeps the top-level folders ``agents/``, ``shaping/``, ``viz/``, ``cli/`` and
-``benchmarks/``; installed, they are ``crowdnav_pz.agents``, ``crowdnav_pz.shaping``,
-``crowdnav_pz.viz``, ``crowdnav_pz.cli`` and ``crowdnav_pz.benchmarks``.
+The repository keeps the top-level folders ``agents/`` (with its sub-packages ``policies/``,
+``views/``, ``training/``), ``shaping/``, ``viz/``, ``cli/`` and ``benchmarks/``; installed, they
+are ``crowdnav_pz.agents``, ``crowdnav_pz.shaping``, ``crowdnav_pz.viz``, ``crowdnav_pz.cli`` and
+``crowdnav_pz.benchmarks``.
 """
 
 from __future__ import annotations
@@ -30,10 +31,10 @@ PROBE = """
 import importlib.util, json, sys
 names = {generic!r}
 found = {{name: getattr(importlib.util.find_spec(name), "origin", None) for name in names}}
-import crowdnav_pz.agents.cadrl, crowdnav_pz.shaping.dta, crowdnav_pz.viz.rrd
+import crowdnav_pz.agents.policies.cadrl, crowdnav_pz.shaping.dta, crowdnav_pz.viz.rrd
 import crowdnav_pz.cli.main, crowdnav_pz.benchmarks.suite, gymnasium
-modules = [crowdnav_pz, crowdnav_pz.agents.cadrl, crowdnav_pz.shaping.dta, crowdnav_pz.viz.rrd,
-           crowdnav_pz.cli.main, crowdnav_pz.benchmarks.suite]
+modules = [crowdnav_pz, crowdnav_pz.agents.policies.cadrl, crowdnav_pz.shaping.dta,
+           crowdnav_pz.viz.rrd, crowdnav_pz.cli.main, crowdnav_pz.benchmarks.suite]
 view = gymnasium.spec("crowdnav_pz/RobotNav-v0").make().unwrapped
 json.dump({{"found": found, "files": [m.__file__ for m in modules],
            "view": type(view).__module__}}, sys.stdout)
@@ -62,10 +63,10 @@ def test_editable_install_exposes_only_crowdnav_pz(tmp_path: Path) -> None:
     _outside_the_repository(probe["found"])
     for name in ("agents", "shaping", "viz", "crowdnav_pz_cli"):
         assert probe["found"][name] is None, name
-    expected = ["crowdnav_pz/__init__.py", "agents/cadrl.py", "shaping/dta.py", "viz/rrd.py",
-                "cli/main.py", "benchmarks/suite.py"]  # fmt: skip
+    expected = ["crowdnav_pz/__init__.py", "agents/policies/cadrl.py", "shaping/dta.py",
+                "viz/rrd.py", "cli/main.py", "benchmarks/suite.py"]  # fmt: skip
     assert probe["files"] == [str(ROOT / path) for path in expected]
-    assert probe["view"] == "crowdnav_pz.agents.views"
+    assert probe["view"] == "crowdnav_pz.agents.views.envs"
 
 
 def test_every_package_folder_is_listed_for_the_wheel() -> None:
@@ -117,4 +118,4 @@ def test_wheel_installs_one_top_level_import(tmp_path: Path) -> None:
     _outside_the_repository(probe["found"])
     for file in probe["files"]:
         assert site in Path(file).parents, file
-    assert probe["view"] == "crowdnav_pz.agents.views"
+    assert probe["view"] == "crowdnav_pz.agents.views.envs"

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from crowdnav_pz import CrowdNavConfig, RewardConfig, parallel_env
-from crowdnav_pz.agents.cadrl import (
+from crowdnav_pz.agents.policies.cadrl import (
     CADRLPolicy,
     ValueNetwork,
     action_speeds,
@@ -20,10 +20,10 @@ from crowdnav_pz.agents.cadrl import (
     rotate,
     rotated_state,
 )
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.learner import Learner
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.sgd import ValueLearner
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.learner import Learner
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.sgd import ValueLearner
 from crowdnav_pz.geometry import as_complex
 from crowdnav_pz.observation import build_observations
 from crowdnav_pz.transition import step_outcome

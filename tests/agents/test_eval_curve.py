@@ -13,8 +13,11 @@ import torch
 from support import run_cli
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy, ValueNetwork
-from crowdnav_pz.agents.config import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy, ValueNetwork
+from crowdnav_pz.agents.training.evaluation import evaluate_batched, play_batch
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.rundir import EVAL_COLUMNS, read_eval_csv
+from crowdnav_pz.agents.training.settings import (
     PHASE_IL,
     PHASE_RL,
     PHASE_TEST,
@@ -22,12 +25,9 @@ from crowdnav_pz.agents.config import (
     episode_seed,
     eval_seeds,
     human_policy,
-    make_policy,
+    make_robot_policy,
 )
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.evaluation import evaluate_batched, play_batch
-from crowdnav_pz.agents.rundir import EVAL_COLUMNS, read_eval_csv
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_shaper
 
@@ -114,17 +114,17 @@ def test_batched_episodes_equal_sequential_ones_bit_for_bit(world: dict, train: 
             parameter.copy_(torch.randn(parameter.shape, generator=generator) * 0.3)
     seeds = [episode_seed(11, 4, k) for k in range(7)]
     humans = human_policy(config)
-    batched = play_batch(make_policy(config, network), config, seeds, humans, learned={})
+    batched = play_batch(make_robot_policy(config, network), config, seeds, humans, learned={})
     env = parallel_env(config.world)
     for seed, episode in zip(seeds, batched, strict=True):
-        policy = make_policy(config, network)
+        policy = make_robot_policy(config, network)
         greedy = lambda o, w, p=policy: p.act(o, world_state=w)  # noqa: E731
         alone = play_episode(env, greedy, human_policy(config), seed)
         assert episode.outcome == alone.outcome
         np.testing.assert_array_equal(episode.observations, alone.observations)
         np.testing.assert_array_equal(episode.rewards, alone.rewards)
         np.testing.assert_array_equal(episode.d_min, alone.d_min)
-    metrics = evaluate_batched(make_policy(config, network), config, seeds, humans)
+    metrics = evaluate_batched(make_robot_policy(config, network), config, seeds, humans)
     assert metrics["episodes"] == len(seeds)
 
 
@@ -132,14 +132,14 @@ def test_batched_episodes_equal_sequential_ones_bit_for_bit(world: dict, train: 
 def test_act_batch_is_act_row_by_row(rows: int) -> None:
     config = _config(4, scenario="circle_crossing", num_humans=4)
     network = ValueNetwork()
-    policy: CADRLPolicy = make_policy(config, network)
+    policy: CADRLPolicy = make_robot_policy(config, network)
     env = parallel_env(config.world)
     observations = []
     for seed in range(rows):
         observation, _ = env.reset(seed=seed)
         observations.append(observation["robot_0"])
     batch = np.stack(observations)
-    expected = np.stack([make_policy(config, network).act(row) for row in batch])
+    expected = np.stack([make_robot_policy(config, network).act(row) for row in batch])
     np.testing.assert_array_equal(policy.act_batch(batch), expected)
 
 

@@ -19,7 +19,12 @@ from hardening_support import INVALID, VALID, action_value, nonfinite
 from hypothesis import assume, example, given, note, settings
 from hypothesis import strategies as st
 
-from crowdnav_pz.agents.orca import LP3_SPEED_TOLERANCE, RADIUS_MARGIN, ORCAPolicy, orca_velocities
+from crowdnav_pz.agents.policies.orca import (
+    LP3_SPEED_TOLERANCE,
+    RADIUS_MARGIN,
+    ORCAPolicy,
+    orca_velocities,
+)
 from crowdnav_pz.observation import build_observations
 
 # --------------------------------------------------------------------------- the views
@@ -38,7 +43,7 @@ def test_single_agent_views_refuse_bad_actions_and_stay_usable(
     """Property: the Gymnasium views (``RobotNavEnv``, ``HumanNavEnv``) refuse exactly the
     actions the parallel env refuses, with a ValueError naming the action, without moving the
     world; accepted actions give a finite observation in the space and a finite reward."""
-    from crowdnav_pz.agents.views import HumanNavEnv, RobotNavEnv
+    from crowdnav_pz.agents.views.envs import HumanNavEnv, RobotNavEnv
 
     cls = RobotNavEnv if view == "robot" else HumanNavEnv
     env = cls(scenario="circle_crossing", num_humans=2, robot_kinematics=kinematics)

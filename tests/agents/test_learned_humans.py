@@ -13,12 +13,17 @@ import torch
 from support import TINY_TRAIN, file_bytes, run_cli
 
 from crowdnav_pz import CrowdNavConfig, parallel_env
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, human_outcome, play_episode
-from crowdnav_pz.agents.evaluation import evaluate_policy
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.rundir import CSV_COLUMNS, csv_columns, load_human_policies, load_run
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.evaluation import evaluate_policy
+from crowdnav_pz.agents.training.play import HUMAN_OUTCOMES, human_outcome, play_episode
+from crowdnav_pz.agents.training.rundir import (
+    CSV_COLUMNS,
+    csv_columns,
+    load_human_policies,
+    load_run,
+)
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_human_shapers, build_shaper, human_series
 

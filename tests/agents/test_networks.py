@@ -10,26 +10,26 @@ import pytest
 import torch
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy, joint_states, observation_values, rotate
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.learner import Learner
-from crowdnav_pz.agents.mlp import MLPValueNetwork
-from crowdnav_pz.agents.networks import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy, joint_states, observation_values, rotate
+from crowdnav_pz.agents.policies.mlp import MLPValueNetwork
+from crowdnav_pz.agents.policies.networks import (
     NETWORKS,
     check_network,
     make_network,
     network_values,
     register_network,
 )
-from crowdnav_pz.agents.rundir import (
+from crowdnav_pz.agents.training.learner import Learner
+from crowdnav_pz.agents.training.rundir import (
     CHECKPOINT_FILE,
     MODEL_FILE,
     check_checkpoint,
     load_run,
     read_torch,
 )
-from crowdnav_pz.agents.sgd import AutogradLearner, ValueLearner, make_learner
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.sgd import AutogradLearner, ValueLearner, make_learner
+from crowdnav_pz.agents.training.train import Trainer
 
 
 class MeanPairNetwork(torch.nn.Module):
@@ -54,7 +54,7 @@ def _build(config: TrainConfig, generator: torch.Generator | None) -> MeanPairNe
 @pytest.fixture
 def mean_pair(monkeypatch: pytest.MonkeyPatch) -> str:
     """``mean_pair`` registered for one test (the registry is restored after it)."""
-    monkeypatch.setattr("crowdnav_pz.agents.networks.NETWORKS", dict(NETWORKS))
+    monkeypatch.setattr("crowdnav_pz.agents.policies.networks.NETWORKS", dict(NETWORKS))
     register_network("mean_pair", _build)
     return "mean_pair"
 

@@ -1,4 +1,5 @@
-"""Tests of the numpy ORCA (``crowdnav_pz.agents.orca``) against RVO2 itself and on behaviours.
+"""Tests of the numpy ORCA (``crowdnav_pz.agents.policies.orca``) against RVO2 itself and on
+behaviours.
 
 The oracle is ``pyrvo`` (RVO2-Library 2.x wrapped for Python; a test-only dependency,
 ``pip install --no-deps pyrvo==0.4.3``), driven the way CrowdNav's ``ORCA.predict`` drives its
@@ -18,7 +19,7 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from crowdnav_pz.agents.orca import (
+from crowdnav_pz.agents.policies.orca import (
     LP3_SPEED_TOLERANCE,
     RADIUS_MARGIN,
     OrcaLines,

@@ -1,6 +1,6 @@
 """ORCAPolicy's compiled decision loop equals the numpy kernels bit for bit.
 
-``act`` and ``act_batch`` take the compiled loop (agents/orca/_compiled.c) for float32
+``act`` and ``act_batch`` take the compiled loop (agents/policies/orca/_compiled.c) for float32
 C-contiguous observations; ``_act_batch_numpy`` is the numpy path they replace. Every
 comparison is of the bits (sign of zero included), over states that reach every branch:
 legs and cut-off circles, overlaps, a degenerate ``w``, neighbours out of range and beyond
@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.orca import policy as orca_policy
-from crowdnav_pz.agents.orca.api import MAX_NEIGHBORS
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import policy as orca_policy
+from crowdnav_pz.agents.policies.orca.api import MAX_NEIGHBORS
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -61,7 +61,7 @@ POLICIES = [
 def test_the_compiled_loop_is_built() -> None:
     # pyproject's build compiles it wherever a C compiler is present, as on every CI machine;
     # without it ORCAPolicy still works (the numpy path), only slower
-    assert orca_policy.COMPILED, "agents/orca/_compiled.c was not built (no C compiler?)"
+    assert orca_policy.COMPILED, "agents/policies/orca/_compiled.c was not built (no C compiler?)"
 
 
 def policy_id(params: dict) -> str:

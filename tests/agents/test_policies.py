@@ -9,10 +9,8 @@ import pytest
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT, CrowdNavConfig
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.policies import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.policies.driver import (
     POLICY_NAMES,
     Policy,
     PolicyDriver,
@@ -20,6 +18,8 @@ from crowdnav_pz.agents.policies import (
     load_policy,
     make_policy,
 )
+from crowdnav_pz.agents.policies.linear import LinearPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
 
 @pytest.fixture(scope="module")

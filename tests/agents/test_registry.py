@@ -1,5 +1,5 @@
-"""The policy registry (``crowdnav_pz.agents.registry``): one list of named fixed policies that
-the settings, the CLI, the views and the driver read; a policy registered later is usable
+"""The policy registry (``crowdnav_pz.agents.policies.registry``): one list of named fixed policies
+that the settings, the CLI, the views and the driver read; a policy registered later is usable
 everywhere without another change."""
 
 from __future__ import annotations
@@ -13,13 +13,13 @@ import pytest
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT, CrowdNavConfig
-from crowdnav_pz.agents import registry
-from crowdnav_pz.agents.config import HUMAN_POLICIES, TrainConfig, human_policy
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
-from crowdnav_pz.agents.registry import PolicyClass, RegisteredNames, register_policy
+from crowdnav_pz.agents.policies import registry
+from crowdnav_pz.agents.policies.driver import POLICY_NAMES, Policy, PolicyDriver, make_policy
+from crowdnav_pz.agents.policies.linear import LinearPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.registry import PolicyClass, RegisteredNames, register_policy
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.settings import HUMAN_POLICIES, TrainConfig, human_policy
 from crowdnav_pz.cli import rollout
 from crowdnav_pz.cli.main import build_parser, main
 
@@ -116,7 +116,7 @@ def test_register_refuses_taken_and_bad_names(name: object) -> None:
 
 def test_register_refuses_a_factory_that_is_not_callable() -> None:
     with pytest.raises(ValueError, match="'nothing' must be callable"):
-        register_policy("nothing", "crowdnav_pz.agents.orca")  # type: ignore[arg-type]
+        register_policy("nothing", "crowdnav_pz.agents.policies.orca")  # type: ignore[arg-type]
     assert "nothing" not in registry.POLICIES
 
 

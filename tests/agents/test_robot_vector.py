@@ -10,7 +10,7 @@ from gymnasium.vector.utils import batch_space
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT_NAV_ID
-from crowdnav_pz.agents.vector import RobotNavVectorEnv
+from crowdnav_pz.agents.views.vector_envs import RobotNavVectorEnv
 
 WORLDS = [
     {},

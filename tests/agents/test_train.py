@@ -15,10 +15,10 @@ import torch
 from support import TINY_TRAIN, file_bytes, run_cli
 
 from crowdnav_pz import CrowdNavConfig
-from crowdnav_pz.agents.cadrl import ValueNetwork
-from crowdnav_pz.agents.config import TrainConfig, make_policy
-from crowdnav_pz.agents.evaluation import evaluate_policy
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.policies.cadrl import ValueNetwork
+from crowdnav_pz.agents.training.evaluation import evaluate_policy
+from crowdnav_pz.agents.training.settings import TrainConfig, make_robot_policy
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.shapers import build_shaper
 
@@ -190,9 +190,9 @@ def test_shaped_run_is_deterministic_and_resumes_exactly(tmp_path):
 
 def test_shaping_never_changes_the_reported_reward():
     from crowdnav_pz import parallel_env
-    from crowdnav_pz.agents.episodes import play_episode
-    from crowdnav_pz.agents.linear import LinearPolicy
-    from crowdnav_pz.agents.orca import ORCAPolicy
+    from crowdnav_pz.agents.policies.linear import LinearPolicy
+    from crowdnav_pz.agents.policies.orca import ORCAPolicy
+    from crowdnav_pz.agents.training.play import play_episode
     from crowdnav_pz.shaping import make_shaper
 
     env = parallel_env()
@@ -228,7 +228,7 @@ def test_evaluation_reuses_identical_episodes_exactly(scenario, humans):
     world = CrowdNavConfig(scenario=scenario, num_humans=humans)
     config = TrainConfig(world=world, seed=3)
     network = ValueNetwork(torch.Generator().manual_seed(5))
-    policy = make_policy(config, network)
+    policy = make_robot_policy(config, network)
     reused = evaluate_policy(policy, config, 6)
     replayed = evaluate_policy(policy, config, 6, reuse=False)
     assert reused == replayed

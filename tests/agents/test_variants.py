@@ -17,10 +17,10 @@ import torch
 from support import TINY_TRAIN, file_bytes, run_cli
 
 from crowdnav_pz import CrowdNavConfig
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import returns_to_go
-from crowdnav_pz.agents.presets import PRESET_NAMES, PRESETS, preset_shaping_options
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.play import returns_to_go
+from crowdnav_pz.agents.training.presets import PRESET_NAMES, PRESETS, preset_shaping_options
+from crowdnav_pz.agents.training.settings import TrainConfig
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.plan import ExperimentConfig
 from crowdnav_pz.experiment.shapers import build_shaper

@@ -1,4 +1,4 @@
-"""The Gymnasium single-agent views RobotNav and HumanNav (``crowdnav_pz.agents.views``)."""
+"""The Gymnasium single-agent views RobotNav and HumanNav (``crowdnav_pz.agents.views.envs``)."""
 
 from __future__ import annotations
 
@@ -16,10 +16,10 @@ from gymnasium.utils.env_checker import check_env
 
 import crowdnav_pz
 from crowdnav_pz import ROBOT
-from crowdnav_pz.agents.linear import LinearPolicy
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.policies import load_policy
-from crowdnav_pz.agents.views import HUMAN_NAV_ID, ROBOT_NAV_ID, HumanNavEnv, RobotNavEnv
+from crowdnav_pz.agents.policies.driver import load_policy
+from crowdnav_pz.agents.policies.linear import LinearPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.views.envs import HUMAN_NAV_ID, ROBOT_NAV_ID, HumanNavEnv, RobotNavEnv
 
 WORLDS: list[dict[str, Any]] = [
     {},
@@ -74,8 +74,8 @@ def test_import_registers_the_views_without_importing_agents_or_torch() -> None:
         "assert 'torch' not in sys.modules, sorted(sys.modules)"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-    assert gymnasium.spec(ROBOT_NAV_ID).entry_point == "crowdnav_pz.agents.views:RobotNavEnv"
-    assert gymnasium.spec(HUMAN_NAV_ID).entry_point == "crowdnav_pz.agents.views:HumanNavEnv"
+    assert gymnasium.spec(ROBOT_NAV_ID).entry_point == "crowdnav_pz.agents.views.envs:RobotNavEnv"
+    assert gymnasium.spec(HUMAN_NAV_ID).entry_point == "crowdnav_pz.agents.views.envs:HumanNavEnv"
 
 
 # ---------------------------------------------------------------------------- Gymnasium's checker

@@ -39,17 +39,17 @@ import torch
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-import crowdnav_pz.agents.train
+import crowdnav_pz.agents.training.train
 import crowdnav_pz.cli.record
 import crowdnav_pz.cli.reproduce
 import crowdnav_pz.experiment.recording
 import crowdnav_pz.experiment.runner
 from crowdnav_pz import __version__, parallel_env
-from crowdnav_pz.agents.cadrl import ValueNetwork
-from crowdnav_pz.agents.config import MAX_COUNT, TrainConfig
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.rundir import write_torch
+from crowdnav_pz.agents.policies.cadrl import ValueNetwork
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.rundir import write_torch
+from crowdnav_pz.agents.training.settings import MAX_COUNT, TrainConfig
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments
@@ -189,9 +189,9 @@ def guards() -> Iterator[None]:
 
     with pytest.MonkeyPatch.context() as patch:
         for name in ("imitate", "reinforce", "test", "_restore"):
-            patch.setattr(crowdnav_pz.agents.train.Trainer, name, refuse)
-        patch.setattr(crowdnav_pz.agents.train.EpisodeCache, "play", refuse)
-        patch.setattr(crowdnav_pz.agents.train, "play_episode", refuse)
+            patch.setattr(crowdnav_pz.agents.training.train.Trainer, name, refuse)
+        patch.setattr(crowdnav_pz.agents.training.train.EpisodeCache, "play", refuse)
+        patch.setattr(crowdnav_pz.agents.training.train, "play_episode", refuse)
         patch.setattr(crowdnav_pz.experiment.recording, "play_episode", refuse)
         # the command imports it when it runs (lazily: --help must not load torch)
         patch.setattr(crowdnav_pz.experiment.runner, "run_experiment", refuse)
@@ -725,7 +725,7 @@ TRAIN_PIECES: dict[str, PieceMaker] = {
         "run", True, il_epochs=st.integers(0, MAX_COUNT).filter(lambda n: n != 7).map(str)
     ),
     # FOUND (fixed): --out below a regular file passes every check, then the mkdir in
-    # agents/train.py:Trainer._prepare_directory raises NotADirectoryError, which main()
+    # agents/training/train.py:Trainer._prepare_directory raises NotADirectoryError, which main()
     # reports with exit 1 (an OSError "of the machine") instead of rejecting --out (exit 2).
     "out:under_a_file": _out("afile/sub", False),
     **{f"out:{name}": _out(name, False) for name in TRAIN_DAMAGED_RUNS},
@@ -775,7 +775,7 @@ TRAIN_SECTIONS = st.one_of(
 @given(section=TRAIN_SECTIONS, command=st.sampled_from(["train", "evaluate", "record"]))
 # FOUND (fixed): TypeError escapes TrainConfig.from_dict (RewardConfig(**"paper"), dict(None)) on
 # `train --resume` via cli/train.py:config_from_arguments (evaluate and record
-# wrap it: agents/rundir.py:load_run); other bad sections give messages without the file
+# wrap it: agents/training/rundir.py:load_run); other bad sections give messages without the file
 # ("unknown training setting(s): x", "dictionary update sequence element #0 ...").
 @example(section={"world": {"reward": "paper"}}, command="train")
 @example(section={"world": None}, command="train")
@@ -818,7 +818,7 @@ BAD_RUNS = (
     "run_cfg_bad_world",
     "run_model_garbage",
     # FOUND (fixed): torch's load_state_dict text goes into the message, so it spans several lines
-    # (agents/rundir.py:load_run: "does not fit the value network (Error(s) ...\n\t...)").
+    # (agents/training/rundir.py:load_run: "does not fit the value network (Error(s) ...\n\t...)").
     "run_model_wrong",
     "run_model_list",
     "run_bad_checkpoint",
@@ -1159,7 +1159,7 @@ FOUND_BUGS = [
         id="rollout-huge-num-humans",
     ),
     # TrainConfig accepts any capacity and Trainer.__init__ allocates the replay memory up
-    # front (agents/replay.py:ReplayMemory): MemoryError escapes, before --out is looked at
+    # front (agents/training/replay.py:ReplayMemory): MemoryError escapes, before --out is looked at
     pytest.param(
         ["train", "--out", f"{ARENA}/fresh", "--capacity", "1000000000000"],
         ["capacity"],
@@ -1171,7 +1171,7 @@ FOUND_BUGS = [
         ["capacity"],
         id="train-capacity-2**63-message",
     ),
-    # agents/train.py:Trainer._prepare_directory: mkdir's NotADirectoryError, exit 1
+    # agents/training/train.py:Trainer._prepare_directory: mkdir's NotADirectoryError, exit 1
     pytest.param(
         ["train", "--out", f"{ARENA}/afile/sub"], [f"{ARENA}/afile"], id="train-out-under-file"
     ),
@@ -1196,7 +1196,7 @@ FOUND_BUGS = [
         [f"{ARENA}/run_cfg_bad_value"],
         id="train-resume-bad-stored-value-message",
     ),
-    # agents/rundir.py:load_run: a multi-line message (torch's load_state_dict error text)
+    # agents/training/rundir.py:load_run: a multi-line message (torch's load_state_dict error text)
     pytest.param(
         ["evaluate", f"{ARENA}/run_model_wrong"],
         [f"{ARENA}/run_model_wrong"],

@@ -9,7 +9,7 @@ import dataclasses
 import pytest
 
 from crowdnav_pz import CrowdNavConfig
-from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.training.settings import TrainConfig
 from crowdnav_pz.cli.main import build_parser
 from crowdnav_pz.cli.options import field_docs, field_help, option_name
 from crowdnav_pz.cli.train import (

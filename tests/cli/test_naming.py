@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from crowdnav_pz.agents.config import TrainConfig
+from crowdnav_pz.agents.training.settings import TrainConfig
 from crowdnav_pz.cli.main import build_parser
 
 

@@ -25,7 +25,7 @@ from hypothesis import assume, example, given, note, settings
 from hypothesis import strategies as st
 
 from crowdnav_pz import OUTCOMES, SCENARIOS, RewardConfig, parallel_env
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
 
 # --------------------------------------------------------------------------- helpers

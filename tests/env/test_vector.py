@@ -8,7 +8,7 @@ from gymnasium.vector import AutoresetMode
 
 import crowdnav_pz
 from crowdnav_pz import OUTCOMES
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.vector import CrowdNavVectorEnv, check_autoreset_mode, world_seeds
 
 WORLDS = [

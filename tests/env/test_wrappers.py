@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_pz import OUTCOMES, parallel_env
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.wrappers import BlackDeath, NumericInfos, outcome_code
 
 

@@ -10,9 +10,9 @@ import pytest
 import torch
 
 from crowdnav_pz import ROBOT, parallel_env
-from crowdnav_pz.agents.cadrl import evaluate, joint_states, observation_values, rotate
-from crowdnav_pz.agents.config import PHASE_TEST, episode_seed
-from crowdnav_pz.agents.rundir import load_run, read_episodes
+from crowdnav_pz.agents.policies.cadrl import evaluate, joint_states, observation_values, rotate
+from crowdnav_pz.agents.training.rundir import load_run, read_episodes
+from crowdnav_pz.agents.training.settings import PHASE_TEST, episode_seed
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.diagnosis import (
     DIAGNOSIS_FILES,

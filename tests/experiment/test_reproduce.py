@@ -22,16 +22,16 @@ import pytest
 import torch
 from support import listening_sockets
 
-from crowdnav_pz.agents.config import PHASE_RL, TrainConfig
-from crowdnav_pz.agents.learner import Learner
-from crowdnav_pz.agents.rundir import (
+from crowdnav_pz.agents.training.learner import Learner
+from crowdnav_pz.agents.training.rundir import (
     CHECKPOINT_FORMAT,
     LEARNER_FIELDS,
     csv_columns,
     csv_text,
     write_torch,
 )
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.settings import PHASE_RL, TrainConfig
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import build_parser, main
 from crowdnav_pz.cli.reproduce import args_from_namespace
 from crowdnav_pz.cli.train import config_from_arguments

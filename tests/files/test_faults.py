@@ -22,8 +22,8 @@ from pathlib import Path
 import pytest
 from support import TINY_TRAIN, run_cli
 
-from crowdnav_pz.agents import rundir
-from crowdnav_pz.agents.rundir import read_torch, write_torch
+from crowdnav_pz.agents.training import rundir
+from crowdnav_pz.agents.training.rundir import read_torch, write_torch
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.files.checked_json import read_json, write_json
 from crowdnav_pz.files.faults import ENV_VAR, fault_point, parse_fault

@@ -20,7 +20,7 @@ import pytest
 import torch
 from support import TINY_TRAIN, run_cli
 
-from crowdnav_pz.agents.config import MAX_COUNT
+from crowdnav_pz.agents.training.settings import MAX_COUNT
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.files.checked_json import read_json, write_json
 

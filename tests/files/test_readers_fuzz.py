@@ -40,15 +40,15 @@ from hypothesis import strategies as st
 from support import TINY_TRAIN
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.rundir import (
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
+from crowdnav_pz.agents.training.rundir import (
     load_run,
     load_run_config,
     read_episodes,
     read_evaluation,
 )
-from crowdnav_pz.agents.train import Trainer
+from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.plan import (
     ExperimentConfig,

@@ -21,7 +21,7 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from crowdnav_pz import OUTCOMES, SCENARIOS, parallel_env
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.shaping import DTAShaper, NRSShaper, Subgoal, SubgoalSeries, make_shaper
 
 # --------------------------------------------------------------------------- 4. shaping

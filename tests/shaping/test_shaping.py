@@ -566,10 +566,10 @@ def test_none_shaper_is_zero_but_counts_subgoals():
 
 
 def test_shapers_on_real_env_episodes_through_the_learners_protocol():
-    from crowdnav_pz.agents.episodes import (
+    from crowdnav_pz.agents.policies.linear import LinearPolicy
+    from crowdnav_pz.agents.training.play import (
         play_episode,  # the learner's loop (positional done, no outcome)
     )
-    from crowdnav_pz.agents.linear import LinearPolicy
 
     env = parallel_env()
     walker = LinearPolicy()

@@ -24,8 +24,8 @@ from rerun import any_batch_value
 
 import crowdnav_pz.viz.rrd as rrd
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.viz.recorder import OUTCOMES
 from crowdnav_pz.viz.rrd import EpisodeSummary, inspect_recording, recorded_env

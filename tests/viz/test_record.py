@@ -12,8 +12,8 @@ import pytest
 import rerun as rr
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.episodes import play_episode
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.play import play_episode
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.shaping import make_shaper
 from crowdnav_pz.shaping.subgoals import behind_human
@@ -399,8 +399,8 @@ def test_default_blueprint_is_stored(two_episodes: dict) -> None:
 
 
 def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
-    from crowdnav_pz.agents.config import TrainConfig
-    from crowdnav_pz.agents.train import Trainer, TrainingInterrupted
+    from crowdnav_pz.agents.training.settings import TrainConfig
+    from crowdnav_pz.agents.training.train import Trainer, TrainingInterrupted
     from crowdnav_pz.experiment.recording import training_recorder
 
     config = TrainConfig(seed=4, il_episodes=3, il_epochs=1, episodes=8, test_episodes=1,

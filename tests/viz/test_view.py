@@ -16,7 +16,7 @@ import pytest
 from support import listening_sockets
 
 from crowdnav_pz import parallel_env
-from crowdnav_pz.agents.orca import ORCAPolicy
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.viz.rrd import recorded_env
 from crowdnav_pz.viz.serve import serve_recording

@@ -2,11 +2,11 @@
 
 The robot and every learned human each own one :class:`Learner` (built by
 :meth:`Learner.robot` and :meth:`Learner.human`): a value network (the run's ``network``, built
-by :func:`~crowdnav_pz.agents.networks.make_network`) and its target network, its optimiser
-(:func:`~crowdnav_pz.agents.sgd.make_learner`: the fused SGD for CADRL's MLP), a replay
+by :func:`~crowdnav_pz.agents.policies.networks.make_network`) and its target network, its optimiser
+(:func:`~crowdnav_pz.agents.training.sgd.make_learner`: the fused SGD for CADRL's MLP), a replay
 memory of (rotated joint state, value target) pairs, a ``numpy.random.Generator`` for
 exploration and replay sampling, and a shaper. The training procedure that drives them is
-:class:`crowdnav_pz.agents.train.Trainer`.
+:class:`crowdnav_pz.agents.training.train.Trainer`.
 
 Which episodes are stored: those the agent ends in ``success`` or ``collision``; with
 ``store_timeouts`` also ``timeout`` and ``truncated`` (the robot's episode ended while the
@@ -24,18 +24,18 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import CADRLPolicy, joint_states, rotate
-from crowdnav_pz.agents.config import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy, joint_states, rotate
+from crowdnav_pz.agents.policies.networks import StateValueNetwork, make_network, network_values
+from crowdnav_pz.agents.training.play import NoShaping, Shaper, returns_to_go
+from crowdnav_pz.agents.training.progress import progress_bar
+from crowdnav_pz.agents.training.replay import ReplayMemory
+from crowdnav_pz.agents.training.settings import (
     TrainConfig,
     make_human_policy,
-    make_policy,
+    make_robot_policy,
     seed_of,
 )
-from crowdnav_pz.agents.episodes import NoShaping, Shaper, returns_to_go
-from crowdnav_pz.agents.networks import StateValueNetwork, make_network, network_values
-from crowdnav_pz.agents.progress import progress_bar
-from crowdnav_pz.agents.replay import ReplayMemory
-from crowdnav_pz.agents.sgd import AutogradLearner, ValueLearner, make_learner
+from crowdnav_pz.agents.training.sgd import AutogradLearner, ValueLearner, make_learner
 from crowdnav_pz.config import ROBOT, human_name
 
 STORED_OUTCOMES: tuple[str, ...] = ("success", "collision")
@@ -60,8 +60,9 @@ class Learner:
         agent_index: its row in ``env.world_state`` (the robot is 0, human ``i`` is ``1 + i``).
         network_seed: seed of the ``torch.Generator`` that initialises its network.
         rng: its generator for exploration and replay sampling.
-        make: the policy on a network (:func:`~crowdnav_pz.agents.config.make_policy` or
-            :func:`~crowdnav_pz.agents.config.make_human_policy`).
+        make: the policy on a network
+        (:func:`~crowdnav_pz.agents.training.settings.make_robot_policy` or
+            :func:`~crowdnav_pz.agents.training.settings.make_human_policy`).
         discount: its discount per step, ``gamma^(dt v_pref)``.
         unicycle: whether its rotated states carry a unicycle heading.
         shaper: its shaping plug-in (``NoShaping`` when None).
@@ -104,7 +105,7 @@ class Learner:
             agent_index=0,
             network_seed=seed_of(config.seed, 0),
             rng=np.random.default_rng(config.seed),
-            make=make_policy,
+            make=make_robot_policy,
             discount=config.step_discount,
             unicycle=config.world.robot_kinematics == "unicycle",
             shaper=shaper,

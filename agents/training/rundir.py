@@ -39,17 +39,17 @@ from typing import Any
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.policies.networks import StateValueNetwork, make_network
+from crowdnav_pz.agents.training.play import HUMAN_OUTCOMES, AgentTrack, Episode, discounted
+from crowdnav_pz.agents.training.settings import (
     MAX_COUNT,
     PHASE_IL,
     PHASE_RL,
     TrainConfig,
     make_human_policy,
-    make_policy,
+    make_robot_policy,
 )
-from crowdnav_pz.agents.episodes import HUMAN_OUTCOMES, AgentTrack, Episode, discounted
-from crowdnav_pz.agents.networks import StateValueNetwork, make_network
 from crowdnav_pz.files.atomic import atomic_open
 from crowdnav_pz.files.checked_json import read_json
 from crowdnav_pz.numbers import check_int, finite_float
@@ -192,7 +192,7 @@ def episode_row(
 
 def eval_row(episode: int, env_steps: int, metrics: dict[str, Any]) -> dict[str, str]:
     """The ``eval.csv`` row (:data:`EVAL_COLUMNS`) of an evaluation after ``episode`` RL episodes
-    and ``env_steps`` RL env steps, from :func:`~crowdnav_pz.agents.episodes.summarise`'s
+    and ``env_steps`` RL env steps, from :func:`~crowdnav_pz.agents.training.play.summarise`'s
     ``metrics``."""
     success_time = metrics["navigation_time_success"]
     return {
@@ -319,15 +319,15 @@ def read_eval_csv(run_dir: Path) -> list[dict[str, str]]:
 
 LEARNER_FIELDS: tuple[str, ...] = ("network", "target", "learner", "memory", "rng")
 """A learner's fields in a checkpoint (the robot's at its top level, each learned human's in
-``humans``), as :meth:`crowdnav_pz.agents.learner.Learner.state_dict` writes them."""
+``humans``), as :meth:`crowdnav_pz.agents.training.learner.Learner.state_dict` writes them."""
 
 
 OPTIMISER_FIELDS: tuple[str, ...] = ("learning_rate", "momentum", "weight_buffers", "bias_buffers")
 """The fields of a learner's optimiser state
-(:meth:`crowdnav_pz.agents.sgd.ValueLearner.state_dict`, the MLP's fused SGD)."""
+(:meth:`crowdnav_pz.agents.training.sgd.ValueLearner.state_dict`, the MLP's fused SGD)."""
 AUTOGRAD_OPTIMISER_FIELDS: tuple[str, ...] = ("learning_rate", "momentum", "buffers")
 """The fields of the optimiser state of any other network
-(:meth:`crowdnav_pz.agents.sgd.AutogradLearner.state_dict`)."""
+(:meth:`crowdnav_pz.agents.training.sgd.AutogradLearner.state_dict`)."""
 
 
 def check_checkpoint(data: Any) -> str | None:
@@ -568,7 +568,7 @@ def load_run(run_dir: Path) -> tuple[TrainConfig, CADRLPolicy]:
     """The settings and the trained greedy policy of a finished run directory."""
     run_dir = Path(run_dir)
     config, _ = load_run_config(run_dir)
-    return config, make_policy(config, load_network(run_dir / MODEL_FILE, config))
+    return config, make_robot_policy(config, load_network(run_dir / MODEL_FILE, config))
 
 
 def load_run_config(run_dir: Path) -> tuple[TrainConfig, dict[str, Any]]:

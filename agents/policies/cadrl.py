@@ -10,9 +10,9 @@ with deep reinforcement learning" (2017), as packaged by CrowdNav and used by th
   position relative to the robot; theta relative to that direction for a unicycle, 0 for a
   holonomic robot, as CrowdNav);
 * a value network scores the rotated states with each human, aggregated over the humans
-  (:class:`crowdnav_pz.agents.networks.StateValueNetwork`; by default CADRL's MLP
+  (:class:`crowdnav_pz.agents.policies.networks.StateValueNetwork`; by default CADRL's MLP
   13 -> 150 -> 100 -> 100 -> 1 with ReLU, whose value with several humans is the minimum over
-  humans of the pairwise value, Chen et al. 2017: :mod:`crowdnav_pz.agents.mlp`);
+  humans of the pairwise value, Chen et al. 2017: :mod:`crowdnav_pz.agents.policies.mlp`);
 * the policy takes ``argmax_a r(s, a) + gamma^(dt v_pref) V(s')`` over 81 actions, where
   ``s'`` moves the robot by ``a`` and the humans by a model (constant velocity by default, or
   their ORCA reply), and ``r`` is the env's own reward
@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.mlp import (  # noqa: F401 - LAYERS, evaluate: the CADRL API
+from crowdnav_pz.agents.policies.mlp import (  # noqa: F401 - LAYERS, evaluate: the CADRL API
     LAYERS,
     MLPValueNetwork,
     evaluate,
@@ -42,8 +42,8 @@ from crowdnav_pz.agents.mlp import (  # noqa: F401 - LAYERS, evaluate: the CADRL
     pair_minimum,
     values_in_blocks,
 )
-from crowdnav_pz.agents.networks import StateValueNetwork, network_values
-from crowdnav_pz.agents.rotation import (  # noqa: F401 - JOINT_SIZE, action_*: the CADRL API
+from crowdnav_pz.agents.policies.networks import StateValueNetwork, network_values
+from crowdnav_pz.agents.policies.rotation import (  # noqa: F401 - JOINT_SIZE, action_*: the CADRL API
     HUMAN_MODELS,
     JOINT_SIZE,
     ROTATED_SIZE,
@@ -75,11 +75,12 @@ from crowdnav_pz.rewards import RewardConfig
 from crowdnav_pz.transition import StepWork, step_outcome
 
 if TYPE_CHECKING:
-    from crowdnav_pz.agents.orca import ORCAPolicy
+    from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
 _min = np.minimum.reduce
 ValueNetwork = MLPValueNetwork
-"""CADRL's value network (:class:`crowdnav_pz.agents.mlp.MLPValueNetwork`), under its first name."""
+"""CADRL's value network (:class:`crowdnav_pz.agents.policies.mlp.MLPValueNetwork`), under its first
+name."""
 
 
 def observation_values(
@@ -233,7 +234,7 @@ class CADRLPolicy:
                 f"human_model {self.human_model!r} is unknown; accepted: {', '.join(HUMAN_MODELS)}"
             )
         if self.human_model == "orca" and self.orca is None:
-            from crowdnav_pz.agents.orca import ORCAPolicy
+            from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
             self.orca = ORCAPolicy(time_step=self.time_step)
         self._velocities: dict[float, np.ndarray] = {}

@@ -80,7 +80,7 @@ Usage
 -----
 ::
 
-    from crowdnav_pz.agents.orca import ORCAPolicy
+    from crowdnav_pz.agents.policies.orca import ORCAPolicy
 
     policy = ORCAPolicy()  # CrowdNav's parameters
     velocity = policy.act(observation)  # (2,) float32 (vx, vy), m/s
@@ -98,20 +98,20 @@ Every other input, :meth:`ORCAPolicy.solve` and the functions below run the nump
 
 Modules
 -------
-* :mod:`crowdnav_pz.agents.orca.policy`: :class:`ORCAPolicy`, its observation parsing and
+* :mod:`crowdnav_pz.agents.policies.orca.policy`: :class:`ORCAPolicy`, its observation parsing and
   checks, :data:`RADIUS_MARGIN` and the ``linearProgram3`` speed cap
   (:data:`LP3_SPEED_TOLERANCE`), the choice of the compiled loop;
-* ``crowdnav_pz.agents.orca._compiled`` (``_compiled.c``): the decision loop in C;
-* :mod:`crowdnav_pz.agents.orca.api`: the checked public functions, one per step of the
+* ``crowdnav_pz.agents.policies.orca._compiled`` (``_compiled.c``): the decision loop in C;
+* :mod:`crowdnav_pz.agents.policies.orca.api`: the checked public functions, one per step of the
   computation (:func:`select_neighbors`, :func:`agent_orca_lines`, :func:`linear_program1`,
   :func:`linear_program2`, :func:`linear_program3`, :func:`solve_orca_program`,
   :func:`preferred_velocity`, :func:`orca_velocities`) and their :class:`OrcaLines` and
   ``OrcaSolution``;
-* :mod:`crowdnav_pz.agents.orca.solver`: the batched kernels they call, which check nothing,
-  their caches and constants (``RVO_EPSILON``), and how the work is vectorised.
+* :mod:`crowdnav_pz.agents.policies.orca.solver`: the batched kernels they call, which check
+  nothing, their caches and constants (``RVO_EPSILON``), and how the work is vectorised.
 """
 
-from crowdnav_pz.agents.orca.api import (
+from crowdnav_pz.agents.policies.orca.api import (
     OrcaLines,
     agent_orca_lines,
     linear_program1,
@@ -122,7 +122,7 @@ from crowdnav_pz.agents.orca.api import (
     select_neighbors,
     solve_orca_program,
 )
-from crowdnav_pz.agents.orca.policy import LP3_SPEED_TOLERANCE, RADIUS_MARGIN, ORCAPolicy
+from crowdnav_pz.agents.policies.orca.policy import LP3_SPEED_TOLERANCE, RADIUS_MARGIN, ORCAPolicy
 
 __all__ = [
     "LP3_SPEED_TOLERANCE",

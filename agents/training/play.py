@@ -31,7 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from crowdnav_pz import ROBOT, CrowdNavEnv
-from crowdnav_pz.agents.policies import PolicyDriver
+from crowdnav_pz.agents.policies.driver import PolicyDriver
 from crowdnav_pz.shaping.base import NoShaper, SeriesShaper
 
 

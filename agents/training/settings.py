@@ -1,7 +1,7 @@
 """The settings of a learning (:class:`TrainConfig`) and what is derived from them alone.
 
 The episode seeds (:func:`episode_seed`, one per phase and episode), the generators' seeds
-(:func:`seed_of`) and the policies a run's settings name (:func:`make_policy` for the robot,
+(:func:`seed_of`) and the policies a run's settings name (:func:`make_robot_policy` for the robot,
 :func:`make_human_policy` for a learned human, :func:`human_policy` for fixed humans).
 """
 
@@ -15,22 +15,22 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from crowdnav_pz import SCENARIOS, CrowdNavConfig, RewardConfig
-from crowdnav_pz.agents.networks import DEFAULT_NETWORK, network_names
-from crowdnav_pz.agents.presets import check_preset
-from crowdnav_pz.agents.registry import LEARNED, RegisteredNames, build_policy
-from crowdnav_pz.agents.rotation import ROTATED_SIZE
+from crowdnav_pz.agents.policies.networks import DEFAULT_NETWORK, network_names
+from crowdnav_pz.agents.policies.registry import LEARNED, RegisteredNames, build_policy
+from crowdnav_pz.agents.policies.rotation import ROTATED_SIZE
+from crowdnav_pz.agents.training.presets import check_preset
 from crowdnav_pz.config import human_name
 from crowdnav_pz.numbers import check_int
 
 if TYPE_CHECKING:  # torch: imported where a policy is built, not by the settings
-    from crowdnav_pz.agents.cadrl import CADRLPolicy
-    from crowdnav_pz.agents.networks import StateValueNetwork
-    from crowdnav_pz.agents.policies import Policy
+    from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+    from crowdnav_pz.agents.policies.driver import Policy
+    from crowdnav_pz.agents.policies.networks import StateValueNetwork
 
 HUMAN_POLICIES: Sequence[str] = RegisteredNames(extra=(LEARNED,))
 """Policies that can drive the humans: a fixed one of the registry (``orca``, ``linear``,
-:mod:`crowdnav_pz.agents.registry`, as it is when read), or ``cadrl`` (learned alongside the
-robot, one learner per human; ORCA during imitation)."""
+:mod:`crowdnav_pz.agents.policies.registry`, as it is when read), or ``cadrl`` (learned alongside
+the robot, one learner per human; ORCA during imitation)."""
 _DEFAULT_OMITTED: dict[str, Any] = {
     "human_shaping": "none",
     "il_scenario": "same",
@@ -76,8 +76,8 @@ class TrainConfig:
     seed: int = 0
     """Seed of every generator of the run."""
     preset: str = "paper"
-    """The preset the settings came from (:mod:`crowdnav_pz.agents.presets`): ``paper`` (the
-    paper's protocol) or ``robust``; recorded only (the settings themselves are the fields)."""
+    """The preset the settings came from (:mod:`crowdnav_pz.agents.training.presets`): ``paper``
+    (the paper's protocol) or ``robust``; recorded only (the settings themselves are the fields)."""
     episodes: int = 1001
     """RL episodes (0 .. 10^7)."""
     il_episodes: int = 300
@@ -127,8 +127,8 @@ class TrainConfig:
     ``monte_carlo`` (the discounted return of the rest of the stored episode)."""
     network: str = DEFAULT_NETWORK
     """The value network of every learner, by its name in
-    :data:`crowdnav_pz.agents.networks.NETWORKS`: ``mlp``, CADRL's 13-150-100-100-1 with the
-    minimum over humans."""
+    :data:`crowdnav_pz.agents.policies.networks.NETWORKS`: ``mlp``, CADRL's 13-150-100-100-1 with
+    the minimum over humans."""
     shaping: str = "none"
     """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
     shaping_options: dict[str, Any] = field(default_factory=dict)
@@ -217,7 +217,7 @@ class TrainConfig:
     def from_preset(cls, name: str, **settings: Any) -> TrainConfig:
         """The settings of preset ``name`` (its training settings; ``settings`` win). Its
         shaping options are the caller's to resolve
-        (:func:`~crowdnav_pz.agents.presets.preset_shaping_options`)."""
+        (:func:`~crowdnav_pz.agents.training.presets.preset_shaping_options`)."""
         return cls(**{**check_preset(name).train, "preset": name, **settings})
 
     def epsilon(self, episode: int) -> float:
@@ -342,7 +342,7 @@ def human_policy(config: TrainConfig) -> Policy:
     return build_policy(name, config.world)
 
 
-def make_policy(config: TrainConfig, network: StateValueNetwork) -> CADRLPolicy:
+def make_robot_policy(config: TrainConfig, network: StateValueNetwork) -> CADRLPolicy:
     """The robot's CADRL policy of a run, on ``network`` (the run's kinematics and actions)."""
     kinematics = config.world.robot_kinematics
     return _cadrl_policy(config, network, kinematics, config.constrained_actions)
@@ -356,7 +356,7 @@ def make_human_policy(config: TrainConfig, network: StateValueNetwork) -> CADRLP
 def _cadrl_policy(
     config: TrainConfig, network: StateValueNetwork, kinematics: str, constrained: bool
 ) -> CADRLPolicy:
-    from crowdnav_pz.agents.cadrl import CADRLPolicy
+    from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
 
     world = config.world
     return CADRLPolicy(

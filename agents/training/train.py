@@ -17,23 +17,23 @@ CrowdNav's procedure as the paper ran it:
    bootstrapping at the truncation). ``value_target="monte_carlo"`` stores each state with the
    discounted return of the rest of its episode instead (no bootstrap, not even at a cut).
 3. **Evaluation**: ``test_episodes`` greedy episodes, no learning
-   (:func:`crowdnav_pz.agents.evaluation.evaluate_policy`).
+   (:func:`crowdnav_pz.agents.training.evaluation.evaluate_policy`).
 
 **Evaluation during training** (``eval_every`` K > 0, the default 25): after imitation (RL
 episode 0), after every K-th RL episode and after the last, the greedy robot plays the
-``eval_episodes`` held-out scenarios of :func:`~crowdnav_pz.agents.config.eval_seeds` (the same
-ones at every point; seeds of phase ``PHASE_EVAL``, none equal to a training or test seed) in
-lockstep (:func:`~crowdnav_pz.agents.evaluation.evaluate_batched`), no learning, no
+``eval_episodes`` held-out scenarios of :func:`~crowdnav_pz.agents.training.settings.eval_seeds`
+(the same ones at every point; seeds of phase ``PHASE_EVAL``, none equal to a training or test seed)
+in lockstep (:func:`~crowdnav_pz.agents.training.evaluation.evaluate_batched`), no learning, no
 exploration, learned humans greedy; one row per point goes to ``eval.csv``
-(:data:`~crowdnav_pz.agents.rundir.EVAL_COLUMNS`), appended before the checkpoint that records
-it. It uses its own policy objects on the learners' networks, its own env and no random
+(:data:`~crowdnav_pz.agents.training.rundir.EVAL_COLUMNS`), appended before the checkpoint that
+records it. It uses its own policy objects on the learners' networks, its own env and no random
 number: ``episodes.csv`` and ``model.pt`` are the same bytes with it on or off (tested).
 
-Each learning agent owns a :class:`~crowdnav_pz.agents.learner.Learner` (network, target,
+Each learning agent owns a :class:`~crowdnav_pz.agents.training.learner.Learner` (network, target,
 optimiser, replay memory, generator, shaper); the :class:`Trainer` plays the episodes and
 hands each learner its own part of them. The files it writes, and the checks made when they
-are read back, are :mod:`crowdnav_pz.agents.rundir`'s; a run killed at any moment and resumed
-ends with the same bytes as an uninterrupted one.
+are read back, are :mod:`crowdnav_pz.agents.training.rundir`'s; a run killed at any moment and
+resumed ends with the same bytes as an uninterrupted one.
 
 Torch's thread count is the caller's: the command line and the experiment runner train
 single-threaded (``torch.set_num_threads(1)``), so that parallel learnings do not fight for
@@ -41,13 +41,14 @@ cores and a run's bytes do not depend on the machine's core count.
 
 Randomness: the robot's ``numpy.random.Generator`` (exploration and replay sampling) and
 ``torch.Generator`` (network initialisation) both come from ``seed``; each episode's env seed is
-derived from ``(seed, phase, episode)`` (:func:`~crowdnav_pz.agents.config.episode_seed`).
+derived from ``(seed, phase, episode)``
+(:func:`~crowdnav_pz.agents.training.settings.episode_seed`).
 
 Learned humans (``humans="cadrl"``)
 ----------------------------------
 Every human ``human_<i>`` (env agent index ``1 + i``) gets its own learner
-(:meth:`Learner.human <crowdnav_pz.agents.learner.Learner.human>`), trained in the same episodes
-as the robot, every agent acting through the parallel env on the same pre-step state:
+(:meth:`Learner.human <crowdnav_pz.agents.training.learner.Learner.human>`), trained in the same
+episodes as the robot, every agent acting through the parallel env on the same pre-step state:
 
 * its own value network initialised from a ``torch.Generator`` seeded by
   ``SeedSequence([seed, 0, 1 + i])`` (the robot's is ``[seed, 0]``), its own target network,
@@ -55,9 +56,9 @@ as the robot, every agent acting through the parallel env on the same pre-step s
   ``numpy.random.Generator`` from ``SeedSequence([seed, 1 + i])`` for its exploration and replay
   sampling. The robot's generators are untouched, so its random stream is the one it would draw
   anyway (its *episodes* differ, since the humans do);
-* its policy: :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy` on the human's own observation (the
-  others: robot first, then the other humans), holonomic, the full circle of headings (the humans
-  are holonomic; ``constrained_actions`` is the robot's), the config's ``human_model`` as its
+* its policy: :class:`~crowdnav_pz.agents.policies.cadrl.CADRLPolicy` on the human's own observation
+  (the others: robot first, then the other humans), holonomic, the full circle of headings (the
+  humans are holonomic; ``constrained_actions`` is the robot's), the config's ``human_model`` as its
   lookahead of the others (constant velocity by default; ``orca`` uses ``env.world_state`` and its
   ``agent_index``), epsilon-greedy on the robot's schedule during RL, greedy in tests;
 * its step discount ``gamma^(dt v_pref_human)``; TD targets ``r + F + gamma_step
@@ -69,9 +70,9 @@ as the robot, every agent acting through the parallel env on the same pre-step s
   ``store_timeouts``), then ``il_epochs`` epochs of SGD at ``il_learning_rate``, after the
   robot's epochs, one human after the other;
 * **which RL episodes are stored**: a human's own episode
-  (:class:`~crowdnav_pz.agents.episodes.AgentTrack`) ends in ``success`` (it reached its goal: the
-  env parks it), ``collision`` (the robot collided with it), ``timeout`` (time limit while it walks)
-  or ``truncated`` (the robot's episode terminated while it walks). As for the robot, only
+  (:class:`~crowdnav_pz.agents.training.play.AgentTrack`) ends in ``success`` (it reached its goal:
+  the env parks it), ``collision`` (the robot collided with it), ``timeout`` (time limit while it
+  walks) or ``truncated`` (the robot's episode terminated while it walks). As for the robot, only
   ``success`` and ``collision`` are stored, unless ``store_timeouts`` (then ``timeout`` and
   ``truncated`` are stored too, bootstrapped at the cut). Each human then trains ``train_batches``
   batches and copies its target network every ``target_update`` episodes, exactly as the robot;
@@ -103,17 +104,10 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import __version__, parallel_env
-from crowdnav_pz.agents.config import (
-    PHASE_IL,
-    PHASE_RL,
-    TrainConfig,
-    episode_seed,
-    eval_seeds,
-    human_policy,
-    make_human_policy,
-    make_policy,
-)
-from crowdnav_pz.agents.episodes import (
+from crowdnav_pz.agents.policies.orca import ORCAPolicy
+from crowdnav_pz.agents.training.evaluation import evaluate_batched, evaluate_policy
+from crowdnav_pz.agents.training.learner import Learner
+from crowdnav_pz.agents.training.play import (
     AgentActor,
     Episode,
     EpisodeCache,
@@ -122,11 +116,8 @@ from crowdnav_pz.agents.episodes import (
     play_episode,
     replay_to_shaper,
 )
-from crowdnav_pz.agents.evaluation import evaluate_batched, evaluate_policy
-from crowdnav_pz.agents.learner import Learner
-from crowdnav_pz.agents.orca import ORCAPolicy
-from crowdnav_pz.agents.progress import progress_bar
-from crowdnav_pz.agents.rundir import (
+from crowdnav_pz.agents.training.progress import progress_bar
+from crowdnav_pz.agents.training.rundir import (
     CHECKPOINT_FILE,
     CHECKPOINT_FORMAT,
     CONFIG_FILE,
@@ -152,6 +143,16 @@ from crowdnav_pz.agents.rundir import (
     settings_differences,
     write_torch,
 )
+from crowdnav_pz.agents.training.settings import (
+    PHASE_IL,
+    PHASE_RL,
+    TrainConfig,
+    episode_seed,
+    eval_seeds,
+    human_policy,
+    make_human_policy,
+    make_robot_policy,
+)
 from crowdnav_pz.files.atomic import (
     append_text,
     atomic_open,
@@ -172,8 +173,8 @@ class Trainer:
     """One learning in one run directory: ``Trainer(config, out).run(resume=...)``.
 
     ``shaper`` is the plug-in that adds ``F`` to the learner's targets; without one,
-    :class:`~crowdnav_pz.agents.episodes.NoShaping` (``F = 0``, and no subgoal bookkeeping, so the
-    CSV's ``subgoals`` column is 0). The CLI passes
+    :class:`~crowdnav_pz.agents.training.play.NoShaping` (``F = 0``, and no subgoal bookkeeping, so
+    the CSV's ``subgoals`` column is 0). The CLI passes
     :func:`crowdnav_pz.experiment.shapers.build_shaper`'s, whose ``none`` method also counts the
     subgoals that plain CADRL happens to achieve. ``human_shapers`` (one per human, with
     ``humans="cadrl"``) are the learned humans' plug-ins; ``NoShaping`` for each when None (required
@@ -300,9 +301,10 @@ class Trainer:
     def _restore(self) -> int:
         """Load the checkpoint if there is one; return the RL episodes already done.
 
-        Every field is checked before use (:func:`~crowdnav_pz.agents.rundir.check_checkpoint`,
-        ``episode`` within ``0 .. episodes``, as many CSV rows as episodes); anything that does
-        not fit this run is a ``ValueError`` naming the file and the field.
+        Every field is checked before use
+        (:func:`~crowdnav_pz.agents.training.rundir.check_checkpoint`, ``episode`` within ``0 ..
+        episodes``, as many CSV rows as episodes); anything that does not fit this run is a
+        ``ValueError`` naming the file and the field.
         """
         path = self.paths[CHECKPOINT_FILE]
         if not path.exists():
@@ -531,7 +533,7 @@ class Trainer:
         its row is appended to ``eval.csv`` and :attr:`eval_rows`, and returned."""
         config = self.config
         if self._evaluation is None:
-            policy = make_policy(config, self.robot.network)  # its own caches, same weights
+            policy = make_robot_policy(config, self.robot.network)  # its own caches, same weights
             policy.lookahead_shaping = self.policy.lookahead_shaping  # as the final test
             learned = {h.name: make_human_policy(config, h.network) for h in self.human_learners}
             self._evaluation = (policy, eval_seeds(config), human_policy(config), learned)

@@ -2,8 +2,8 @@
 
 Everything here works on validated arrays of one float dtype (float32 repeats RVO2's
 operations one for one; float64 is the same algorithm in double) and checks nothing: the
-checked public twins live in :mod:`crowdnav_pz.agents.orca.api`, the observation-reading
-policy in :mod:`crowdnav_pz.agents.orca.policy`.
+checked public twins live in :mod:`crowdnav_pz.agents.policies.orca.api`, the observation-reading
+policy in :mod:`crowdnav_pz.agents.policies.orca.policy`.
 
 Layout
 ------
@@ -192,7 +192,7 @@ def _agent_lines(
 ) -> tuple[FloatArray, BoolArray]:
     """The agent-agent ORCA lines of ``B`` decisions, nearest neighbour first.
 
-    :func:`crowdnav_pz.agents.orca.api.agent_orca_lines` (which documents the arguments) on
+    :func:`crowdnav_pz.agents.policies.orca.api.agent_orca_lines` (which documents the arguments) on
     validated arrays of one dtype; ``radius`` may also be (1, B), which saves a broadcast
     when N = 1.
 
@@ -322,7 +322,7 @@ def _linear_program1(
     lines: FloatArray, radius_sq: FloatArray, optimum: FloatArray, direction_opt: bool
 ) -> tuple[FloatArray, BoolArray]:
     """RVO2's ``linearProgram1`` for every line of every decision at once
-    (:func:`crowdnav_pz.agents.orca.api.linear_program1`) on a (4, L, B) line array, the
+    (:func:`crowdnav_pz.agents.policies.orca.api.linear_program1`) on a (4, L, B) line array, the
     squared radius and the (2, B) optimum; returns the (2, L, B) candidates and the (L, B)
     feasibility."""
     const = _CONSTANTS[lines.dtype.type]
@@ -365,7 +365,7 @@ def _linear_program1(
 def _linear_program2(
     lines: FloatArray, radius: FloatArray, optimum: FloatArray, direction_opt: bool
 ) -> tuple[FloatArray, IntArray | None]:
-    """RVO2's ``linearProgram2`` (:func:`crowdnav_pz.agents.orca.api.linear_program2`) on a
+    """RVO2's ``linearProgram2`` (:func:`crowdnav_pz.agents.policies.orca.api.linear_program2`) on a
     (4, L, B) line array, the (1, B) radius and the (2, B) optimum.
 
     Returns:
@@ -464,7 +464,7 @@ def _linear_program3(
     radius: FloatArray,
     start: FloatArray,
 ) -> FloatArray:
-    """RVO2's ``linearProgram3`` (:func:`crowdnav_pz.agents.orca.api.linear_program3`) on a
+    """RVO2's ``linearProgram3`` (:func:`crowdnav_pz.agents.policies.orca.api.linear_program3`) on a
     (4, L, B) line array, its (L, B) active mask, the (B,) radius and the (2, B) start;
     returns the (2, B) result (possibly ``start`` itself)."""
     const = _CONSTANTS[lines.dtype.type]
@@ -549,8 +549,8 @@ def _solve(
     num_obstacle_lines: int,
 ) -> tuple[FloatArray, IntArray | None, BoolArray | None]:
     """``linearProgram2``, then ``3`` where it failed
-    (:func:`crowdnav_pz.agents.orca.api.solve_orca_program`), on a (4, L, B) line array, the
-    (B,) ``max_speed`` and the (2, B) preferred velocities: ``(velocity, fail_line,
+    (:func:`crowdnav_pz.agents.policies.orca.api.solve_orca_program`), on a (4, L, B) line array,
+    the (B,) ``max_speed`` and the (2, B) preferred velocities: ``(velocity, fail_line,
     used_lp3)`` with the (2, B) new velocity (possibly ``pref_velocity`` itself);
     ``fail_line`` and ``used_lp3`` are None when ``linearProgram2`` succeeded everywhere."""
     velocity, fail_line = _linear_program2(lines, max_speed[None], pref_velocity, False)
@@ -568,9 +568,10 @@ def _preferred_velocity(
     v_pref: FloatArray,
     rotation: tuple[float, float] | None,
 ) -> NDArray[np.float64]:
-    """CrowdNav's preferred velocity (:func:`crowdnav_pz.agents.orca.api.preferred_velocity`)
-    on float64 arrays, turned by the tie-break rotation ``(cos, sin)`` (None: no rotation):
-    ``(cos x - sin y, sin x + cos y)``."""
+    """CrowdNav's preferred velocity
+    (:func:`crowdnav_pz.agents.policies.orca.api.preferred_velocity`) on float64 arrays, turned by
+    the tie-break rotation ``(cos, sin)`` (None: no rotation): ``(cos x - sin y, sin x + cos
+    y)``."""
     to_goal = goal - position
     square = to_goal * to_goal
     distance = np.sqrt(square[0] + square[1])

@@ -1,10 +1,10 @@
 """How a value network is trained: fused SGD for CADRL's MLP, autograd for any other network.
 
 :func:`make_learner` picks the trainer of a network: :class:`ValueLearner` (below) for
-:class:`~crowdnav_pz.agents.mlp.MLPValueNetwork`, :class:`AutogradLearner` (``loss.backward()``
-and ``torch.optim.SGD`` with the same momentum) for any other
-:class:`~crowdnav_pz.agents.networks.StateValueNetwork`. Both regress the network's values onto
-targets by mean squared error and take ``train_batch(states (B, H, 13), targets (B,))``.
+:class:`~crowdnav_pz.agents.policies.mlp.MLPValueNetwork`, :class:`AutogradLearner`
+(``loss.backward()`` and ``torch.optim.SGD`` with the same momentum) for any other
+:class:`~crowdnav_pz.agents.policies.networks.StateValueNetwork`. Both regress the network's values
+onto targets by mean squared error and take ``train_batch(states (B, H, 13), targets (B,))``.
 
 The fused SGD-with-momentum trainer of the MLP: forward, backward and update by hand.
 
@@ -33,9 +33,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.mlp import MLPValueNetwork
-from crowdnav_pz.agents.networks import StateValueNetwork
-from crowdnav_pz.agents.rotation import ROTATED_SIZE
+from crowdnav_pz.agents.policies.mlp import MLPValueNetwork
+from crowdnav_pz.agents.policies.networks import StateValueNetwork
+from crowdnav_pz.agents.policies.rotation import ROTATED_SIZE
 from crowdnav_pz.numbers import REALS, finite_float
 
 _ALIGN = 16
@@ -211,7 +211,7 @@ class ValueLearner:
 class AutogradLearner:
     """Mean-squared-error regression of ``network(states)`` onto targets by autograd and
     ``torch.optim.SGD`` with momentum (dampening 0, no Nesterov, no weight decay): any value
-    network (:class:`~crowdnav_pz.agents.networks.StateValueNetwork`).
+    network (:class:`~crowdnav_pz.agents.policies.networks.StateValueNetwork`).
 
     Its :meth:`state_dict` holds the rates and one momentum buffer per parameter
     (``buffers``, in ``network.parameters()`` order; zeros before the first step, which

@@ -7,7 +7,7 @@ solver's batch-last layout (``(2, B)`` vectors, ``(L, B)`` lines, ``(N, B)`` nei
 :func:`linear_program1`, :func:`linear_program2`, :func:`linear_program3` and
 :func:`solve_orca_program` (an :class:`OrcaSolution`), and :func:`preferred_velocity`
 (CrowdNav's). Each converts its arguments, checks what it documents under ``Raises``, and
-calls its kernel in :mod:`crowdnav_pz.agents.orca.solver`. Units: m, m/s, s.
+calls its kernel in :mod:`crowdnav_pz.agents.policies.orca.solver`. Units: m, m/s, s.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from crowdnav_pz.agents.orca.solver import (
+from crowdnav_pz.agents.policies.orca.solver import (
     BoolArray,
     FloatArray,
     IntArray,
@@ -222,7 +222,7 @@ def linear_program2(
     No ``linearProgram1`` is solved when the start satisfies every line, and the walk only
     stops at lines where something happens: it starts at the first line that the start
     violates in some decision, and with few decisions it tests the lines after each change
-    as one block (see :func:`~crowdnav_pz.agents.orca.solver._lookahead`); on the lines it
+    as one block (see :func:`~crowdnav_pz.agents.policies.orca.solver._lookahead`); on the lines it
     jumps over it would change nothing.
 
     Args:
@@ -338,7 +338,7 @@ def _solution(
     velocity: FloatArray, fail_line: IntArray | None, used_lp3: BoolArray | None, size: int
 ) -> OrcaSolution:
     """The public :class:`OrcaSolution` of the results of
-    :func:`~crowdnav_pz.agents.orca.solver._solve` for ``size`` lines."""
+    :func:`~crowdnav_pz.agents.policies.orca.solver._solve` for ``size`` lines."""
     batch = velocity.shape[1]
     if used_lp3 is None:
         used_lp3 = np.zeros(batch, dtype=bool)
@@ -388,7 +388,7 @@ def orca_velocities(
     Returns:
         (B, 2) float64 new velocities, m/s, of norm at most ``max_speed`` up to rounding, as
         RVO2's: its ``linearProgram3`` can exceed it by a few percent in rare dense cases
-        (:meth:`~crowdnav_pz.agents.orca.policy.ORCAPolicy.act_batch` caps those).
+        (:meth:`~crowdnav_pz.agents.policies.orca.policy.ORCAPolicy.act_batch` caps those).
 
     Raises:
         ValueError: on inconsistent shapes, out-of-range parameters, a value that is not
@@ -531,7 +531,7 @@ def _checked_line_parameters(
     dtype: type[np.floating],
 ) -> _LineParameters:
     """Validate the line builder's parameters and return their
-    :class:`~crowdnav_pz.agents.orca.solver._LineParameters`.
+    :class:`~crowdnav_pz.agents.policies.orca.solver._LineParameters`.
 
     ``time_step`` and ``time_horizon`` in :data:`TIME_RANGE` (s), ``neighbor_dist`` in
     ``(0, MAX_NEIGHBOR_DIST]`` (m), ``max_neighbors`` an integer in ``0 .. MAX_NEIGHBORS``.

@@ -1,15 +1,16 @@
 """One interface for every policy, a loader for trained runs, and a driver for parallel envs.
 
-Every policy of this package (:class:`~crowdnav_pz.agents.orca.ORCAPolicy`,
-:class:`~crowdnav_pz.agents.linear.LinearPolicy`, :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy`)
-satisfies :class:`Policy`: it maps one agent's observation in the env's layout (float32 ``(9 + 5
-k,)``: own ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` then ``[px, py, vx, vy, r]`` of every
-other agent; m, m/s, rad) to that agent's action ``(2,)`` (a velocity ``(vx, vy)`` in m/s, or ``(v,
-rotation)`` for a unicycle robot), and a batch ``(B, 9 + 5 k)`` to ``(B, 2)``.
+Every policy of this package (:class:`~crowdnav_pz.agents.policies.orca.ORCAPolicy`,
+:class:`~crowdnav_pz.agents.policies.linear.LinearPolicy`,
+:class:`~crowdnav_pz.agents.policies.cadrl.CADRLPolicy`) satisfies :class:`Policy`: it maps one
+agent's observation in the env's layout (float32 ``(9 + 5 k,)``: own ``[px, py, vx, vy, r, gx, gy,
+v_pref, theta]`` then ``[px, py, vx, vy, r]`` of every other agent; m, m/s, rad) to that agent's
+action ``(2,)`` (a velocity ``(vx, vy)`` in m/s, or ``(v, rotation)`` for a unicycle robot), and a
+batch ``(B, 9 + 5 k)`` to ``(B, 2)``.
 
 * :func:`make_policy` builds one from a name of the registry (``"orca"``, ``"linear"``,
-  :mod:`crowdnav_pz.agents.registry`) or a trained run directory; :func:`load_policy` loads a
-  run directory and refuses one whose world does not fit (another number of humans, other
+  :mod:`crowdnav_pz.agents.policies.registry`) or a trained run directory; :func:`load_policy` loads
+  a run directory and refuses one whose world does not fit (another number of humans, other
   robot kinematics).
 * :class:`PolicyDriver` drives any subset of a parallel env's agents with given policies, the
   agents that share one policy object through one ``act_batch`` call, so that one agent can be
@@ -39,12 +40,12 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import DTypeLike
 
-from crowdnav_pz.agents.registry import POLICIES, RegisteredNames
+from crowdnav_pz.agents.policies.registry import POLICIES, RegisteredNames
 from crowdnav_pz.config import ROBOT, CrowdNavConfig
 from crowdnav_pz.observation import observation_size
 
 if TYPE_CHECKING:
-    from crowdnav_pz.agents.cadrl import CADRLPolicy
+    from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
 
 __all__ = [
     "POLICY_NAMES",
@@ -57,7 +58,7 @@ __all__ = [
 
 POLICY_NAMES: Sequence[str] = RegisteredNames()
 """Policies :func:`make_policy` builds by name (besides a trained run directory): the names of
-the registry (:data:`crowdnav_pz.agents.registry.POLICIES`) as they are when read."""
+the registry (:data:`crowdnav_pz.agents.policies.registry.POLICIES`) as they are when read."""
 
 
 @runtime_checkable
@@ -134,8 +135,8 @@ def load_policy(
             robot, holonomic for a human).
 
     Returns:
-        The run's :class:`~crowdnav_pz.agents.cadrl.CADRLPolicy` with the run's own settings (time
-        step, discount, reward, lookahead model of the humans); it imports torch.
+        The run's :class:`~crowdnav_pz.agents.policies.cadrl.CADRLPolicy` with the run's own
+        settings (time step, discount, reward, lookahead model of the humans); it imports torch.
 
     Raises:
         ValueError: when the directory is not a finished run (the message names the file),
@@ -145,7 +146,7 @@ def load_policy(
             both values. Other differences (speeds, radii, rewards) are accepted: the policy
             then scores with the run's own settings.
     """
-    from crowdnav_pz.agents.rundir import load_run  # torch: only when a run is loaded
+    from crowdnav_pz.agents.training.rundir import load_run  # torch: only when a run is loaded
 
     config, policy = load_run(Path(run_dir))
     if world is None:
@@ -180,11 +181,11 @@ def make_policy(
     """A policy for ``agent`` of ``world`` from a name, a run directory, or a policy object.
 
     Args:
-        name_or_path: ``"orca"`` (:class:`~crowdnav_pz.agents.orca.ORCAPolicy`, CrowdNav's
-            parameters), ``"linear"`` (:class:`~crowdnav_pz.agents.linear.LinearPolicy`,
+        name_or_path: ``"orca"`` (:class:`~crowdnav_pz.agents.policies.orca.ORCAPolicy`, CrowdNav's
+            parameters), ``"linear"`` (:class:`~crowdnav_pz.agents.policies.linear.LinearPolicy`,
             straight to the goal) or another name of :data:`POLICY_NAMES` (the registry,
-            :mod:`crowdnav_pz.agents.registry`), a trained run directory (:func:`load_policy`),
-            or an object satisfying :class:`Policy` (returned as it is).
+            :mod:`crowdnav_pz.agents.policies.registry`), a trained run directory
+            (:func:`load_policy`), or an object satisfying :class:`Policy` (returned as it is).
         world: the world (default: the paper's); its time step is ORCA's and the straight
             policy's, and a run directory must fit it.
         agent: the agent to drive (default ``robot_0``). A velocity policy (a registered
@@ -224,10 +225,10 @@ def _accepted() -> str:
 def _needs_world_state(policy: object) -> bool:
     """True for CADRL whose lookahead predicts the others' ORCA replies (needs the full state).
 
-    Without ``crowdnav_pz.agents.cadrl`` imported no CADRL policy exists, so torch is never imported
-    here.
+    Without ``crowdnav_pz.agents.policies.cadrl`` imported no CADRL policy exists, so torch is never
+    imported here.
     """
-    cadrl = sys.modules.get("crowdnav_pz.agents.cadrl")
+    cadrl = sys.modules.get("crowdnav_pz.agents.policies.cadrl")
     return (
         cadrl is not None and isinstance(policy, cadrl.CADRLPolicy) and policy.human_model == "orca"
     )
@@ -253,7 +254,7 @@ class PolicyDriver:
     """Actions for a subset of a parallel env's agents from fixed policies, batched.
 
     The one loop that drives non-learning agents: the Gymnasium views, the training and test
-    episodes (:func:`~crowdnav_pz.agents.episodes.play_episode`), ``crowdnav-pz rollout``
+    episodes (:func:`~crowdnav_pz.agents.training.play.play_episode`), ``crowdnav-pz rollout``
     (:meth:`actions`, one parallel env), the native vector env and the batched evaluations
     (:meth:`act_into`, ``N`` worlds at once). Agents that share one policy object are decided
     by one ``act_batch`` call per step (all ORCA humans at once). A CADRL policy whose
@@ -265,7 +266,7 @@ class PolicyDriver:
         agents: every agent of the env, ``env.possible_agents`` (robot first): the names
             accepted, and the row order of ``env.world_state``.
         checked: refuse a value that is not a :class:`Policy` (default); False takes any
-            object with ``act_batch``, as :func:`~crowdnav_pz.agents.episodes.play_episode`
+            object with ``act_batch``, as :func:`~crowdnav_pz.agents.training.play.play_episode`
             takes its humans (:meth:`reset` then needs their ``reset``).
 
     Raises:

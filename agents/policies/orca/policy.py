@@ -5,7 +5,7 @@ state ``[px, py, vx, vy, r, gx, gy, v_pref, theta]`` then ``[px, py, vx, vy, r]`
 per other agent; m, m/s, rad), validates them in one vectorised pass, fills the solver as
 CrowdNav fills its RVO2 simulator (radius ``r + RADIUS_MARGIN + safety_space``, maximum speed
 ``v_pref``, CrowdNav's preferred velocity turned by ``tie_break_angle``) and calls the kernels
-of :mod:`crowdnav_pz.agents.orca.solver`. Its one departure from RVO2: a ``linearProgram3``
+of :mod:`crowdnav_pz.agents.policies.orca.solver`. Its one departure from RVO2: a ``linearProgram3``
 velocity more than :data:`LP3_SPEED_TOLERANCE` above ``v_pref`` is scaled back to ``v_pref``.
 """
 
@@ -18,7 +18,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from crowdnav_pz.agents.orca.api import (
+from crowdnav_pz.agents.policies.orca.api import (
     MAX_SAFETY_SPACE,
     TIME_RANGE,
     OrcaSolution,
@@ -27,7 +27,7 @@ from crowdnav_pz.agents.orca.api import (
     _solution,
     check_orca_number,
 )
-from crowdnav_pz.agents.orca.solver import (
+from crowdnav_pz.agents.policies.orca.solver import (
     BoolArray,
     FloatArray,
     IntArray,
@@ -48,13 +48,13 @@ from crowdnav_pz.observation import (
 )
 
 try:  # the decision loop in C, built at install when a C compiler is there (pyproject.toml)
-    import crowdnav_pz.agents.orca._compiled as _compiled
+    import crowdnav_pz.agents.policies.orca._compiled as _compiled
 except ImportError:  # pragma: no cover - exercised only on machines without a compiler
     _compiled = None
 
 COMPILED = _compiled is not None
 """Whether :meth:`ORCAPolicy.act` and :meth:`ORCAPolicy.act_batch` run the compiled decision
-loop (``agents/orca/_compiled.c``, float for float the numpy kernels, so the same bits) on
+loop (``agents/policies/orca/_compiled.c``, float for float the numpy kernels, so the same bits) on
 float32 C-contiguous observations; otherwise, and for every other input, the numpy path."""
 
 _FLOAT32 = np.dtype(np.float32)
@@ -92,7 +92,7 @@ class ORCAPolicy:
     for a (B, 9 + 5k) array in one vectorised solve (``act`` is ``act_batch`` on one row).
     The result equals RVO2's (CrowdNav's ``ORCA.predict``) up to the tie-breaking rotation
     and the speed cap on ``linearProgram3`` results (:meth:`act_batch`); see
-    :mod:`crowdnav_pz.agents.orca`.
+    :mod:`crowdnav_pz.agents.policies.orca`.
     """
 
     neighbor_dist: float = 10.0
@@ -114,10 +114,10 @@ class ORCAPolicy:
 
     def __post_init__(self) -> None:
         """Validate the parameters; raise ValueError naming the field, its value and the
-        accepted range (:data:`~crowdnav_pz.agents.orca.api.TIME_RANGE` for the times,
-        ``neighbor_dist`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_NEIGHBOR_DIST`,
-        ``max_neighbors`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_NEIGHBORS`,
-        ``safety_space`` up to :data:`~crowdnav_pz.agents.orca.api.MAX_SAFETY_SPACE`)."""
+        accepted range (:data:`~crowdnav_pz.agents.policies.orca.api.TIME_RANGE` for the times,
+        ``neighbor_dist`` up to :data:`~crowdnav_pz.agents.policies.orca.api.MAX_NEIGHBOR_DIST`,
+        ``max_neighbors`` up to :data:`~crowdnav_pz.agents.policies.orca.api.MAX_NEIGHBORS`,
+        ``safety_space`` up to :data:`~crowdnav_pz.agents.policies.orca.api.MAX_SAFETY_SPACE`)."""
         _checked_line_parameters(
             self.time_step, self.time_horizon, self.neighbor_dist, self.max_neighbors, np.float32
         )
@@ -256,8 +256,8 @@ class ORCAPolicy:
     def _solve(
         self, observations: ArrayLike
     ) -> tuple[FloatArray, IntArray | None, BoolArray | None, int, FloatArray]:
-        """:meth:`solve` as :func:`~crowdnav_pz.agents.orca.solver._solve` returns it, plus the
-        line count ``L`` and the speed limits: the float32 (2, B) velocities,
+        """:meth:`solve` as :func:`~crowdnav_pz.agents.policies.orca.solver._solve` returns it, plus
+        the line count ``L`` and the speed limits: the float32 (2, B) velocities,
         ``lp2_fail_line`` and ``used_lp3`` (None when ``linearProgram2`` never failed), ``L``,
         the (B,) float32 ``v_pref``."""
         columns = _observation_columns(observations)  # (9 + 5k, B) float32

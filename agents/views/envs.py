@@ -12,8 +12,8 @@ or, without importing first, ``gymnasium.make("crowdnav_pz:crowdnav_pz/RobotNav-
 keyword of :func:`crowdnav_pz.parallel_env` (``config``, ``num_humans``, ``scenario``,
 ``reward``, ``max_cycles``, ``render_mode``, ...) passes through. The spaces, rewards,
 observations and infos are the acting agent's in the parallel env, unchanged; the other
-agents are driven by :class:`crowdnav_pz.agents.policies.PolicyDriver` (all ORCA humans in one
-batched call per step).
+agents are driven by :class:`crowdnav_pz.agents.policies.driver.PolicyDriver` (all ORCA humans in
+one batched call per step).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import numpy as np
 from gymnasium.utils import EzPickle
 
 from crowdnav_pz import HUMAN_NAV_ID, ROBOT_NAV_ID
-from crowdnav_pz.agents.policies import POLICY_NAMES, Policy, PolicyDriver, make_policy
+from crowdnav_pz.agents.policies.driver import POLICY_NAMES, Policy, PolicyDriver, make_policy
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.crowdnav_v0 import CrowdNavEnv
 from crowdnav_pz.numbers import INTEGERS, bounded_int
@@ -36,8 +36,8 @@ __all__ = ["HUMAN_NAV_ID", "ROBOT_NAV_ID", "HumanNavEnv", "PolicySpec", "RobotNa
 
 PolicySpec = str | os.PathLike[str] | Policy
 """A policy as the views take it: ``"orca"``, ``"linear"`` (or another name of the policy
-registry, :mod:`crowdnav_pz.agents.registry`), a trained run directory, or an object with
-``act``/``act_batch``/``reset`` (see :func:`crowdnav_pz.agents.policies.make_policy`)."""
+registry, :mod:`crowdnav_pz.agents.policies.registry`), a trained run directory, or an object with
+``act``/``act_batch``/``reset`` (see :func:`crowdnav_pz.agents.policies.driver.make_policy`)."""
 
 
 def check_keywords(name: str, overrides: dict[str, Any], own: tuple[str, ...]) -> None:
@@ -241,7 +241,7 @@ class RobotNavEnv(_AgentView):
       ``crowdnav_pz.parallel_env`` (e.g. ``num_humans=5, scenario="circle_crossing"``).
     * ``humans``: the humans' policy, one object for all: ``"orca"`` (default), ``"linear"``
       (straight to the goal), a trained run directory (its CADRL policy, which must fit the
-      world), or a :class:`~crowdnav_pz.agents.policies.Policy` object.
+      world), or a :class:`~crowdnav_pz.agents.policies.driver.Policy` object.
     * ``render_mode``: None or ``"rgb_array"`` (the parallel env's 480 x 480 frames).
 
     Version History
@@ -348,7 +348,7 @@ class HumanNavEnv(_AgentView):
     * ``robot``: the robot's policy: ``"orca"`` (default; wrapped for a unicycle robot),
       ``"linear"``, a trained run directory (``crowdnav-pz train --out DIR``: its greedy CADRL
       policy; refused when its world has another observation size or kinematics), or a
-      :class:`~crowdnav_pz.agents.policies.Policy` object.
+      :class:`~crowdnav_pz.agents.policies.driver.Policy` object.
     * ``humans``: the other humans' policy, one object for all (same choices; default ORCA).
     * ``render_mode``: None or ``"rgb_array"``.
 

@@ -1,12 +1,12 @@
 """Greedy evaluation of a trained policy and the metrics of its episodes (the paper's, as
-:func:`~crowdnav_pz.agents.episodes.summarise` defines them).
+:func:`~crowdnav_pz.agents.training.play.summarise` defines them).
 
 :func:`evaluate_policy` plays the test episodes one after the other (the final test of a
 learning, ``crowdnav-pz evaluate``); :func:`evaluate_batched` plays a list of episodes in
 lockstep in the native vector env (the evaluations during training), every live world's robot
-decided by one :meth:`~crowdnav_pz.agents.cadrl.CADRLPolicy.act_batch` and every fixed human of
-every world by one ``act_batch`` of the humans' policy per step. Both give the same episodes,
-bit for bit (tested).
+decided by one :meth:`~crowdnav_pz.agents.policies.cadrl.CADRLPolicy.act_batch` and every fixed
+human of every world by one ``act_batch`` of the humans' policy per step. Both give the same
+episodes, bit for bit (tested).
 """
 
 from __future__ import annotations
@@ -16,15 +16,9 @@ from typing import Any
 import numpy as np
 
 from crowdnav_pz import OUTCOMES, parallel_env
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import (
-    MAX_COUNT,
-    PHASE_TEST,
-    TrainConfig,
-    episode_seed,
-    human_policy,
-)
-from crowdnav_pz.agents.episodes import (
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.policies.driver import PolicyDriver
+from crowdnav_pz.agents.training.play import (
     HUMAN_OUTCOMES,
     AgentActor,
     Episode,
@@ -34,8 +28,14 @@ from crowdnav_pz.agents.episodes import (
     play_episode,
     summarise,
 )
-from crowdnav_pz.agents.policies import PolicyDriver
-from crowdnav_pz.agents.progress import progress_bar
+from crowdnav_pz.agents.training.progress import progress_bar
+from crowdnav_pz.agents.training.settings import (
+    MAX_COUNT,
+    PHASE_TEST,
+    TrainConfig,
+    episode_seed,
+    human_policy,
+)
 from crowdnav_pz.files.faults import fault_point
 from crowdnav_pz.numbers import check_int
 from crowdnav_pz.vector import CrowdNavVectorEnv
@@ -139,8 +139,8 @@ def play_batch(
     """The greedy episodes from ``seeds``, played in lockstep: world ``i`` of a
     :class:`~crowdnav_pz.vector.CrowdNavVectorEnv` is reset with ``seeds[i]`` and stepped until
     its robot's episode ends; each step decides the robots of all running worlds in one
-    :meth:`~crowdnav_pz.agents.cadrl.CADRLPolicy.act_batch`, every walking fixed human in one
-    ``humans.act_batch`` and each learned human (by name, greedy) in one ``act_batch`` across
+    :meth:`~crowdnav_pz.agents.policies.cadrl.CADRLPolicy.act_batch`, every walking fixed human in
+    one ``humans.act_batch`` and each learned human (by name, greedy) in one ``act_batch`` across
     worlds. Episode ``i`` equals ``play_episode(env, greedy robot, humans, seeds[i])`` bit for
     bit (its humans are not tracked: :attr:`Episode.humans` is empty)."""
     env = CrowdNavVectorEnv(len(seeds), config.world)

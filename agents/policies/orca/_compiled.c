@@ -9,7 +9,7 @@
  * multiply-add would round differently. The test-suite checks it against the numpy path bit
  * for bit (tests/agents/test_orca_compiled.py).
  *
- * Python interface (module crowdnav_pz.agents.orca._compiled):
+ * Python interface (module crowdnav_pz.agents.policies.orca._compiled):
  *
  *   act_rows(observations, params, out) -> int
  *

@@ -11,7 +11,7 @@
 
 Each step, every human of every world is decided by one ``act_batch`` call of the humans'
 policy (ORCA by default: one batched solve over ``N x num_humans`` decisions, through
-:meth:`crowdnav_pz.agents.policies.PolicyDriver.act_into`), then
+:meth:`crowdnav_pz.agents.policies.driver.PolicyDriver.act_into`), then
 :class:`crowdnav_pz.vector.CrowdNavVectorEnv` steps all worlds at once. World ``i`` is,
 bit for bit, ``gymnasium.make("crowdnav_pz/RobotNav-v0")`` reset with seed ``s + i`` and
 given the same actions, across autoresets (tested). ``vectorization_mode="sync"`` still
@@ -27,8 +27,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from crowdnav_pz.agents.policies import Policy, PolicyDriver, make_policy
-from crowdnav_pz.agents.views import PolicySpec, check_keywords
+from crowdnav_pz.agents.policies.driver import Policy, PolicyDriver, make_policy
+from crowdnav_pz.agents.views.envs import PolicySpec, check_keywords
 from crowdnav_pz.config import ROBOT, CrowdNavConfig, human_name
 from crowdnav_pz.vector import REWARD_TERMS, CrowdNavVectorEnv
 
@@ -44,7 +44,7 @@ class RobotNavVectorEnv(VectorEnv):
         humans: the humans' policy, one object for every human of every world: ``"orca"``
             (default), ``"linear"`` (or another name of the policy registry), a trained run
             directory, or a
-            :class:`~crowdnav_pz.agents.policies.Policy` whose ``act_batch`` is a pure
+            :class:`~crowdnav_pz.agents.policies.driver.Policy` whose ``act_batch`` is a pure
             function of its observations (a CADRL policy with ``human_model="orca"`` needs
             each world's full state and is refused).
         max_cycles: steps before truncation (1 .. 1e7).

@@ -3,14 +3,15 @@
 Chen, Liu, Everett and How (2017), as CrowdNav packages it: the MLP (ReLU between layers)
 scores the rotated joint state of the agent with each other agent, and the state's value is
 the minimum over those pairwise values (the worst one decides). It follows
-:class:`crowdnav_pz.agents.networks.StateValueNetwork` (registered as ``mlp``, the default).
+:class:`crowdnav_pz.agents.policies.networks.StateValueNetwork` (registered as ``mlp``, the
+default).
 
 Besides its autograd ``forward``, the MLP has fast paths that give the same bits: numpy
 evaluation on detached views of its parameters (:meth:`MLPValueNetwork.values`,
 :func:`evaluate`), forward passes into preallocated outputs (:func:`forward_into`, CADRL's
 lookahead, then :func:`pair_minimum`), blocks with the last layer's row count fixed
 (:func:`values_in_blocks`), and the fused SGD step of
-:class:`crowdnav_pz.agents.sgd.ValueLearner`.
+:class:`crowdnav_pz.agents.training.sgd.ValueLearner`.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
-from crowdnav_pz.agents.rotation import ROTATED_SIZE
+from crowdnav_pz.agents.policies.rotation import ROTATED_SIZE
 
 if TYPE_CHECKING:
-    from crowdnav_pz.agents.config import TrainConfig
+    from crowdnav_pz.agents.training.settings import TrainConfig
 
 LAYERS: tuple[int, ...] = (ROTATED_SIZE, 150, 100, 100, 1)
 """Widths of the value network, input to output."""
@@ -80,7 +81,7 @@ class MLPValueNetwork(torch.nn.Module):
 
 
 def build_mlp(config: TrainConfig, generator: torch.Generator | None) -> MLPValueNetwork:
-    """The ``mlp`` entry of :data:`crowdnav_pz.agents.networks.NETWORKS` (no setting of
+    """The ``mlp`` entry of :data:`crowdnav_pz.agents.policies.networks.NETWORKS` (no setting of
     ``config`` changes it)."""
     return MLPValueNetwork(generator)
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from crowdnav_pz.agents.cadrl import ROTATED_SIZE
+from crowdnav_pz.agents.policies.cadrl import ROTATED_SIZE
 from crowdnav_pz.numbers import bounded_int
 
 

@@ -3,9 +3,9 @@ views read.
 
 :data:`POLICIES` maps a name to a factory, ``world -> policy``: given the world
 (:class:`~crowdnav_pz.config.CrowdNavConfig`) it builds a velocity policy (a
-:class:`~crowdnav_pz.agents.policies.Policy` whose action is ``(vx, vy)`` in m/s) that drives a
-human, or a holonomic robot (:func:`~crowdnav_pz.agents.policies.make_policy` wraps it for a
-unicycle robot). Every place that offers a policy by name reads this one mapping when it is
+:class:`~crowdnav_pz.agents.policies.driver.Policy` whose action is ``(vx, vy)`` in m/s) that drives
+a human, or a holonomic robot (:func:`~crowdnav_pz.agents.policies.driver.make_policy` wraps it for
+a unicycle robot). Every place that offers a policy by name reads this one mapping when it is
 used: ``make_policy`` and the Gymnasium views (``humans="..."``, ``robot="..."``),
 ``TrainConfig.humans`` (these names, then ``cadrl`` for learned humans), ``crowdnav-pz train
 --humans`` and ``crowdnav-pz rollout --humans``. Adding a policy is a module holding its class
@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, overload
 from crowdnav_pz.config import CrowdNavConfig
 
 if TYPE_CHECKING:  # the protocol's module reads this one
-    from crowdnav_pz.agents.policies import Policy
+    from crowdnav_pz.agents.policies.driver import Policy
 
 __all__ = [
     "LEARNED",
@@ -56,7 +56,7 @@ class PolicyClass:
     """
 
     module: str
-    """The module that holds the class, e.g. ``crowdnav_pz.agents.orca``."""
+    """The module that holds the class, e.g. ``crowdnav_pz.agents.policies.orca``."""
     name: str
     """The class's name in that module, e.g. ``ORCAPolicy``."""
 
@@ -68,12 +68,12 @@ class PolicyClass:
 
 
 POLICIES: dict[str, PolicyFactory] = {
-    "orca": PolicyClass("crowdnav_pz.agents.orca", "ORCAPolicy"),
-    "linear": PolicyClass("crowdnav_pz.agents.linear", "LinearPolicy"),
+    "orca": PolicyClass("crowdnav_pz.agents.policies.orca", "ORCAPolicy"),
+    "linear": PolicyClass("crowdnav_pz.agents.policies.linear", "LinearPolicy"),
 }
 """Name -> factory of every fixed policy offered by name: ``orca`` (ORCA with CrowdNav's
-parameters, :class:`~crowdnav_pz.agents.orca.ORCAPolicy`), ``linear`` (straight to the goal,
-:class:`~crowdnav_pz.agents.linear.LinearPolicy`)."""
+parameters, :class:`~crowdnav_pz.agents.policies.orca.ORCAPolicy`), ``linear`` (straight to the
+goal, :class:`~crowdnav_pz.agents.policies.linear.LinearPolicy`)."""
 
 
 class RegisteredNames(Sequence[str]):

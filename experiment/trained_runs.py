@@ -1,9 +1,9 @@
 """A trained run loaded for use: its settings, greedy policies and shaper, ready to replay.
 
 :func:`load_trained_run` reads a finished run directory (checked, see
-:mod:`crowdnav_pz.agents.rundir`) and gives the robot's greedy policy with the shaped lookahead
-it trained with, the learned humans' greedy policies, and the shaper with its trained state, as
-``evaluate`` and ``record`` use them.
+:mod:`crowdnav_pz.agents.training.rundir`) and gives the robot's greedy policy with the shaped
+lookahead it trained with, the learned humans' greedy policies, and the shaper with its trained
+state, as ``evaluate`` and ``record`` use them.
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from crowdnav_pz.agents.cadrl import CADRLPolicy
-from crowdnav_pz.agents.config import TrainConfig
-from crowdnav_pz.agents.episodes import Shaper
-from crowdnav_pz.agents.rundir import CONFIG_FILE, load_human_policies, load_run
+from crowdnav_pz.agents.policies.cadrl import CADRLPolicy
+from crowdnav_pz.agents.training.play import Shaper
+from crowdnav_pz.agents.training.rundir import CONFIG_FILE, load_human_policies, load_run
+from crowdnav_pz.agents.training.settings import TrainConfig
 from crowdnav_pz.experiment.shapers import (
     attach_lookahead,
     check_shaping_settings,

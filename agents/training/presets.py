@@ -1,7 +1,7 @@
 """Named presets of a learning's settings: ``paper`` (the defaults) and ``robust``.
 
-A preset is a set of :class:`~crowdnav_pz.agents.config.TrainConfig` settings and, per shaping
-method, shaping options; explicit settings win over it. Its name is recorded in the run's
+A preset is a set of :class:`~crowdnav_pz.agents.training.settings.TrainConfig` settings and, per
+shaping method, shaping options; explicit settings win over it. Its name is recorded in the run's
 ``config.json`` (``preset``; left out for ``paper``, so the paper's run files are unchanged).
 
 * ``paper``: the paper's protocol exactly (every default of :class:`TrainConfig` and of the
@@ -48,7 +48,7 @@ class Preset:
     summary: str
     """One line for ``--help``."""
     train: Mapping[str, Any] = field(default_factory=dict)
-    """:class:`~crowdnav_pz.agents.config.TrainConfig` fields it sets."""
+    """:class:`~crowdnav_pz.agents.training.settings.TrainConfig` fields it sets."""
     shaping: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Per shaping method, the options it sets (:data:`STEP_DISCOUNT` for ``gamma^(dt
     v_pref)``)."""

@@ -3,8 +3,8 @@
 The agent-centric *rotated* state of Chen et al. 2017, as CrowdNav computes it, batched
 (:func:`rotate`, :func:`rotated_state` on preallocated :class:`RotatedWork` arrays), the
 pairwise joint states of an observation (:func:`joint_states`) and the 81-action set
-(:func:`action_velocities`). :mod:`crowdnav_pz.agents.cadrl` (torch) scores them; these parts
-need no torch, so that the command line can read the constants without importing it.
+(:func:`action_velocities`). :mod:`crowdnav_pz.agents.policies.cadrl` (torch) scores them; these
+parts need no torch, so that the command line can read the constants without importing it.
 """
 
 from __future__ import annotations

@@ -1,8 +1,9 @@
 """Value networks: the interface every one follows, and the registry that builds them by name.
 
 A value network scores crowd states for the CADRL lookahead and learner: it maps a batch of
-states, each the rotated joint state (:func:`crowdnav_pz.agents.rotation.rotate`,
-:data:`~crowdnav_pz.agents.rotation.ROTATED_SIZE` = 13 features) of the agent with each of the
+states, each the rotated joint state (:func:`crowdnav_pz.agents.policies.rotation.rotate`,
+:data:`~crowdnav_pz.agents.policies.rotation.ROTATED_SIZE` = 13 features) of the agent with each of
+the
 ``H`` others, to one value per state::
 
     network(states)   # float32 (B, H, 13) -> (B,), differentiable
@@ -13,9 +14,9 @@ lookahead, the run directory and the diagnosis build networks only through
 :func:`make_network` and use them only through this interface, so that a new network is one new
 module and one line in :data:`NETWORKS`.
 
-How a network is trained and evaluated (:mod:`crowdnav_pz.agents.sgd`): CADRL's MLP
-(:mod:`crowdnav_pz.agents.mlp`) has a fused SGD step and preallocated forward passes (its fast
-paths, bit-identical to autograd); any other network is trained by autograd and
+How a network is trained and evaluated (:mod:`crowdnav_pz.agents.training.sgd`): CADRL's MLP
+(:mod:`crowdnav_pz.agents.policies.mlp`) has a fused SGD step and preallocated forward passes (its
+fast paths, bit-identical to autograd); any other network is trained by autograd and
 ``torch.optim.SGD`` with the same momentum, and evaluated by one forward pass under
 ``torch.inference_mode``. A network may offer ``values(states)`` (numpy ``(..., H, 13)`` ->
 float64 ``(...)``, no autograd) as its own fast evaluation; :func:`network_values` uses it.
@@ -35,7 +36,7 @@ import numpy as np
 if TYPE_CHECKING:
     import torch
 
-    from crowdnav_pz.agents.config import TrainConfig
+    from crowdnav_pz.agents.training.settings import TrainConfig
 
 
 class StateValueNetwork(Protocol):
@@ -64,7 +65,7 @@ the initial weights are drawn from it alone (not the global RNG)."""
 DEFAULT_NETWORK = "mlp"
 """The network of a run that names none: CADRL's, as the paper."""
 NETWORKS: dict[str, str | NetworkBuilder] = {
-    "mlp": "crowdnav_pz.agents.mlp:build_mlp",
+    "mlp": "crowdnav_pz.agents.policies.mlp:build_mlp",
 }
 """Network name -> its builder, or the builder's import path ``"module:function"`` (imported
 when the network is made). :func:`register_network` adds one at run time."""
