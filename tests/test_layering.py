@@ -8,7 +8,8 @@ package (folder)           may import (besides the standard library and itself)
 =========================  ===================================================================
 crowdnav_pz (crowdnav_pz)  numpy, gymnasium, pettingzoo: the environment, never torch or rerun
 crowdnav_pz.files (files)  nothing else: the standard library only
-crowdnav_pz.agents         the env, files, shaping; numpy, torch, tqdm
+crowdnav_pz.agents         the env, files, shaping; numpy, torch, tqdm (inside it: views and
+                           training on policies, see below)
 crowdnav_pz.shaping        the env; numpy
 crowdnav_pz.viz            the env, shaping, files; numpy, rerun(_cli), matplotlib, pillow, pyarrow
 crowdnav_pz.experiment     the env, agents, shaping, viz, files; ray (optional)
@@ -17,6 +18,10 @@ crowdnav_pz.integrations   the env, agents, shaping, files; gymnasium, pettingzo
 crowdnav_pz.cli            everything but the benchmarks
 crowdnav_pz.benchmarks     everything but the CLI
 =========================  ===================================================================
+
+Inside ``crowdnav_pz.agents``, by job: ``policies`` imports neither ``views`` nor ``training``
+when imported (only inside a function, to load a trained run, or for type hints), ``views``
+imports ``policies`` (never ``training``), ``training`` imports ``policies`` (never ``views``).
 """
 
 from __future__ import annotations
@@ -193,3 +198,47 @@ def test_the_layering_reads_every_module() -> None:
     assert "crowdnav_pz.agents.policies.cadrl" in _imports(
         MODULES["crowdnav_pz.agents.training.train"]
     ) | {m for m in _imports(MODULES["crowdnav_pz.agents.training.learner"])}
+
+
+JOBS = ("policies", "views", "training")
+"""The sub-packages of ``crowdnav_pz.agents``, one per job."""
+JOB_FLOORS = {
+    "policies": ({"policies", "training"}, {"policies"}),
+    "views": ({"policies", "views"}, {"policies", "views"}),
+    "training": ({"policies", "training"}, {"policies", "training"}),
+}
+"""Job -> (jobs it may import anywhere, jobs it may import when imported); for ``policies``
+everything outside its functions and ``if TYPE_CHECKING`` blocks."""
+
+
+def _job_of(module: str) -> str | None:
+    parts = module.split(".")
+    if parts[:2] == ["crowdnav_pz", "agents"] and len(parts) > 2 and parts[2] in JOBS:
+        return parts[2]
+    return None
+
+
+@pytest.mark.parametrize("job", JOBS)
+def test_agents_jobs_import_only_their_floors(job: str) -> None:
+    anywhere, at_import = JOB_FLOORS[job]
+    wrong = []
+    for module, path in MODULES.items():
+        if _job_of(module) != job:
+            continue
+        for runtime, allowed in ((False, anywhere), (True, at_import)):
+            for imported in _imports(path, runtime_top_level=runtime):
+                target = _job_of(imported)
+                if target is not None and target not in allowed:
+                    when = "when imported" if runtime else "at all"
+                    wrong.append(f"{path.relative_to(ROOT)} imports {imported} ({when})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_the_jobs_floors_see_the_known_edges() -> None:
+    # the test above reads what it should: the lazy edge policies -> training is seen by the
+    # full read and not by the import-time one; views and training both lean on policies
+    driver = MODULES["crowdnav_pz.agents.policies.driver"]
+    assert "crowdnav_pz.agents.training.rundir" in _imports(driver)
+    assert "crowdnav_pz.agents.training.rundir" not in _imports(driver, runtime_top_level=True)
+    for module in ("crowdnav_pz.agents.views.envs", "crowdnav_pz.agents.training.learner"):
+        assert any(_job_of(m) == "policies" for m in _imports(MODULES[module])), module
