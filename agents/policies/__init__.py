@@ -12,20 +12,7 @@ did when this was one module. The policies themselves: :mod:`~crowdnav_pz.agents
 neither ORCA nor torch.
 """
 
-from crowdnav_pz.agents.policies.driver import (
-    POLICY_NAMES,
-    Policy,
-    PolicyDriver,
-    UnicycleAdapter,
-    load_policy,
-    make_policy,
-)
+from crowdnav_pz.agents.policies import driver
+from crowdnav_pz.agents.policies.driver import *  # noqa: F403
 
-__all__ = [
-    "POLICY_NAMES",
-    "Policy",
-    "PolicyDriver",
-    "UnicycleAdapter",
-    "load_policy",
-    "make_policy",
-]
+__all__ = list(driver.__all__)

@@ -6,12 +6,7 @@ vector env (:mod:`crowdnav_pz.vector`). This package's own names are those of ``
 ``from crowdnav_pz.agents.views import RobotNavEnv`` reads as it did when this was one module.
 """
 
-from crowdnav_pz.agents.views.envs import (
-    HUMAN_NAV_ID,
-    ROBOT_NAV_ID,
-    HumanNavEnv,
-    PolicySpec,
-    RobotNavEnv,
-)
+from crowdnav_pz.agents.views import envs
+from crowdnav_pz.agents.views.envs import *  # noqa: F403
 
-__all__ = ["HUMAN_NAV_ID", "ROBOT_NAV_ID", "HumanNavEnv", "PolicySpec", "RobotNavEnv"]
+__all__ = list(envs.__all__)
