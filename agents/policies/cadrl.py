@@ -79,8 +79,8 @@ if TYPE_CHECKING:
 
 _min = np.minimum.reduce
 ValueNetwork = MLPValueNetwork
-"""CADRL's value network (:class:`crowdnav_pz.agents.policies.mlp.MLPValueNetwork`), under its first
-name."""
+"""CADRL's value network, under its first name
+(:class:`crowdnav_pz.agents.policies.mlp.MLPValueNetwork`)."""
 
 
 def observation_values(

@@ -2,9 +2,8 @@
 
 A value network scores crowd states for the CADRL lookahead and learner: it maps a batch of
 states, each the rotated joint state (:func:`crowdnav_pz.agents.policies.rotation.rotate`,
-:data:`~crowdnav_pz.agents.policies.rotation.ROTATED_SIZE` = 13 features) of the agent with each of
-the
-``H`` others, to one value per state::
+:data:`~crowdnav_pz.agents.policies.rotation.ROTATED_SIZE` = 13 features) of the agent with each
+of the ``H`` others, to one value per state::
 
     network(states)   # float32 (B, H, 13) -> (B,), differentiable
 

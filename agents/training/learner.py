@@ -61,7 +61,7 @@ class Learner:
         network_seed: seed of the ``torch.Generator`` that initialises its network.
         rng: its generator for exploration and replay sampling.
         make: the policy on a network
-        (:func:`~crowdnav_pz.agents.training.settings.make_robot_policy` or
+            (:func:`~crowdnav_pz.agents.training.settings.make_robot_policy` or
             :func:`~crowdnav_pz.agents.training.settings.make_human_policy`).
         discount: its discount per step, ``gamma^(dt v_pref)``.
         unicycle: whether its rotated states carry a unicycle heading.
