@@ -14,10 +14,12 @@ from crowdnav_pz.experiment.records import TABLE_FILES, aggregate_from_records
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 EXPERIMENTS = sorted(
-    path.parent.name
-    for path in RESULTS.glob("*/results.json")
+    path.parent.relative_to(RESULTS).as_posix()
+    for path in RESULTS.rglob("results.json")
     if (path.parent / "experiment.json").exists()
 )
+"""Every committed experiment directory (the screening's cells included), relative to
+docs/results."""
 
 
 def test_the_committed_experiments_are_found():
@@ -26,7 +28,7 @@ def test_the_committed_experiments_are_found():
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_committed_tables_recompute_from_the_committed_records(name, tmp_path, capsys):
-    copy = tmp_path / name
+    copy = tmp_path / name.replace("/", "_")
     shutil.copytree(RESULTS / name, copy)
     assert main(["compare", str(copy)]) == 0
     assert f"{copy}: tables rewritten" in capsys.readouterr().out
