@@ -105,6 +105,10 @@ class Comparison:
     p_log_rank: float = float("nan")
     """``first_reach`` only: two-sided p-value of the log-rank test, censored learnings marked
     (NaN for other metrics, or without an event)."""
+    mde: float = float("nan")
+    """The smallest mean difference these seeds could detect: a paired t-test at 5 % with 80 %
+    power at the observed spread (``minimal_detectable_effect`` of
+    :mod:`crowdnav_pz.experiment.efficiency`; NaN below 2 pairs)."""
 
     @property
     def verdict(self) -> str:
@@ -137,6 +141,7 @@ class Comparison:
             "p_equivalence": number(self.p_equivalence),
             "p_log_rank": number(self.p_log_rank),
             "verdict": self.verdict,
+            "mde": number(self.mde),
         }
 
 
@@ -247,6 +252,7 @@ def compare_methods(
         samples: bootstrap resamples.
         confidence: two-sided confidence (a difference is detected at ``1 - confidence``).
     """
+    from crowdnav_pz.experiment.efficiency import minimal_detectable_effect
     from crowdnav_pz.experiment.survival import log_rank_p_value
 
     methods = list(values)
@@ -283,6 +289,7 @@ def compare_methods(
                         "margin": margin,
                         "equivalence": equivalence_p_value(differences, margin),
                         "log_rank": log_rank,
+                        "mde": minimal_detectable_effect(differences),
                     }
                 )
             adjusted = holm([entry["p"] for entry in family])
@@ -305,6 +312,7 @@ def compare_methods(
                         entry["margin"],
                         entry["equivalence"],
                         entry["log_rank"],
+                        entry["mde"],
                     )
                 )
     return tuple(comparisons)
@@ -394,8 +402,8 @@ def comparisons_markdown(
 
     lines = [
         f"| A | B | metric | seeds | mean of A - B | {percent} interval | p | p (Holm) "
-        "| equivalence margin | p (equivalence) | p (log-rank) | verdict |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| equivalence margin | p (equivalence) | p (log-rank) | verdict | MDE |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for c in comparisons:
         interval = "n/a" if not np.isfinite(c.low) else f"[{c.low:.3g}, {c.high:.3g}]"
@@ -403,7 +411,8 @@ def comparisons_markdown(
             f"| {labels.get(c.first, c.first)} | {labels.get(c.second, c.second)} | {c.metric} "
             f"| {c.pairs} | {text(c.difference)} | {interval} | {text(c.p_value)} "
             f"| {text(c.p_holm)} | ±{c.margin:g} | {text(c.p_equivalence)} "
-            f"| {text(c.p_log_rank) if c.metric == 'first_reach' else ''} | {name(c.verdict)} |"
+            f"| {text(c.p_log_rank) if c.metric == 'first_reach' else ''} | {name(c.verdict)} "
+            f"| {text(c.mde)} |"
         )
     lines.append("")
     lines.append(
@@ -418,7 +427,9 @@ def comparisons_markdown(
         f"{percent} two-sided. first_reach: the first training episode whose running mean of "
         "total reward reaches the threshold (lower is better); a learning that never reaches "
         "it counts as its RL episodes (censored), and p (log-rank) tests the times with the "
-        "censored learnings marked as such."
+        "censored learnings marked as such. MDE: the smallest mean difference these seeds "
+        "could detect (a paired t-test at 5 % with 80 % power at the observed spread; 0 when "
+        "every seed gives the same difference)."
     )
     for metric, verdict in paper_ordering(comparisons).items():
         lines.append(

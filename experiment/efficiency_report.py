@@ -44,6 +44,8 @@ EFFICIENCY_FILES: tuple[str, ...] = (
     "profiles_auc.png",
 )
 """What :func:`write_efficiency` writes."""
+REPORT_REPS = 5000
+"""Bootstrap resamples of an experiment's efficiency report (reproduce and compare)."""
 PROFILE_TAUS = np.linspace(0.0, 1.0, 51)
 """Thresholds of the performance profiles (area under the success curve)."""
 
@@ -109,22 +111,28 @@ def efficiency_markdown(report: Mapping[str, Any], labels: Mapping[str, str]) ->
     return "\n".join(lines) + "\n"
 
 
+def write_efficiency_tables(
+    report: Mapping[str, Any], out: Path, labels: Mapping[str, str]
+) -> None:
+    """Write an :func:`efficiency_report` as ``efficiency.json`` and ``efficiency.md``."""
+    write_json(Path(out) / "efficiency.json", report)
+    with atomic_open(Path(out) / "efficiency.md") as handle:
+        handle.write(efficiency_markdown(report, labels))
+
+
 def write_efficiency(
     curves: Mapping[str, Sequence[EvalCurve]],
     out: Path,
     labels: Mapping[str, str],
     *,
     seed: int = 0,
-    reps: int = 5000,
+    reps: int = REPORT_REPS,
 ) -> list[Path]:
     """Write :data:`EFFICIENCY_FILES` into ``out``; return their paths."""
     from crowdnav_pz.viz.plots import CurveBand, plot_curves
 
     out = Path(out)
-    report = efficiency_report(curves, seed=seed, reps=reps)
-    write_json(out / "efficiency.json", report)
-    with atomic_open(out / "efficiency.md") as handle:
-        handle.write(efficiency_markdown(report, labels))
+    write_efficiency_tables(efficiency_report(curves, seed=seed, reps=reps), out, labels)
     rng = np.random.default_rng(seed)
     success_bands, profile_bands = [], []
     for method, method_curves in curves.items():

@@ -11,13 +11,20 @@ of the committed results (``tests/experiment/test_committed_results.py``) checks
 
 from __future__ import annotations
 
+import csv
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from crowdnav_pz.agents.training.rundir import EVAL_FILE
 from crowdnav_pz.experiment.comparisons import compare_methods, values_from_results
+from crowdnav_pz.experiment.efficiency import EvalCurve, check_curve, efficiency_report
+from crowdnav_pz.experiment.efficiency_report import REPORT_REPS, write_efficiency_tables
 from crowdnav_pz.experiment.plan import read_experiment
 from crowdnav_pz.experiment.reports import results_record, write_tables
+from crowdnav_pz.experiment.screening import screening_row, write_screening
 from crowdnav_pz.experiment.statistics import Aggregate, MethodSummary, Statistic
 from crowdnav_pz.experiment.survival import median_time
 from crowdnav_pz.files.checked_json import read_json
@@ -114,12 +121,54 @@ def aggregate_from_records(folder: Path) -> Aggregate:
     )
 
 
+def committed_eval_curve(run_dir: Path) -> EvalCurve:
+    """A learning's evaluation curve from its committed ``eval.csv`` alone (the run's
+    checkpoint, which :func:`crowdnav_pz.experiment.efficiency.read_eval_curve` checks it
+    against, is not committed)."""
+    path = Path(run_dir) / EVAL_FILE
+    try:
+        with path.open(newline="") as handle:
+            rows = list(csv.DictReader(handle))
+        episodes = np.array([int(row["episode"]) for row in rows])
+        success = np.array([float(row["success"]) for row in rows])
+    except (OSError, KeyError, TypeError, ValueError) as error:
+        raise ValueError(f"{path}: not a readable eval.csv ({error})") from None
+    return check_curve(episodes, success)
+
+
+def rewrite_efficiency(folder: Path, result: Aggregate) -> list[Path]:
+    """``efficiency.json`` and ``efficiency.md`` again from every learning's committed
+    ``eval.csv`` (none when a learning has none: the experiment ran without evaluations)."""
+    folder = Path(folder)
+    runs = {s.method: [folder / path for path in s.run_dirs] for s in result.summaries}
+    if any(not (path / EVAL_FILE).exists() for paths in runs.values() for path in paths):
+        return []
+    curves = {method: [committed_eval_curve(p) for p in paths] for method, paths in runs.items()}
+    labels = {summary.method: summary.label for summary in result.summaries}
+    write_efficiency_tables(efficiency_report(curves, reps=REPORT_REPS), folder, labels)
+    return [folder / "efficiency.json", folder / "efficiency.md"]
+
+
+def rewrite_screening(folder: Path) -> list[Path]:
+    """``screening.md`` and ``screening.csv`` of a screening directory again from its cells'
+    ``efficiency.json``, in the committed table's order (none without a ``screening.csv``)."""
+    folder = Path(folder)
+    table = folder / "screening.csv"
+    if not table.exists():
+        return []
+    with table.open(newline="") as handle:
+        cells = [row["cell"] for row in csv.DictReader(handle)]
+    return write_screening(folder, [screening_row(cell, folder / cell) for cell in cells])
+
+
 def rewrite_tables(folder: Path) -> list[Path]:
     """Write :data:`TABLE_FILES` of the experiment in ``folder`` again from its records, each
-    atomically; return their paths."""
+    atomically, and its efficiency files from the learnings' ``eval.csv`` when they have
+    them; return their paths."""
     folder = Path(folder)
     result = aggregate_from_records(folder)
-    return write_tables(result, folder, _with_runs(results_record(result), result))
+    written = write_tables(result, folder, _with_runs(results_record(result), result))
+    return written + rewrite_efficiency(folder, result)
 
 
 def _with_runs(record: dict[str, Any], result: Aggregate) -> dict[str, Any]:

@@ -48,7 +48,6 @@ class StateValueNetwork(Protocol):
 
     def __call__(self, states: torch.Tensor) -> torch.Tensor:
         """Values float32 ``(B,)`` of states float32 ``(B, H, F)``."""
-        ...
 
     def parameters(self, recurse: bool = True) -> Iterator[torch.nn.Parameter]: ...
 

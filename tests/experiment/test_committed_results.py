@@ -12,6 +12,8 @@ import pytest
 from crowdnav_pz.cli.main import main
 from crowdnav_pz.experiment.records import TABLE_FILES, aggregate_from_records
 
+EFFICIENCY_FILES = ("efficiency.json", "efficiency.md")
+
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 EXPERIMENTS = sorted(
     path.parent.relative_to(RESULTS).as_posix()
@@ -32,8 +34,22 @@ def test_committed_tables_recompute_from_the_committed_records(name, tmp_path, c
     shutil.copytree(RESULTS / name, copy)
     assert main(["compare", str(copy)]) == 0
     assert f"{copy}: tables rewritten" in capsys.readouterr().out
-    for file in TABLE_FILES:
+    files = [*TABLE_FILES]
+    if (RESULTS / name / "efficiency.json").exists():  # from each learning's eval.csv
+        files += EFFICIENCY_FILES
+    for file in files:
         assert (copy / file).read_bytes() == (RESULTS / name / file).read_bytes(), file
+
+
+def test_the_screening_table_recomputes_from_its_cells(tmp_path, capsys):
+    copy = tmp_path / "screening"
+    shutil.copytree(RESULTS / "screening", copy)
+    for file in ("screening.md", "circle_crossing_3/efficiency.json"):  # screening.csv: the order
+        (copy / file).write_text("stale\n")
+    assert main(["compare", str(copy)]) == 0
+    assert f"{copy}: screening table rewritten" in capsys.readouterr().out
+    for file in ("screening.md", "screening.csv", "circle_crossing_3/efficiency.json"):
+        assert (copy / file).read_bytes() == (RESULTS / "screening" / file).read_bytes(), file
 
 
 def test_compare_refuses_a_damaged_record_and_writes_nothing(tmp_path, capsys):

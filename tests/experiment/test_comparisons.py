@@ -103,6 +103,11 @@ def test_compare_methods_names_the_favoured_method_per_metric_direction():
     assert found["total_reward"].better == "-"  # differences 0, 0.1, -0.1, 0, 0, 0, 0, 0
     # ... and not detected is not equal: within +/- 0.05 by TOST it is
     assert found["total_reward"].verdict == "equivalent"
+    # the effect these 8 seeds could detect: (t(0.975, 7) + t(0.8, 7)) sd / sqrt(8)
+    d = np.array([0.0, 0.1, -0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    expected = (2.364624251592785 + 0.8960296443137515) * d.std(ddof=1) / math.sqrt(8)
+    assert found["total_reward"].mde == pytest.approx(expected, rel=1e-9)
+    assert found["success_rate"].mde == 0.0  # every seed the same difference
     assert found["success_rate"].verdict == "dta better"
     # first reach: lower is better, so a negative difference favours the first method
     assert found["first_reach"].difference == pytest.approx((193.0 - 1858.0) / 8)
@@ -218,7 +223,7 @@ def test_paper_ordering_holds_contradicted_or_undetermined():
     text = comparisons_markdown(compare_methods(values), {"none": "CADRL", "dta": "CADRL+DTA"})
     assert (
         "| CADRL | CADRL+DTA | success_rate | 8 | 1 | [1, 1] | 0.00781 | 0.0234 | ±0.1 | 1 "
-        "|  | CADRL better |" in text
+        "|  | CADRL better | 0 |" in text
     )
     assert "success_rate: the paper's ordering DTA >= CADRL > NRS is contradicted" in text
 
