@@ -14,7 +14,7 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from crowdnav_pz.cli import compare, diagnose, record, reproduce, rollout, screen, train
+from crowdnav_pz.cli import compare, diagnose, merge, record, reproduce, rollout, screen, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,6 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_parser(commands)
     screen.add_parser(commands)
     compare.add_parser(commands)
+    merge.add_parser(commands)
     record.add_record_arguments(
         commands.add_parser(
             "record",
@@ -133,6 +134,7 @@ def _run(argv: Sequence[str] | None) -> int:
         "reproduce": reproduce.reproduce_main,
         "screen": screen.screen_main,
         "compare": compare.compare_main,
+        "merge": merge.merge_main,
     }
     try:
         return handlers[namespace.command](namespace)

@@ -68,6 +68,7 @@ _ALSO = f"; also {', '.join(ABLATION_METHODS)}"
 _MIRRORED: dict[str, _Mirror] = {
     "--out": _Mirror(ReproduceArgs, "out", {"type": Path, "required": True}),
     "--learnings": _Mirror(ExperimentConfig, "learnings", {"type": int}, True),
+    "--first-seed": _Mirror(ExperimentConfig, "first_seed", {"type": int}, True),
     "--methods": _Mirror(ExperimentConfig, "methods", {}, True, "comma-separated ", _ALSO),
     "--il-episodes": _Mirror(ExperimentConfig, "il_episodes", {"type": int}, True),
     "--episodes": _Mirror(ExperimentConfig, "episodes", {"type": int}, True),
@@ -138,7 +139,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``reproduce`` (settings default to None: unset ones keep stored values)."""
-    _add_mirrored(parser, "--out", "--preset", "--learnings", "--methods")
+    _add_mirrored(parser, "--out", "--preset", "--learnings", "--first-seed", "--methods")
     parser.add_argument(
         "--ablation",
         action="store_true",
@@ -176,6 +177,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
         )
     for name in (
         "learnings",
+        "first_seed",
         "il_episodes",
         "episodes",
         "test_episodes",

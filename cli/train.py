@@ -76,6 +76,7 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...]]] = {
     "--shape-lookahead": ("shape_lookahead", ("dta", "nrs")),
     "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",)),
     "--chain-subgoals": ("chain_subgoals", ("dta", "nrs")),
+    "--distance-scale": ("scale", ("distance",)),
 }
 """Shaping option flags -> (option name, the methods that take it)."""
 

@@ -90,7 +90,7 @@ def learnings(args: ReproduceArgs) -> list[Learning]:
     experiment = args.experiment
     return [
         Learning(method, experiment.train_config(method, seed), runs / run_name(method, seed))
-        for seed in range(experiment.learnings)
+        for seed in experiment.seeds
         for method in experiment.methods
     ]
 

@@ -45,7 +45,12 @@ PAPER_RESULTS: Mapping[str, Mapping[str, float]] = {
 }
 """The paper's table (success rate, navigation time in s, collision rate, total reward)."""
 
-_LABELS = {"none": "CADRL", "dta": "CADRL+DTA", "nrs": "CADRL+NRS"}
+_LABELS = {
+    "none": "CADRL",
+    "dta": "CADRL+DTA",
+    "nrs": "CADRL+NRS",
+    "distance": "CADRL+goal distance",
+}
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,8 @@
 
 The experiment (SPEC, "The experiment to reproduce"): the methods of
 :mod:`crowdnav_pz.experiment.methods` (by default CADRL, CADRL+DTA and CADRL+NRS), ``learnings``
-learnings each (seeds ``0 .. learnings - 1``) in the paper's world (or another: ``scenario``,
-``num_humans``, ``reward``), with the paper's budget
+learnings each (seeds ``first_seed .. first_seed + learnings - 1``, from 0 by default) in the
+paper's world (or another: ``scenario``, ``num_humans``, ``reward``), with the paper's budget
 (:class:`~crowdnav_pz.agents.training.settings.TrainConfig`'s defaults) unless overridden.
 
 * :class:`ExperimentConfig`: what to run (methods, learnings, budget); recorded, and a resume
@@ -93,7 +93,10 @@ class ExperimentConfig:
     methods: tuple[str, ...] = PAPER_METHODS
     """Method names (canonical ``shaping[+option...]``), in table order."""
     learnings: int = 10
-    """Learnings per method (>= 1), seeds 0..N-1."""
+    """Learnings per method (>= 1), seeds ``first_seed .. first_seed + N - 1``."""
+    first_seed: int = 0
+    """The first learning's seed (>= 0): a confirmation runs on other seeds than the ones a
+    setting was chosen on (left out of ``experiment.json`` at 0)."""
     il_episodes: int = _TRAIN_DEFAULTS.il_episodes
     """Imitation episodes per learning (>= 0)."""
     episodes: int = _TRAIN_DEFAULTS.episodes
@@ -130,12 +133,19 @@ class ExperimentConfig:
                 raise ValueError(f"method {name!r} is listed twice")
         object.__setattr__(self, "methods", names)
         check_count("learnings", self.learnings, 1)
+        check_count("first_seed", self.first_seed, 0)
         if not isinstance(self.store_timeouts, bool):
             raise ValueError(f"store_timeouts={self.store_timeouts!r} must be true or false")
         check_preset(self.preset)
         if bounded_int(self.num_humans) is None:
             raise ValueError(f"num_humans={self.num_humans!r} must be an integer")
         self.train_config(names[0], 0)  # TrainConfig and the world check the rest, naming it
+
+    @property
+    def seeds(self) -> range:
+        """The learnings' seeds, the same for every method (learning ``i`` of each method has
+        seed ``first_seed + i``)."""
+        return range(self.first_seed, self.first_seed + self.learnings)
 
     @property
     def is_paper_world(self) -> bool:
@@ -186,6 +196,8 @@ class ExperimentConfig:
         data = {**dataclasses.asdict(self), "methods": list(self.methods)}
         if data["preset"] == "paper":
             del data["preset"]
+        if data["first_seed"] == 0:
+            del data["first_seed"]
         for name in _EVAL_SETTINGS:
             if data[name] == getattr(_TRAIN_DEFAULTS, name):
                 del data[name]
@@ -274,9 +286,9 @@ def experiment_record(
         "crowdnav_pz_version": __version__,
         "experiment": experiment.to_dict(),
         "aggregation": {"window": window, "threshold": threshold},
-        "seeds": list(range(experiment.learnings)),
+        "seeds": list(experiment.seeds),
         "runs": {
-            method: [f"runs/{run_name(method, seed)}" for seed in range(experiment.learnings)]
+            method: [f"runs/{run_name(method, seed)}" for seed in experiment.seeds]
             for method in experiment.methods
         },
     }

@@ -43,7 +43,6 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from crowdnav_pz import ROBOT
 from crowdnav_pz.agents.training.play import human_outcome, shaper_outcome
 from crowdnav_pz.shaping import SHAPING_METHODS, DTAShaper, SeriesShaper, make_shaper
-from crowdnav_pz.shaping.distance import GoalDistanceShaper
 from crowdnav_pz.wrappers import outcome_name
 
 __all__ = [
@@ -54,7 +53,7 @@ __all__ = [
     "shaper_factory",
 ]
 
-WRAPPER_METHODS: tuple[str, ...] = (*SHAPING_METHODS, "distance")
+WRAPPER_METHODS: tuple[str, ...] = SHAPING_METHODS
 """Shaping methods the wrappers accept by name."""
 
 
@@ -66,9 +65,6 @@ def shaper_factory(
     Raises:
         ValueError: an unknown method (listing :data:`WRAPPER_METHODS`) or a bad option.
     """
-    if method == "distance":
-        GoalDistanceShaper(gamma=gamma, **options)  # type: ignore[arg-type]  # checks
-        return lambda: GoalDistanceShaper(gamma=gamma, **options)  # type: ignore[arg-type]
     if method not in SHAPING_METHODS:
         raise ValueError(
             f"shaping method {method!r} is unknown; accepted: {', '.join(WRAPPER_METHODS)}"

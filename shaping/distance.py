@@ -1,12 +1,13 @@
 """A goal-distance potential: ``Phi(s) = -scale * |goal - position|``, the classic dense shaping.
 
-Not one of the paper's methods (so not in :data:`~crowdnav_pz.shaping.SHAPING_METHODS`); it is
-the baseline potential that general-purpose learners (PPO over the vector env) are compared
-with. ``F = gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` when ``s'`` is terminal (a collision
-or the goal, never a timeout: a truncated episode's last state is not absorbing), which keeps
-the optimal policies of the discounted episodic task (a final step without an outcome counts
-as terminal) (Ng, Harada and Russell 1999): the
-shaping of a whole episode sums to ``-Phi(s_0)`` plus discounting, whatever the robot does.
+Not one of the paper's methods (the method ``distance`` of
+:data:`~crowdnav_pz.shaping.SHAPING_METHODS`, the sanity reference of the evidence: a potential
+that needs no subgoals); it is the baseline potential that general-purpose learners (PPO over
+the vector env) are compared with. ``F = gamma Phi(s') - Phi(s)`` with ``Phi(s') = 0`` when
+``s'`` is terminal (a collision or the goal, never a timeout: a truncated episode's last state
+is not absorbing), which keeps the optimal policies of the discounted episodic task (a final
+step without an outcome counts as terminal) (Ng, Harada and Russell 1999): the shaping of a
+whole episode sums to ``-Phi(s_0)`` plus discounting, whatever the robot does.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from crowdnav_pz.episode import TERMINATING_OUTCOMES
 from crowdnav_pz.numbers import REALS, finite_float
 from crowdnav_pz.observation import GX, GY, PX, PY
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
+from crowdnav_pz.shaping.series import SubgoalSeries
 
 TERMINAL_OUTCOMES = TERMINATING_OUTCOMES
 """Outcomes whose final state is absorbing (potential 0); a timeout is a truncation (the env's
@@ -30,6 +32,8 @@ class GoalDistanceShaper(SeriesShaper):
     """``Phi(s) = -scale * distance to the goal`` (m), 0 at a terminal ``s'``.
 
     Args:
+        series: a subgoal series to track (only counted, as the ``none`` method does: the
+            potential ignores it), or None.
         gamma: the learner's per-step discount, in ``(0, 1]``.
         scale: 1/m, in ``(0, 100]``; the default 0.1 makes the potential of the paper's start
             (8 m from the goal) -0.8, the size of the goal reward.
@@ -40,8 +44,10 @@ class GoalDistanceShaper(SeriesShaper):
 
     method: ClassVar[str] = "distance"
 
-    def __init__(self, *, gamma: float, scale: float = 0.1) -> None:
-        super().__init__(None, gamma=gamma)
+    def __init__(
+        self, series: SubgoalSeries | None = None, *, gamma: float, scale: float = 0.1
+    ) -> None:
+        super().__init__(series, gamma=gamma)
         number = finite_float(scale, REALS)
         if number is None or not 0.0 < number <= 100.0:
             raise ValueError(f"scale={scale!r} must be a number in (0, 100] (1/m)")

@@ -12,13 +12,15 @@ from types import MappingProxyType
 
 from crowdnav_pz.numbers import bounded_int
 from crowdnav_pz.shaping.base import NoShaper, SeriesShaper
+from crowdnav_pz.shaping.distance import GoalDistanceShaper
 from crowdnav_pz.shaping.dta import DTAShaper
 from crowdnav_pz.shaping.nrs import NRSShaper
 from crowdnav_pz.shaping.potential import check_finite, check_flag, check_unit_interval
 from crowdnav_pz.shaping.series import SubgoalSeries, default_series
 
-SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs")
-"""The shaping methods: plain CADRL, SARSA-RS with DTA, naive reward shaping."""
+SHAPING_METHODS: tuple[str, ...] = ("none", "dta", "nrs", "distance")
+"""The shaping methods: plain CADRL, SARSA-RS with DTA, naive reward shaping, and a goal-distance
+potential that needs no subgoals (not the paper's: the sanity reference of the evidence)."""
 
 SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
     {
@@ -42,6 +44,7 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
                 "chain_subgoals": False,
             }
         ),
+        "distance": MappingProxyType({"scale": 0.1}),
     }
 )
 """Each method's options and their defaults (read-only)."""
@@ -61,6 +64,7 @@ SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
         "eta": "NRS: the potential of a subgoal state, a finite number",
         "learn_from_demonstrations": "DTA: learn V(z) from the imitation demonstrations too, "
         "before RL starts (else V is 0 until the learner first succeeds)",
+        "scale": "distance: the goal-distance potential's slope -Phi/d (1/m), in (0, 100]",
         "chain_subgoals": "several humans: pass behind human_0, then human_1, ... in turn (a "
         "chain of subgoals) instead of behind each in any order (a partial order without edges)",
     }
@@ -77,6 +81,7 @@ _CHECKS = MappingProxyType(
         "shape_lookahead": check_flag,
         "learn_from_demonstrations": check_flag,
         "chain_subgoals": check_flag,
+        "scale": check_finite,  # its range: GoalDistanceShaper's own check
     }
 )
 
@@ -85,7 +90,7 @@ SERIES_OPTIONS: frozenset[str] = frozenset({"chain_subgoals"})
 configure the shaper; a shaper's own ``options`` leave them out."""
 
 _CLASSES: Mapping[str, type[SeriesShaper]] = MappingProxyType(
-    {"none": NoShaper, "dta": DTAShaper, "nrs": NRSShaper}
+    {"none": NoShaper, "dta": DTAShaper, "nrs": NRSShaper, "distance": GoalDistanceShaper}
 )
 
 
@@ -135,7 +140,7 @@ def make_shaper(
     series: SubgoalSeries | None = None,
     **options: object,
 ) -> SeriesShaper:
-    """A shaper for ``method`` (``none``, ``dta`` or ``nrs``).
+    """A shaper for ``method`` (``none``, ``dta``, ``nrs`` or ``distance``).
 
     Args:
         method: one of :data:`SHAPING_METHODS`.
@@ -149,8 +154,10 @@ def make_shaper(
             defaults.
 
     Returns:
-        a :class:`NoShaper`, :class:`DTAShaper` or :class:`NRSShaper`; its ``options`` give
-        the resolved values.
+        a :class:`NoShaper`, :class:`DTAShaper`, :class:`NRSShaper` or
+        :class:`~crowdnav_pz.shaping.distance.GoalDistanceShaper` (which tracks the series only
+        to count the subgoals achieved, as ``none`` does); its ``options`` give the resolved
+        values.
 
     Raises:
         ValueError: on an unknown method or option, or a bad value (naming it and the range).

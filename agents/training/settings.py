@@ -115,7 +115,7 @@ class TrainConfig:
     (Run files of earlier versions call it ``human``; :meth:`from_dict` reads both.)"""
     human_shaping: str = "none"
     """Reward shaping of learned humans (a method of the ``shaping`` package: ``none``, ``dta``,
-    ``nrs``; its shapers check the name); needs ``humans="cadrl"``."""
+    ``nrs``, ``distance``; its shapers check the name); needs ``humans="cadrl"``."""
     human_model: str = "constant_velocity"
     """The robot's lookahead model of the humans: ``constant_velocity`` or ``orca``."""
     constrained_actions: bool = False
@@ -130,7 +130,8 @@ class TrainConfig:
     :data:`crowdnav_pz.agents.policies.networks.NETWORKS`: ``mlp``, CADRL's 13-150-100-100-1 with
     the minimum over humans."""
     shaping: str = "none"
-    """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``)."""
+    """Reward shaping method (``none``, or one of the ``shaping`` package: ``dta``, ``nrs``, or
+    ``distance``, a goal-distance potential that needs no subgoals)."""
     shaping_options: dict[str, Any] = field(default_factory=dict)
     """Options of the shaping method, every one recorded (the shaper is built from them)."""
     checkpoint_every: int = 20

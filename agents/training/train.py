@@ -39,6 +39,10 @@ Torch's thread count is the caller's: the command line and the experiment runner
 single-threaded (``torch.set_num_threads(1)``), so that parallel learnings do not fight for
 cores and a run's bytes do not depend on the machine's core count.
 
+Provenance: each start (and resume) of a run appends its commit, package versions and machine
+type (``torch.backends.cpu.get_cpu_capability()``) to ``provenance.json``
+(:mod:`crowdnav_pz.agents.training.provenance`); the run's other files do not depend on it.
+
 Randomness: the robot's ``numpy.random.Generator`` (exploration and replay sampling) and
 ``torch.Generator`` (network initialisation) both come from ``seed``; each episode's env seed is
 derived from ``(seed, phase, episode)``
@@ -117,6 +121,7 @@ from crowdnav_pz.agents.training.play import (
     replay_to_shaper,
 )
 from crowdnav_pz.agents.training.progress import progress_bar
+from crowdnav_pz.agents.training.provenance import record_start
 from crowdnav_pz.agents.training.rundir import (
     CHECKPOINT_FILE,
     CHECKPOINT_FORMAT,
@@ -369,6 +374,7 @@ class Trainer:
         if resume and evaluation_path.exists():
             return read_evaluation(evaluation_path)
         done = self._restore() if resume else 0
+        record_start(self.out)  # provenance.json: this start's commit, versions, machine type
         remove_stale_temporaries(self.out)  # left by a writer killed before its rename
         previous = _install_sigint(self._request_stop)
         try:

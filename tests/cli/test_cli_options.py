@@ -56,15 +56,16 @@ TRAIN_HELP: dict[str, str] = {
         "Held-out scenarios of each evaluation during training (1 .. 100000) (default 100)"
     ),
     "--shaping": (
-        "Reward shaping method (none, or one of the shaping package: dta, nrs) (default none)"
+        "Reward shaping method (none, or one of the shaping package: dta, nrs, or distance, a "
+        "goal-distance potential that needs no subgoals) (default none)"
     ),
     "--humans": (
         "Policy of the humans: orca, linear or cadrl (learned, one learner each). (Run files "
         "of earlier versions call it human; :meth:`from_dict` reads both.) (default orca)"
     ),
     "--human-shaping": (
-        "Reward shaping of learned humans (a method of the shaping package: none, dta, nrs; "
-        'its shapers check the name); needs humans="cadrl" (default none)'
+        "Reward shaping of learned humans (a method of the shaping package: none, dta, nrs, "
+        'distance; its shapers check the name); needs humans="cadrl" (default none)'
     ),
     "--human-model": (
         "The robot's lookahead model of the humans: constant_velocity or orca "
@@ -92,9 +93,9 @@ TRAIN_HELP: dict[str, str] = {
 }
 """``train``'s options made from :class:`TrainConfig`'s fields and their help, as typed."""
 TRAIN_OPTION_CHOICES: dict[str, tuple[str, ...]] = {
-    "--shaping": ("none", "dta", "nrs"),
+    "--shaping": ("none", "dta", "nrs", "distance"),
     "--humans": ("orca", "linear", "cadrl"),
-    "--human-shaping": ("none", "dta", "nrs"),
+    "--human-shaping": ("none", "dta", "nrs", "distance"),
     "--human-model": ("constant_velocity", "orca"),
     "--epsilon-schedule": ("paper", "authors"),
     "--il-scenario": ("same", "paper", "circle_crossing", "square_crossing"),
@@ -146,12 +147,16 @@ def test_shaping_flags_show_the_methods_defaults() -> None:
             "several humans: pass behind human_0, then human_1, ... in turn (a chain of "
             "subgoals) instead of behind each in any order (a partial order without edges)"
         ),
+        "--distance-scale": (
+            "distance: the goal-distance potential's slope -Phi/d (1/m), in (0, 100] "
+            "(default 0.1)"
+        ),
     }
     assert list(SHAPING_FLAGS) == list(expected)
     for flag, help_text in expected.items():
         assert actions[flag].help == help_text, flag
     assert actions["--dta-alpha-v"].type is float and actions["--dta-gamma-v"].type is float
-    assert actions["--nrs-eta"].type is float
+    assert actions["--nrs-eta"].type is float and actions["--distance-scale"].type is float
     assert isinstance(actions["--shape-lookahead"], argparse.BooleanOptionalAction)
     assert isinstance(actions["--chain-subgoals"], argparse.BooleanOptionalAction)
 
