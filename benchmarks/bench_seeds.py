@@ -1,20 +1,19 @@
-"""Many learnings in one process: what a seed dimension in the weights would buy.
+"""Many learnings in one process: the seed-batched SGD step, and whole learnings together.
 
-Run ``python -m crowdnav_pz.benchmarks.bench_seeds``. A CADRL learning spends most of its time
-in SGD (100 batches of 100 states after every RL episode, and the imitation epochs); the rest is
-playing episodes (lookahead, env steps), TD targets, replay sampling and evaluation. This
-module measures, in one run on one thread:
+Run ``python -m crowdnav_pz.benchmarks.bench_seeds`` (``--full``: 100 RL episodes per
+learning and K up to 64). A CADRL learning spends most of its time in SGD (100 batches of 100
+states after every RL episode, and the imitation epochs); the rest is playing episodes
+(lookahead, env steps), TD targets, replay sampling and evaluation. In one run, on one thread:
 
 * the solo SGD step (:class:`crowdnav_pz.agents.training.sgd.ValueLearner`, the fused step a
-  learning uses) per seed;
-* the same step for ``K`` seeds at once (``K`` = 1, 4, 16, 64): the weights with a seed
-  dimension, ``baddbmm`` forward, ``bmm`` backward, one momentum update for all seeds;
-  whether its weights after the step are the solo step's bits (per seed), and its time per
-  seed-step against the solo one;
-* the SGD share of a short whole learning (its SGD steps x the solo step time over its wall
-  time), and from it the learnings per core-hour a batched learner would reach if only its
-  SGD were batched (Amdahl: ``1 / ((1 - s) + s / r)``) and if everything else were free too
-  (``r / s``, the ceiling).
+  learning uses) per seed, against the same step for ``K`` seeds at once (``K`` = 1, 4, 16,
+  64; :class:`SeedBatchedSGD`, the arithmetic of
+  :class:`crowdnav_pz.agents.training.seeds.SeedGroup`), and whether the batched step leaves
+  every seed with the solo step's bits;
+* whole short learnings (circle_crossing, one human, CADRL+DTA): the wall time per learning of
+  ``K`` learnings trained together (:func:`crowdnav_pz.agents.training.seeds.train_together`)
+  against the same ``K`` trained one after the other; the ratio is the inverse of the gain in
+  learnings per core-hour.
 """
 
 from __future__ import annotations
@@ -29,10 +28,12 @@ import numpy as np
 import torch
 
 from crowdnav_pz.agents.policies.mlp import MLPValueNetwork
+from crowdnav_pz.agents.training.seeds import train_together
 from crowdnav_pz.agents.training.sgd import ValueLearner
 from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.benchmarks.suite import Figure
 from crowdnav_pz.experiment.plan import ExperimentConfig
+from crowdnav_pz.experiment.shapers import build_shaper
 
 BATCH = 100
 """States per SGD batch (the learner's)."""
@@ -170,36 +171,47 @@ def bits_equal(count: int, steps: int = 3) -> bool:
     return True
 
 
-def sgd_share(episodes: int, solo_us: float) -> float:
-    """The share of a short learning's wall time its SGD steps take (steps x ``solo_us``):
-    circle_crossing with one human, the robust preset, 30 imitation episodes, 2 epochs."""
+def _learning_configs(count: int, episodes: int) -> list:
+    """``count`` short learnings (seeds 0 ..): circle_crossing with one human, the robust
+    preset, CADRL+DTA, 30 imitation episodes and 5 epochs, no evaluation during training."""
     experiment = ExperimentConfig(
         preset="robust", scenario="circle_crossing", il_episodes=30, episodes=episodes,
-        test_episodes=1, eval_every=0,
+        test_episodes=10, eval_every=0, methods=("dta",),
     )  # fmt: skip
-    config = dataclasses.replace(
-        experiment.train_config("none", 0), il_epochs=2, checkpoint_every=10_000
-    )
+    return [
+        dataclasses.replace(experiment.train_config("dta", seed), il_epochs=5,
+                            checkpoint_every=10_000)
+        for seed in range(count)
+    ]  # fmt: skip
+
+
+def learnings_seconds(count: int, episodes: int, together: bool) -> float:
+    """Wall seconds per learning of ``count`` short learnings, one after the other or trained
+    together (:func:`crowdnav_pz.agents.training.seeds.train_together`)."""
     with tempfile.TemporaryDirectory() as folder:
-        trainer = Trainer(config, Path(folder) / "run", progress=False)
+        trainers = [
+            Trainer(config, Path(folder) / str(config.seed), shaper=build_shaper(config),
+                    progress=False)
+            for config in _learning_configs(count, episodes)
+        ]  # fmt: skip
         start = time.perf_counter()
-        trainer.run()
-        elapsed = time.perf_counter() - start
-        imitation = -(-len(trainer.robot.memory) // config.batch_size) * config.il_epochs
-    steps = episodes * config.train_batches + imitation
-    return min(1.0, steps * solo_us * 1e-6 / elapsed)
+        if together:
+            train_together(trainers)
+        else:
+            for trainer in trainers:
+                trainer.run()
+        return (time.perf_counter() - start) / count
 
 
 def figures(quick: bool = True) -> list[Figure]:
-    """The solo and batched SGD steps, bit equality, the SGD share and the projections."""
+    """The solo and batched SGD steps with their bit equality, then whole learnings: per
+    learning, solo against trained together, for each seed count."""
     torch.set_num_threads(1)
     repeat, calls = (3, 200) if quick else (5, 1000)
     solo = solo_step_us(16, repeat, calls)
     result = [Figure("solo fused SGD step, batch 100, per seed", solo, "us")]
-    ratios = {}
     for count in SEEDS:
         batched = batched_step_us(count, repeat, calls)
-        ratios[count] = solo / batched
         same = "same bits" if bits_equal(count) else "other bits"
         result.append(
             Figure(
@@ -210,16 +222,20 @@ def figures(quick: bool = True) -> list[Figure]:
                 anchor_name="solo step",
             )
         )
-    share = sgd_share(20 if quick else 100, solo)
-    result.append(Figure("SGD share of a learning's wall time", share, ""))
-    for count in SEEDS:
-        amdahl = 1.0 / ((1.0 - share) + share / ratios[count])
+    episodes = 20 if quick else 100
+    for count in SEEDS[:3] if quick else SEEDS:
+        alone = learnings_seconds(count, episodes, together=False)
+        together = learnings_seconds(count, episodes, together=True)
         result.append(
-            Figure(f"K={count}: learnings per core-hour x, SGD batched only", amdahl, "x")
+            Figure(
+                f"K={count}: a learning ({episodes} RL episodes) trained together vs alone",
+                together,
+                "s",
+                anchor=alone,
+                anchor_name="alone",
+                target="<= 0.33" if count == 16 else "",
+            )
         )
-    result.append(
-        Figure("K=16: ceiling x, every other cost free", ratios[16] / share, "x", target=">= 3")
-    )
     return result
 
 

@@ -34,6 +34,7 @@ MODULES = {
     "record": "crowdnav_pz.benchmarks.bench_record",
     "learned_humans": "crowdnav_pz.benchmarks.bench_learned_humans",
     "vector": "crowdnav_pz.benchmarks.bench_vector",
+    "seeds": "crowdnav_pz.benchmarks.bench_seeds",
 }
 DEFAULT_OUT = Path(__file__).with_name("results.json")
 

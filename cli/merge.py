@@ -46,8 +46,13 @@ def merge_main(namespace: argparse.Namespace) -> int:
     seeds = report.seeds
     print(f"{out}: seeds {seeds.start}..{seeds.stop - 1} ({len(seeds)} per method) merged")
     if report.left_out:
-        left = ", ".join(f"{method} seed {seed}" for method, seed in report.left_out)
-        print(f"  left out (a method of their seed has not finished): {left}")
+        seeds_left = sorted({seed for _, seed in report.left_out})
+        shown = ", ".join(f"{m} seed {s}" for m, s in report.left_out[:6])
+        more = f" and {len(report.left_out) - 6} more" if len(report.left_out) > 6 else ""
+        print(
+            f"  left out: {len(report.left_out)} learning(s) of seeds {seeds_left[0]}.."
+            f"{seeds_left[-1]}, where a method has not finished ({shown}{more})"
+        )
     if namespace.index:
         print(f"{write_index(out.parent)}: index rewritten")
     return 0

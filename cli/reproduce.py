@@ -83,6 +83,7 @@ _MIRRORED: dict[str, _Mirror] = {
     "--num-humans": _Mirror(ExperimentConfig, "num_humans", {"type": int}, True),
     "--reward": _Mirror(ExperimentConfig, "reward", {"choices": REWARD_PRESETS}, True),
     "--workers": _Mirror(ReproduceArgs, "workers", {"type": int}),
+    "--seeds-per-process": _Mirror(ReproduceArgs, "seeds_per_process", {"type": int}),
     "--resume": _Mirror(ReproduceArgs, "resume", {"action": "store_true"}),
     "--backend": _Mirror(ReproduceArgs, "backend", {"choices": BACKENDS}),
     "--ray-address": _Mirror(ReproduceArgs, "ray_address", {}),
@@ -155,7 +156,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     _add_mirrored(parser, "--il-episodes", "--episodes", "--test-episodes", "--store-timeouts")
     _add_mirrored(parser, "--eval-every", "--eval-episodes")
     _add_mirrored(parser, "--scenario", "--num-humans", "--reward")
-    _add_mirrored(parser, "--workers", "--resume", "--backend", "--ray-address")
+    _add_mirrored(parser, "--workers", "--seeds-per-process", "--resume", "--backend")
+    _add_mirrored(parser, "--ray-address")
     _add_mirrored(parser, "--window", "--threshold", "--no-progress")
 
 
@@ -215,6 +217,7 @@ def args_from_namespace(namespace: argparse.Namespace) -> ReproduceArgs:
         experiment=experiment,
         resume=namespace.resume,
         workers=namespace.workers,
+        seeds_per_process=namespace.seeds_per_process,
         backend=namespace.backend,
         ray_address=namespace.ray_address,
         window=window,

@@ -77,9 +77,10 @@ class LearningResult:
     name: str
     """The run directory's name."""
     status: str
-    """``finished``, ``interrupted`` (stopped at a checkpoint) or ``not_started`` (Ctrl-C)."""
+    """``finished``, ``interrupted`` (stopped at a checkpoint), ``not_started`` (Ctrl-C) or
+    ``failed`` (its learning raised; only from a group, where the others ran on)."""
     message: str = ""
-    """Where it stopped, for ``interrupted``."""
+    """Where it stopped, for ``interrupted``; the error, for ``failed``."""
     evaluation: dict[str, Any] | None = None
     """The evaluation metrics, for ``finished``."""
 
@@ -125,6 +126,50 @@ def run_learning(learning: Learning) -> LearningResult:
     return LearningResult(learning.name, "finished", evaluation=evaluation)
 
 
+def run_learnings(group: Sequence[Learning]) -> list[LearningResult]:
+    """Train (or resume) a group of learnings of one method in one worker: alone
+    (:func:`run_learning`) for one, else together, their SGD batched over their seeds
+    (:func:`crowdnav_pz.agents.training.seeds.run_together`; every run file the same bytes
+    as alone). A learning of the group that fails is reported ``failed``; the others go on."""
+    if len(group) == 1:
+        return [run_learning(group[0])]
+    if _WORKER_STOP is not None and _WORKER_STOP.is_set():
+        return [LearningResult(learning.name, "not_started") for learning in group]
+    from crowdnav_pz.agents.training.seeds import run_together
+
+    torch.set_num_threads(1)
+    trainers = [
+        Trainer(learning.config, learning.run_dir, shaper=build_shaper(learning.config),
+                progress=False)
+        for learning in group
+    ]  # fmt: skip
+    results = []
+    for learning, outcome in zip(group, run_together(trainers, resume=True), strict=True):
+        if isinstance(outcome, TrainingInterrupted):
+            results.append(LearningResult(learning.name, "interrupted", str(outcome)))
+        elif isinstance(outcome, Exception):
+            message = f"{type(outcome).__name__}: {outcome}"
+            results.append(LearningResult(learning.name, "failed", message))
+        else:
+            results.append(LearningResult(learning.name, "finished", evaluation=outcome))
+    return results
+
+
+def group_learnings(pending: Sequence[Learning], size: int) -> list[tuple[Learning, ...]]:
+    """``pending`` in groups of at most ``size`` learnings of one method (seeds in order), for
+    :func:`run_learnings`; the groups in the order of their first learning (seed by seed, so
+    that early results still cover every method). Learnings with learned humans stay alone."""
+    position = {id(learning): index for index, learning in enumerate(pending)}
+    by_method: dict[str, list[Learning]] = {}
+    for learning in pending:
+        by_method.setdefault(learning.method, []).append(learning)
+    groups: list[tuple[Learning, ...]] = []
+    for items in by_method.values():
+        step = 1 if size == 1 or items[0].config.learned_humans else size
+        groups += [tuple(items[start : start + step]) for start in range(0, len(items), step)]
+    return sorted(groups, key=lambda group: position[id(group[0])])
+
+
 def _init_worker(stop: Any, runner: int) -> None:
     """Pool worker set-up: ignore SIGINT when idle; turn the stop event into SIGINTs; die with
     the runner (a worker whose parent process is gone kills itself within 0.5 s, so that a
@@ -163,14 +208,14 @@ class Backend(Protocol):
     slots: int
     """Learnings at once."""
 
-    def submit(self, learning: Learning) -> Any:
-        """Start one learning; return its handle."""
+    def submit(self, group: tuple[Learning, ...]) -> Any:
+        """Start a group of learnings (:func:`run_learnings`); return its handle."""
 
     def wait(self, handles: list[Any], timeout: float) -> list[Any]:
         """The handles of ``handles`` that are done (waiting at most ``timeout`` s)."""
 
-    def result(self, handle: Any) -> LearningResult:
-        """The result of a done handle (raises the learning's error)."""
+    def result(self, handle: Any) -> list[LearningResult]:
+        """The results of a done handle (raises a lone learning's error)."""
 
     def interrupt(self, handles: list[Any]) -> None:
         """Ask every running learning to stop at a checkpoint, and cancel the rest."""
@@ -196,8 +241,8 @@ class LocalBackend:
             initargs=(self._stop, os.getpid()),
         )
 
-    def submit(self, learning: Learning) -> futures.Future[LearningResult]:
-        """Queue ``learning`` on the pool.
+    def submit(self, group: tuple[Learning, ...]) -> futures.Future[list[LearningResult]]:
+        """Queue ``group`` on the pool.
 
         A submit may spawn a worker; SIGINT is blocked in this thread meanwhile, so that the
         worker starts with it blocked (a Ctrl-C during its start-up cannot kill it half-way; it
@@ -207,7 +252,7 @@ class LocalBackend:
         """
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
-            return self._pool.submit(run_learning, learning)
+            return self._pool.submit(run_learnings, group)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
@@ -216,7 +261,7 @@ class LocalBackend:
         done, _ = futures.wait(handles, timeout=timeout, return_when=futures.FIRST_COMPLETED)
         return list(done)
 
-    def result(self, handle: Any) -> LearningResult:
+    def result(self, handle: Any) -> list[LearningResult]:
         """The future's result."""
         return handle.result()
 
@@ -260,18 +305,18 @@ class RayBackend:
                 ray.init(address=address)
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.slots = workers if workers is not None else max(1, cpus)
-        self._task = ray.remote(num_cpus=1, max_retries=0)(run_learning)
+        self._task = ray.remote(num_cpus=1, max_retries=0)(run_learnings)
 
-    def submit(self, learning: Learning) -> Any:
+    def submit(self, group: tuple[Learning, ...]) -> Any:
         """Start a Ray task."""
-        return self._task.remote(learning)
+        return self._task.remote(group)
 
     def wait(self, handles: list[Any], timeout: float) -> list[Any]:
         """Done object refs."""
         done, _ = self._ray.wait(handles, num_returns=1, timeout=timeout)
         return list(done)
 
-    def result(self, handle: Any) -> LearningResult:
+    def result(self, handle: Any) -> list[LearningResult]:
         """``ray.get`` of the ref, the learning's own error unwrapped."""
         try:
             return self._ray.get(handle)
@@ -331,8 +376,10 @@ def execute(
     *,
     progress: bool = True,
     total: int | None = None,
+    seeds_per_process: int = 1,
 ) -> ExecutionReport:
-    """Run ``pending`` on ``backend``, at most ``backend.slots`` at once.
+    """Run ``pending`` on ``backend``, at most ``backend.slots`` groups at once, each of up
+    to ``seeds_per_process`` learnings of one method (:func:`group_learnings`).
 
     Raises:
         ExperimentInterrupted: after Ctrl-C (the report is its argument); a second Ctrl-C
@@ -341,8 +388,8 @@ def execute(
     from tqdm import tqdm
 
     total = len(pending) if total is None else total
-    queue = deque(pending)
-    running: dict[Any, Learning] = {}
+    queue = deque(group_learnings(pending, seeds_per_process))
+    running: dict[Any, tuple[Learning, ...]] = {}
     report = ExecutionReport()
     bar = tqdm(
         total=total,
@@ -358,17 +405,19 @@ def execute(
             while queue or running:
                 with _sigint_held():  # a Ctrl-C here stops once ``running`` holds the handle
                     while queue and len(running) < backend.slots:
-                        learning = queue.popleft()
-                        running[backend.submit(learning)] = learning
-                bar.set_postfix_str(f"running={len(running)} left={len(queue)}")
+                        group = queue.popleft()
+                        running[backend.submit(group)] = group
+                bar.set_postfix_str(f"running={_count(running)} left={_count(queue)}")
                 fault_point("experiment.wait")
                 for handle in backend.wait(list(running), timeout=1.0):
-                    _collect(backend, handle, running.pop(handle), report)
-                    bar.set_postfix_str(f"running={len(running)} left={len(queue)}", refresh=False)
-                    bar.update(1)
+                    group = running.pop(handle)
+                    _collect(backend, handle, group, report)
+                    text = f"running={_count(running)} left={_count(queue)}"
+                    bar.set_postfix_str(text, refresh=False)
+                    bar.update(len(group))
         except KeyboardInterrupt:
             bar.set_postfix_str("stopping at checkpoints (Ctrl-C again to kill)")
-            report.not_started.extend(learning.name for learning in queue)
+            report.not_started.extend(learning.name for group in queue for learning in group)
             _stop_running(backend, running, report)
             raise ExperimentInterrupted(report) from None
     finally:
@@ -399,19 +448,34 @@ def _sigint_held() -> Iterator[None]:
             signal.raise_signal(signal.SIGINT)
 
 
-def _collect(backend: Backend, handle: Any, learning: Learning, report: ExecutionReport) -> None:
+def _count(groups: Any) -> int:
+    """Learnings in groups (a queue of groups, or a mapping whose values are groups)."""
+    values = groups.values() if isinstance(groups, dict) else groups
+    return sum(len(group) for group in values)
+
+
+def _collect(
+    backend: Backend, handle: Any, group: tuple[Learning, ...], report: ExecutionReport
+) -> None:
     try:
-        result = backend.result(handle)
+        results = backend.result(handle)
     except futures.CancelledError:
-        report.not_started.append(learning.name)
+        report.not_started.extend(learning.name for learning in group)
     except Exception as error:  # any learning's failure is reported, the others go on
-        report.failed.append((learning.name, f"{type(error).__name__}: {error}"))
+        report.failed.extend((learning.name, f"{type(error).__name__}: {error}")
+                             for learning in group)  # fmt: skip
     else:
         lists = {"finished": report.finished, "interrupted": report.interrupted}
-        lists.get(result.status, report.not_started).append(learning.name)
+        for result in results:
+            if result.status == "failed":
+                report.failed.append((result.name, result.message))
+            else:
+                lists.get(result.status, report.not_started).append(result.name)
 
 
-def _stop_running(backend: Backend, running: dict[Any, Learning], report: ExecutionReport) -> None:
+def _stop_running(
+    backend: Backend, running: dict[Any, tuple[Learning, ...]], report: ExecutionReport
+) -> None:
     try:
         backend.interrupt(list(running))
         while running:
@@ -419,5 +483,5 @@ def _stop_running(backend: Backend, running: dict[Any, Learning], report: Execut
                 _collect(backend, handle, running.pop(handle), report)
     except KeyboardInterrupt:
         backend.terminate()
-        report.interrupted.extend(learning.name for learning in running.values())
+        report.interrupted.extend(learning.name for group in running.values() for learning in group)
         running.clear()

@@ -240,6 +240,10 @@ class ReproduceArgs:
     """Finish the experiment in ``out`` (only missing learnings run), then aggregate."""
     workers: int | None = None
     """Learnings at once (>= 1); by default (None) this process's cores (ray: cluster CPUs)."""
+    seeds_per_process: int = 1
+    """Learnings of one method that a worker trains together, their SGD steps batched over
+    the seeds (1 .. 256; every run file the same bytes as alone; not a setting of the
+    experiment)."""
     backend: str = "local"
     """Where learnings run: ``local`` (spawn process pool) or ``ray`` (one-CPU Ray tasks)."""
     ray_address: str | None = None
@@ -257,6 +261,10 @@ class ReproduceArgs:
             raise ValueError("experiment must be an ExperimentConfig")
         if self.workers is not None:
             check_count("workers", self.workers, 1)
+        if bounded_int(self.seeds_per_process, 1, 256) is None:
+            raise ValueError(
+                f"seeds_per_process={self.seeds_per_process!r} must be an integer in 1 .. 256"
+            )
         if self.backend not in BACKENDS:
             raise ValueError(
                 f"backend {self.backend!r} is unknown; accepted: {', '.join(BACKENDS)}"

@@ -27,6 +27,7 @@ from crowdnav_pz.experiment.reports import results_record, write_tables
 from crowdnav_pz.experiment.screening import screening_row, write_screening
 from crowdnav_pz.experiment.statistics import Aggregate, MethodSummary, Statistic
 from crowdnav_pz.experiment.survival import median_time
+from crowdnav_pz.experiment.verdict import write_verdict
 from crowdnav_pz.files.checked_json import read_json
 
 TABLE_FILES: tuple[str, ...] = (
@@ -163,12 +164,14 @@ def rewrite_screening(folder: Path) -> list[Path]:
 
 def rewrite_tables(folder: Path) -> list[Path]:
     """Write :data:`TABLE_FILES` of the experiment in ``folder`` again from its records, each
-    atomically, and its efficiency files from the learnings' ``eval.csv`` when they have
-    them; return their paths."""
+    atomically, its efficiency files from the learnings' ``eval.csv`` when they have them, and
+    then its ``verdict.md`` (:mod:`crowdnav_pz.experiment.verdict`); return their paths."""
     folder = Path(folder)
     result = aggregate_from_records(folder)
     written = write_tables(result, folder, _with_runs(results_record(result), result))
-    return written + rewrite_efficiency(folder, result)
+    written += rewrite_efficiency(folder, result)
+    verdict = write_verdict(folder)  # from efficiency.json and comparisons.json, when it has both
+    return written + ([verdict] if verdict is not None else [])
 
 
 def _with_runs(record: dict[str, Any], result: Aggregate) -> dict[str, Any]:

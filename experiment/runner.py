@@ -25,6 +25,7 @@ from pathlib import Path
 from crowdnav_pz.experiment.backends import (
     ExecutionReport,
     execute,
+    group_learnings,
     learnings,
     make_backend,
 )
@@ -32,6 +33,7 @@ from crowdnav_pz.experiment.efficiency_report import read_curves, write_efficien
 from crowdnav_pz.experiment.plan import ReproduceArgs, experiment_record
 from crowdnav_pz.experiment.reports import write_outputs
 from crowdnav_pz.experiment.statistics import Aggregate, aggregate
+from crowdnav_pz.experiment.verdict import write_verdict
 from crowdnav_pz.files.atomic import remove_stale_temporaries
 from crowdnav_pz.files.checked_json import write_json
 
@@ -52,7 +54,7 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     pending = [learning for learning in every if not learning.finished]
     report = ExecutionReport()
     if pending:
-        backend = make_backend(args, len(pending))
+        backend = make_backend(args, len(group_learnings(pending, args.seeds_per_process)))
         if args.progress:
             print(
                 f"crowdnav-pz reproduce: {len(every)} learnings, {len(every) - len(pending)} "
@@ -60,7 +62,13 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
                 file=sys.stderr,
             )
         try:
-            report = execute(pending, backend, progress=args.progress, total=len(every))
+            report = execute(
+                pending,
+                backend,
+                progress=args.progress,
+                total=len(every),
+                seeds_per_process=args.seeds_per_process,
+            )
         finally:
             backend.close()
     if report.failed or any(not learning.finished for learning in every):
@@ -76,4 +84,5 @@ def run_experiment(args: ReproduceArgs) -> tuple[ExecutionReport, Aggregate | No
     curves = read_curves(runs)  # None when a learning ran without evaluations (eval_every=0)
     if curves is not None:
         write_efficiency(curves, args.out, labels)
+        write_verdict(args.out)
     return report, result

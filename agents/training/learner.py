@@ -87,6 +87,9 @@ class Learner:
         self.network = make_network(config, torch.Generator().manual_seed(network_seed))
         self.target = copy.deepcopy(self.network)
         self.policy = make(config, self.network)
+        self.sgd_storage: tuple[torch.Tensor, torch.Tensor] | None = None
+        """Where the fused SGD keeps its momentum buffers and gradients when a
+        :class:`~crowdnav_pz.agents.training.seeds.SeedGroup` holds them (None: its own)."""
         self.sgd = make_learner(self.network, config.il_learning_rate, config.momentum)
         self.memory = ReplayMemory(config.capacity, config.world.num_humans)
         self.rng = rng
@@ -178,7 +181,12 @@ class Learner:
 
     def start_reinforcement(self) -> None:
         """At the first RL episode: a fresh optimiser at the RL learning rate."""
-        self.sgd = make_learner(self.network, self.config.rl_learning_rate, self.config.momentum)
+        self.sgd = make_learner(
+            self.network,
+            self.config.rl_learning_rate,
+            self.config.momentum,
+            storage=self.sgd_storage,
+        )
 
     def learn(
         self,
@@ -189,7 +197,8 @@ class Learner:
         final_observation: np.ndarray | None = None,
     ) -> list[float]:
         """After RL episode ``episode``: store it (if it does), train ``train_batches``
-        batches, copy the target every ``target_update`` episodes.
+        batches, copy the target every ``target_update`` episodes (:meth:`store`, then
+        :meth:`train_due`, then :meth:`end_episode`).
 
         Args:
             episode: the RL episode (0-based).
@@ -202,19 +211,40 @@ class Learner:
         Returns:
             the batches' losses (empty while the memory is empty).
         """
-        if self.stores(outcome):
-            states = self.rotated(observations)
-            if self.config.value_target == "monte_carlo":
-                targets = returns_to_go(rewards, self.discount).astype(np.float32)
-            else:
-                cut = outcome in CUT_OUTCOMES
-                final = self.rotated(final_observation[None]) if cut else None
-                targets = td_targets(self.target, states, rewards, self.discount, final)
-            self.memory.push(states, targets)
-        losses = sgd_batches(self.sgd, self.memory, self.rng, self.config)
+        self.store(outcome, observations, rewards, final_observation)
+        losses = self.train_due()
+        self.end_episode(episode)
+        return losses
+
+    def store(
+        self,
+        outcome: str,
+        observations: np.ndarray,
+        rewards: np.ndarray,
+        final_observation: np.ndarray | None = None,
+    ) -> None:
+        """Push an RL episode's states with their targets to the memory, if it stores
+        episodes ending with ``outcome`` (arguments as :meth:`learn`)."""
+        if not self.stores(outcome):
+            return
+        states = self.rotated(observations)
+        if self.config.value_target == "monte_carlo":
+            targets = returns_to_go(rewards, self.discount).astype(np.float32)
+        else:
+            cut = outcome in CUT_OUTCOMES
+            final = self.rotated(final_observation[None]) if cut else None
+            targets = td_targets(self.target, states, rewards, self.discount, final)
+        self.memory.push(states, targets)
+
+    def train_due(self) -> list[float]:
+        """The ``train_batches`` SGD steps after an RL episode (:func:`sgd_batches`)."""
+        return sgd_batches(self.sgd, self.memory, self.rng, self.config)
+
+    def end_episode(self, episode: int) -> None:
+        """After RL episode ``episode``'s training: copy the target every ``target_update``
+        episodes."""
         if (episode + 1) % self.config.target_update == 0:
             self.copy_to_target()
-        return losses
 
     # ------------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:

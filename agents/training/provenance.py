@@ -2,21 +2,21 @@
 
 The same seed gives the same learning, bit for bit, on one machine type only: torch's CPU
 kernels give other bits on an AVX2 machine than on an AVX-512 one. So every run directory
-records, each time it is started or resumed, one entry of :func:`provenance`; a comparison of
-bytes between runs names the machine type (``cpu_capability``) it holds for. The file is not
-one of the run's compared outputs (it holds the time of each start).
+records what it was started with (:func:`provenance`), and each resume with anything else (a
+commit, a version, a machine type) adds an entry; a comparison of bytes between runs names the
+machine type (``cpu_capability``) it holds for. The record holds no time: a run killed and
+resumed on the same machine and commit has the same ``provenance.json`` as an uninterrupted
+one, like every other file of the run.
 
 ``provenance.json`` is a checksummed JSON object (:mod:`crowdnav_pz.files.checked_json`)::
 
-    {"format": 1, "starts": [{"started": "2026-12-22T11:00:00Z", "commit": "eaa962c...",
-      "dirty": false, "crowdnav_pz": "0.1.0", "python": "3.11.2", "numpy": "2.2.6",
-      "torch": "2.13.0", "cpu_capability": "AVX2", "machine": "x86_64",
-      "processor": "Intel(R) Xeon(R) ..."}, ...]}
+    {"format": 1, "starts": [{"commit": "eaa962c...", "dirty": false, "crowdnav_pz": "0.1.0",
+      "python": "3.11.2", "numpy": "2.2.6", "torch": "2.13.0", "cpu_capability": "AVX2",
+      "machine": "x86_64", "processor": "Intel(R) Xeon(R) ..."}, ...]}
 """
 
 from __future__ import annotations
 
-import datetime
 import platform
 import subprocess
 from pathlib import Path
@@ -62,15 +62,12 @@ def _processor() -> str:
 
 
 def provenance() -> dict[str, Any]:
-    """This process's provenance: the time (UTC, seconds), the package's git commit and
-    whether its checkout has changes (None for both outside a checkout), the versions of
-    crowdnav-pz, Python, numpy and torch, torch's CPU capability (``AVX2``, ``AVX512``, ...),
-    the machine and the processor."""
+    """This process's provenance: the package's git commit and whether its checkout has
+    changes (None for both outside a checkout), the versions of crowdnav-pz, Python, numpy and
+    torch, torch's CPU capability (``AVX2``, ``AVX512``, ...), the machine and the processor."""
     commit = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
-    now = datetime.datetime.now(datetime.UTC).replace(microsecond=0)
     return {
-        "started": now.isoformat().replace("+00:00", "Z"),
         "commit": commit,
         "dirty": None if status is None else bool(status),
         "crowdnav_pz": __version__,
@@ -99,9 +96,12 @@ def read_provenance(path: Path) -> list[dict[str, Any]]:
 
 
 def record_start(run_dir: Path) -> dict[str, Any]:
-    """Append this process's :func:`provenance` to ``run_dir/provenance.json`` (atomically);
-    return it."""
+    """Append this process's :func:`provenance` to ``run_dir/provenance.json`` (atomically)
+    unless it is the last entry already (a resume with the same code on the same machine
+    type); return it."""
     path = Path(run_dir) / PROVENANCE_FILE
     entry = provenance()
-    write_json(path, {"format": PROVENANCE_FORMAT, "starts": [*read_provenance(path), entry]})
+    starts = read_provenance(path)
+    if not starts or starts[-1] != entry:
+        write_json(path, {"format": PROVENANCE_FORMAT, "starts": [*starts, entry]})
     return entry

@@ -27,6 +27,7 @@ begin with exactly the rows their checkpoint records.
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
@@ -103,9 +104,36 @@ CHECKPOINT_FORMAT = 2
 
 
 def write_torch(path: Path, data: Any) -> None:
-    """``torch.save(data)`` atomically."""
+    """``torch.save(data)`` atomically; a tensor that is a view into a larger storage (a
+    parameter of a :class:`~crowdnav_pz.agents.training.seeds.SeedGroup`) is saved as a copy
+    of its own (``torch.save`` writes a view's whole storage), so the bytes are the same as
+    for a tensor that owns its storage."""
     with atomic_open(path, "wb") as handle:
-        torch.save(data, handle)
+        torch.save(_own_storage(data), handle)
+
+
+def _own_storage(data: Any) -> Any:
+    """``data`` with every tensor that does not span its whole storage cloned: a dict, list
+    or tuple holding one is copied (a state dict's ``_metadata`` kept), anything else is
+    returned as it is."""
+    if isinstance(data, torch.Tensor):
+        whole = data.storage_offset() == 0 and data.is_contiguous()
+        if whole and data.untyped_storage().nbytes() == data.numel() * data.element_size():
+            return data
+        return data.clone()
+    if isinstance(data, dict):
+        changed = {key: _own_storage(value) for key, value in data.items()}
+        if all(changed[key] is value for key, value in data.items()):
+            return data
+        result = copy.copy(data)  # the same type and attributes (a state dict's _metadata)
+        result.update(changed)
+        return result
+    if isinstance(data, list | tuple):
+        values = [_own_storage(value) for value in data]
+        if all(new is old for new, old in zip(values, data, strict=True)):
+            return data
+        return type(data)(values)
+    return data
 
 
 def read_torch(path: Path, check: Callable[[Any], str | None] | None = None) -> Any:

@@ -85,7 +85,12 @@ class ValueLearner:
     """Mean-squared-error regression of ``min_h V(pair_h)`` onto targets, SGD with momentum."""
 
     def __init__(
-        self, network: MLPValueNetwork, learning_rate: float, momentum: float = 0.9
+        self,
+        network: MLPValueNetwork,
+        learning_rate: float,
+        momentum: float = 0.9,
+        *,
+        storage: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> None:
         _check_rates(learning_rate, momentum)
         self.network = network
@@ -104,8 +109,20 @@ class ValueLearner:
         padded = [-(-size // _ALIGN) * _ALIGN for size in sizes]
         starts = np.concatenate(([0], np.cumsum(padded)[:-1])).tolist()
         # momentum buffers and gradients: one flat vector each, cut into per-parameter views
-        self._flat_buffer = torch.zeros(sum(padded))
-        self._flat_grad = torch.zeros(sum(padded))
+        # (``storage``: two such vectors held elsewhere, e.g. a seed's block of a SeedGroup;
+        # zeroed here, as a fresh optimiser's)
+        if storage is None:
+            self._flat_buffer = torch.zeros(sum(padded))
+            self._flat_grad = torch.zeros(sum(padded))
+        else:
+            self._flat_buffer, self._flat_grad = storage
+            for flat in storage:
+                if flat.shape != (sum(padded),) or flat.dtype != torch.float32:
+                    raise ValueError(
+                        f"storage of shape {tuple(flat.shape)} ({flat.dtype}); the network "
+                        f"needs float32 ({sum(padded)},)"
+                    )
+                flat.zero_()
         buffer_views, grad_views = [], []
         for flat, views in ((self._flat_buffer, buffer_views), (self._flat_grad, grad_views)):
             for start, size, shape in zip(starts, sizes, shapes, strict=True):
@@ -296,11 +313,18 @@ class AutogradLearner:
 
 
 def make_learner(
-    network: StateValueNetwork, learning_rate: float, momentum: float = 0.9
+    network: StateValueNetwork,
+    learning_rate: float,
+    momentum: float = 0.9,
+    *,
+    storage: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> ValueLearner | AutogradLearner:
     """The trainer of ``network``: the fused :class:`ValueLearner` for CADRL's MLP (exactly
     that class, not a subclass that may change its forward), :class:`AutogradLearner` for any
-    other network."""
+    other network. ``storage``: the fused learner's flat momentum buffer and gradient, held
+    by the caller (a :class:`~crowdnav_pz.agents.training.seeds.SeedGroup`); MLP only."""
     if type(network) is MLPValueNetwork:
-        return ValueLearner(network, learning_rate, momentum)
+        return ValueLearner(network, learning_rate, momentum, storage=storage)
+    if storage is not None:
+        raise ValueError(f"storage is for the fused MLP learner, not {type(network).__name__}")
     return AutogradLearner(network, learning_rate, momentum)

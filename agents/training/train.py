@@ -39,9 +39,10 @@ Torch's thread count is the caller's: the command line and the experiment runner
 single-threaded (``torch.set_num_threads(1)``), so that parallel learnings do not fight for
 cores and a run's bytes do not depend on the machine's core count.
 
-Provenance: each start (and resume) of a run appends its commit, package versions and machine
-type (``torch.backends.cpu.get_cpu_capability()``) to ``provenance.json``
-(:mod:`crowdnav_pz.agents.training.provenance`); the run's other files do not depend on it.
+Provenance: a run records its commit, package versions and machine type
+(``torch.backends.cpu.get_cpu_capability()``) in ``provenance.json``, and a resume with other
+ones adds an entry (:mod:`crowdnav_pz.agents.training.provenance`); the run's other files do not
+depend on it.
 
 Randomness: the robot's ``numpy.random.Generator`` (exploration and replay sampling) and
 ``torch.Generator`` (network initialisation) both come from ``seed``; each episode's env seed is
@@ -100,7 +101,7 @@ left out of ``config.json``).
 from __future__ import annotations
 
 import signal
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Generator, Sequence
 from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
@@ -369,14 +370,25 @@ class Trainer:
     # ------------------------------------------------------------------ phases
     def run(self, resume: bool = False) -> dict[str, Any]:
         """Imitation, RL, evaluation; returns the evaluation metrics."""
+        previous = _install_sigint(self._request_stop)
+        try:
+            return drive(self.phases(resume))
+        finally:
+            _restore_sigint(previous)
+
+    def phases(self, resume: bool = False) -> Generator[Learner, list[float], dict[str, Any]]:
+        """:meth:`run` as a generator: it yields the robot's learner whenever its SGD steps
+        after an RL episode are due and takes their losses back (:func:`drive` trains it
+        alone; :func:`crowdnav_pz.agents.training.seeds.train_together` trains several seeds'
+        learners in one batched step); it returns the evaluation metrics. Ctrl-C is the
+        driver's to route to :meth:`request_stop`."""
         self._prepare_directory(resume)
         evaluation_path = self.paths[EVALUATION_FILE]
         if resume and evaluation_path.exists():
             return read_evaluation(evaluation_path)
         done = self._restore() if resume else 0
-        record_start(self.out)  # provenance.json: this start's commit, versions, machine type
+        record_start(self.out)  # provenance.json: the commit, versions, machine type
         remove_stale_temporaries(self.out)  # left by a writer killed before its rename
-        previous = _install_sigint(self._request_stop)
         try:
             if self.phase < PHASE_IL:
                 self.imitate()
@@ -385,7 +397,7 @@ class Trainer:
                     learner.copy_to_target()
                 self._checkpoint(0)
             if self.phase < PHASE_RL:
-                self.reinforce(start=done)
+                yield from self.reinforce_steps(start=done)
                 self.phase = PHASE_RL
                 write_torch(self.paths[MODEL_FILE], self.robot.network.state_dict())
                 for index, human in enumerate(self.human_learners):
@@ -396,7 +408,6 @@ class Trainer:
             metrics = self.test()
         finally:
             self._close_recorder()
-            _restore_sigint(previous)
         record = {"crowdnav_pz_version": __version__, **metrics}
         write_json(evaluation_path, record)
         return record
@@ -441,6 +452,11 @@ class Trainer:
 
     def reinforce(self, start: int = 0) -> None:
         """RL episodes ``start .. episodes - 1`` (see the module docstring)."""
+        drive(self.reinforce_steps(start))
+
+    def reinforce_steps(self, start: int = 0) -> Generator[Learner, list[float], None]:
+        """:meth:`reinforce` as a generator: after storing each RL episode it yields the
+        robot's learner, whose SGD steps are due, and takes their losses back."""
         config = self.config
         if start == 0:
             for learner in (self.robot, *self.human_learners):
@@ -472,13 +488,14 @@ class Trainer:
 
             learned = {h.name: h.actor(epsilon) for h in self.human_learners}
             played = self._play_rl(robot, episode, learned)
-            losses = self.robot.learn(
-                episode,
+            self.robot.store(
                 played.outcome,
                 played.observations,
                 played.rewards + played.shaping,
                 played.final_observation,
             )
+            losses = yield self.robot  # its train_due(), here or batched with other seeds
+            self.robot.end_episode(episode)
             row = episode_row(episode, played, epsilon, losses, config, self.shaper.summary())
             for human in self.human_learners:
                 track = played.humans[human.name]
@@ -576,9 +593,24 @@ class Trainer:
     def _request_stop(self) -> None:
         self._stop_requested = True
 
+    def request_stop(self) -> None:
+        """Stop at the next episode boundary with a checkpoint (what Ctrl-C does)."""
+        self._stop_requested = True
+
     def _stop_if_requested(self, where: str) -> None:
         if self._stop_requested:
             raise TrainingInterrupted(f"stopped {where}")
+
+
+def drive(steps: Generator[Learner, list[float], Any]) -> Any:
+    """Run a :meth:`Trainer.phases` or :meth:`Trainer.reinforce_steps` generator alone: each
+    yielded learner trains its due SGD steps itself; return the generator's result."""
+    try:
+        learner = next(steps)
+        while True:
+            learner = steps.send(learner.train_due())
+    except StopIteration as stop:
+        return stop.value
 
 
 def _install_sigint(callback: Callable[[], None]) -> Any:

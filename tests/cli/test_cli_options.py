@@ -148,8 +148,7 @@ def test_shaping_flags_show_the_methods_defaults() -> None:
             "subgoals) instead of behind each in any order (a partial order without edges)"
         ),
         "--distance-scale": (
-            "distance: the goal-distance potential's slope -Phi/d (1/m), in (0, 100] "
-            "(default 0.1)"
+            "distance: the goal-distance potential's slope -Phi/d (1/m), in (0, 100] (default 0.1)"
         ),
     }
     assert list(SHAPING_FLAGS) == list(expected)

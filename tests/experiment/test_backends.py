@@ -48,7 +48,8 @@ class _SignalledBackend:
         self.interrupted = False
         self.waits = 0
 
-    def submit(self, learning: Learning) -> str:
+    def submit(self, group: tuple[Learning, ...]) -> str:
+        (learning,) = group  # one learning per process by default
         self.submitted.append(learning.name)
         if len(self.submitted) == 2:
             os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the submit is under way
@@ -60,8 +61,8 @@ class _SignalledBackend:
             raise AssertionError("the Ctrl-C during the submit never stopped the experiment")
         return list(handles) if self.interrupted else []
 
-    def result(self, handle: Any) -> LearningResult:
-        return LearningResult(handle, "interrupted", "stopped")
+    def result(self, handle: Any) -> list[LearningResult]:
+        return [LearningResult(handle, "interrupted", "stopped")]
 
     def interrupt(self, handles: list[Any]) -> None:
         self.interrupted = True

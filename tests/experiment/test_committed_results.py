@@ -37,6 +37,8 @@ def test_committed_tables_recompute_from_the_committed_records(name, tmp_path, c
     files = [*TABLE_FILES]
     if (RESULTS / name / "efficiency.json").exists():  # from each learning's eval.csv
         files += EFFICIENCY_FILES
+    if (RESULTS / name / "verdict.md").exists():  # from efficiency.json and comparisons.json
+        files.append("verdict.md")
     for file in files:
         assert (copy / file).read_bytes() == (RESULTS / name / file).read_bytes(), file
 
@@ -66,3 +68,23 @@ def test_compare_refuses_a_damaged_record_and_writes_nothing(tmp_path, capsys):
     assert all((good / f).read_bytes() == before[f] for f in TABLE_FILES if f != "table.md")
     with pytest.raises(ValueError, match=r"no experiment\.json"):
         aggregate_from_records(tmp_path)
+
+
+EVIDENCE = RESULTS / "evidence"
+
+
+def test_the_evidence_index_and_the_readmes_verdicts_come_from_the_records(tmp_path):
+    from crowdnav_pz.experiment.merge import write_index
+
+    copy = tmp_path / "evidence"
+    shutil.copytree(EVIDENCE, copy)
+    (copy / "index.csv").write_text("stale\n")
+    write_index(copy)
+    assert (copy / "index.csv").read_bytes() == (EVIDENCE / "index.csv").read_bytes()
+    readme = (EVIDENCE / "README.md").read_text()
+    worlds = sorted(p.parent for p in EVIDENCE.glob("*/verdict.md"))
+    assert worlds, "every published world has its verdict"
+    for world in worlds:  # every sentence of each generated verdict, word for word
+        for line in (world / "verdict.md").read_text().splitlines():
+            if line.startswith("- **"):
+                assert line in readme, f"{world.name}: {line[:60]}..."

@@ -24,7 +24,14 @@ COMMON = [
     "none,distance", "--preset", "robust", "--scenario", "circle_crossing", "--no-progress",
     "--workers", "2",
 ]  # fmt: skip
-COMPARED = ("table.md", "table.csv", "comparisons.md", "comparisons.json", "efficiency.json")
+COMPARED = (
+    "table.md",
+    "table.csv",
+    "comparisons.md",
+    "comparisons.json",
+    "efficiency.json",
+    "verdict.md",
+)
 
 
 def _reproduce(out: Path, first: int, count: int) -> None:
@@ -81,6 +88,13 @@ def test_pieces_merge_into_the_wholes_tables_with_small_records(pieces, tmp_path
     ]
     assert len(index) == 6 and all((out.parent / r["path"] / "eval.csv").exists() for r in index)
     assert {r["world"] for r in index} == {"world"}
+    verdict = (out / "verdict.md").read_text()
+    efficiency = read_json(out / "efficiency.json")
+    (auc,) = (p for p in efficiency["pairs"] if (p["a"], p["b"], p["metric"]) == (
+        "distance", "none", "auc"))  # fmt: skip
+    assert "seeds 3-5 (3 paired learnings per method)" in verdict
+    assert "**CADRL+goal distance** " in verdict
+    assert f"AUC {auc['mean_difference']:+.3f} (p " in verdict
     # compare recomputes the merged directory from its records, byte for byte
     before = {name: (out / name).read_bytes() for name in COMPARED}
     assert main(["compare", str(out)]) == 0
@@ -144,3 +158,25 @@ def test_what_merge_refuses_and_what_it_leaves_out(pieces, tmp_path, capsys):
     assert main(["merge", str(pieces["a"]), "--out", str(occupied)]) == 2
     assert "is not empty" in capsys.readouterr().err
     assert json.dumps(sorted(p.name for p in occupied.iterdir())) == '["note.txt"]'
+
+
+def test_the_verdict_says_faster_slower_or_not_detected_from_the_records(pieces, tmp_path):
+    from crowdnav_pz.experiment.verdict import verdict_text
+
+    out = tmp_path / "world"
+    assert main(["merge", str(pieces["whole"]), "--out", str(out)]) == 0
+    efficiency = read_json(out / "efficiency.json")
+    comparisons = read_json(out / "comparisons.json")
+    for entry in comparisons["comparisons"]:
+        entry["p_holm"] = 0.5  # the test success: nothing detected
+    write_json(out / "comparisons.json", comparisons)
+    for p_value, difference, expected in (
+        (0.5, 0.2, "differs from CADRL by nothing these seeds detect"),
+        (0.01, 0.2, "learns faster than CADRL (detected at 5 %)"),
+        (0.01, -0.2, "learns slower than CADRL (detected at 5 %)"),
+    ):
+        for pair in efficiency["pairs"]:
+            if pair["metric"] == "auc":
+                pair["p_value"], pair["mean_difference"] = p_value, difference
+        write_json(out / "efficiency.json", efficiency)
+        assert f"**CADRL+goal distance** {expected}. AUC {difference:+.3f}" in verdict_text(out)
