@@ -13,7 +13,10 @@ has an ``eval.csv`` (:data:`EFFICIENCY_FILES`, each atomically):
 * ``curves_eval_success.png``: each method's mean greedy success at every evaluation point,
   with a 95 % bootstrap band over its learnings;
 * ``profiles_auc.png``: performance profiles of the area under the success curve (the share of
-  learnings above each ``tau``), with pointwise 95 % bands.
+  learnings above each ``tau``), with pointwise 95 % bands;
+* ``improvement_auc.png``: with CADRL (``none``) and another method, each other method's
+  probability of improvement over CADRL on the area under the success curve, with its 95 %
+  interval (0.5: no improvement).
 """
 
 from __future__ import annotations
@@ -42,8 +45,10 @@ EFFICIENCY_FILES: tuple[str, ...] = (
     "efficiency.md",
     "curves_eval_success.png",
     "profiles_auc.png",
+    "improvement_auc.png",
 )
-"""What :func:`write_efficiency` writes."""
+"""What :func:`write_efficiency` writes (``improvement_auc.png`` only with CADRL and another
+method)."""
 REPORT_REPS = 5000
 """Bootstrap resamples of an experiment's efficiency report (reproduce and compare)."""
 PROFILE_TAUS = np.linspace(0.0, 1.0, 51)
@@ -129,10 +134,11 @@ def write_efficiency(
     reps: int = REPORT_REPS,
 ) -> list[Path]:
     """Write :data:`EFFICIENCY_FILES` into ``out``; return their paths."""
-    from crowdnav_pz.viz.plots import CurveBand, plot_curves
+    from crowdnav_pz.viz.plots import CurveBand, plot_curves, plot_intervals
 
     out = Path(out)
-    write_efficiency_tables(efficiency_report(curves, seed=seed, reps=reps), out, labels)
+    report = efficiency_report(curves, seed=seed, reps=reps)
+    write_efficiency_tables(report, out, labels)
     rng = np.random.default_rng(seed)
     success_bands, profile_bands = [], []
     for method, method_curves in curves.items():
@@ -165,4 +171,19 @@ def write_efficiency(
         title="Performance profiles",
         note=f"band: pointwise {level} % stratified bootstrap interval",
     )
-    return [out / name for name in EFFICIENCY_FILES]
+    rows = [
+        (labels.get(pair["a"], pair["a"]), *(pair["probability_of_improvement"][key]
+                                             for key in ("value", "low", "high")))
+        for pair in report["pairs"]  # type: ignore[union-attr]
+        if pair["b"] == "none" and pair["metric"] == "auc"
+    ]  # fmt: skip
+    if rows:
+        plot_intervals(
+            out / "improvement_auc.png",
+            rows,
+            xlabel="P(method > CADRL) on the area under the success curve",
+            title="Probability of improvement over CADRL",
+            reference=0.5,
+            note=f"paired by seed; bar: {level} % bootstrap interval",
+        )
+    return [out / name for name in EFFICIENCY_FILES if (out / name).exists()]

@@ -259,7 +259,8 @@ def _write(
     aggregation: Mapping[str, Any],
     learnings: Iterable[_Learning],
 ) -> None:
-    from crowdnav_pz.experiment.records import rewrite_tables
+    from crowdnav_pz.experiment.efficiency_report import write_efficiency
+    from crowdnav_pz.experiment.records import committed_eval_curve, rewrite_tables
     from crowdnav_pz.experiment.reports import results_record
 
     learnings = list(learnings)
@@ -280,6 +281,13 @@ def _write(
     result = Aggregate(window, threshold, tuple(summaries), (), (), experiment.preset)
     write_json(out / "results.json", results_record(result, base=out))
     rewrite_tables(out)
+    if all(EVAL_FILE in learning.files for learning in learnings):  # the efficiency plots too
+        curves = {
+            method: [committed_eval_curve(out / path) for path in summary.run_dirs]
+            for method, summary in zip(experiment.methods, summaries, strict=True)
+        }
+        labels = {method: experiment.method_label(method) for method in experiment.methods}
+        write_efficiency(curves, out, labels)
 
 
 def _method_summary(

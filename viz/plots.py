@@ -222,3 +222,41 @@ def _save_atomically(figure: Figure, path: Path) -> Path:
     with atomic_open(path, "wb") as handle:
         figure.savefig(handle, format="png", metadata={"Software": None})
     return path
+
+
+def plot_intervals(
+    path: str | os.PathLike[str],
+    rows: Sequence[tuple[str, float, float, float]],
+    *,
+    xlabel: str,
+    title: str = "",
+    reference: float | None = None,
+    note: str = "",
+    dpi: int = 120,
+) -> Path:
+    """One horizontal interval per row (``(label, value, low, high)``, top to bottom) into a
+    PNG at ``path`` (written atomically), e.g. probabilities of improvement with their
+    intervals, on ``[0, 1]``; ``reference``: a vertical dotted line (0.5: no improvement).
+    Returns the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    height = 1.2 + 0.45 * max(1, len(rows))
+    figure = Figure(figsize=(8.0, height), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.add_subplot()
+    axes.set_xlim(0.0, 1.0)
+    positions = np.arange(len(rows))[::-1]
+    for position, (_, value, low, high) in zip(positions, rows, strict=True):
+        axes.plot([low, high], [position, position], color="C0", linewidth=3, alpha=0.5)
+        axes.plot([value], [position], marker="o", color="C0")
+    if reference is not None:
+        axes.axvline(reference, color="0.4", linestyle=":", linewidth=1)
+    axes.set_yticks(positions, [row[0] for row in rows])
+    axes.set_ylim(-0.7, len(rows) - 0.3)
+    axes.set_xlabel(xlabel)
+    if title:
+        axes.set_title(title)
+    if note:
+        figure.text(0.01, 0.005, note, fontsize=7, color="0.35", ha="left", va="bottom")
+    return _save_atomically(figure, Path(path))
