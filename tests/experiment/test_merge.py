@@ -168,7 +168,7 @@ def test_the_verdict_says_faster_slower_or_not_detected_from_the_records(pieces,
     efficiency = read_json(out / "efficiency.json")
     comparisons = read_json(out / "comparisons.json")
     for entry in comparisons["comparisons"]:
-        entry["p_holm"] = 0.5  # the test success: nothing detected
+        entry["p_value"] = 0.5  # the test success: nothing detected
     write_json(out / "comparisons.json", comparisons)
     for p_value, difference, expected in (
         (0.5, 0.2, "differs from CADRL by nothing these seeds detect"),
