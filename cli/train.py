@@ -73,7 +73,7 @@ SHAPING_FLAGS: dict[str, tuple[str, tuple[str, ...]]] = {
     "--dta-update-on-failure": ("update_on_failure", ("dta",)),
     "--nrs-eta": ("eta", ("nrs",)),
     "--zero-terminal-potential": ("zero_terminal_potential", ("dta", "nrs")),
-    "--shape-lookahead": ("shape_lookahead", ("dta", "nrs")),
+    "--shape-lookahead": ("shape_lookahead", ("dta", "nrs", "distance")),
     "--dta-learn-from-demonstrations": ("learn_from_demonstrations", ("dta",)),
     "--chain-subgoals": ("chain_subgoals", ("dta", "nrs")),
     "--distance-scale": ("scale", ("distance",)),

@@ -29,6 +29,7 @@ from crowdnav_pz.shaping.base import PHASES, NoShaper, SeriesShaper
 from crowdnav_pz.shaping.dta import DTAShaper
 from crowdnav_pz.shaping.factory import (
     RECORDED_WHEN_SET,
+    RECORDED_WHEN_SET_BY_METHOD,
     SERIES_OPTIONS,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
@@ -57,6 +58,7 @@ __all__ = [
     "MAX_ABSTRACT_STATES",
     "PHASES",
     "RECORDED_WHEN_SET",
+    "RECORDED_WHEN_SET_BY_METHOD",
     "SERIES_OPTIONS",
     "SHAPING_METHODS",
     "SHAPING_OPTIONS",

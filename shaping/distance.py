@@ -21,6 +21,7 @@ from crowdnav_pz.episode import TERMINATING_OUTCOMES
 from crowdnav_pz.numbers import REALS, finite_float
 from crowdnav_pz.observation import GX, GY, PX, PY
 from crowdnav_pz.shaping.base import SeriesShaper, _check_observation
+from crowdnav_pz.shaping.potential import check_flag
 from crowdnav_pz.shaping.series import SubgoalSeries
 
 TERMINAL_OUTCOMES = TERMINATING_OUTCOMES
@@ -37,6 +38,8 @@ class GoalDistanceShaper(SeriesShaper):
         gamma: the learner's per-step discount, in ``(0, 1]``.
         scale: 1/m, in ``(0, 100]``; the default 0.1 makes the potential of the paper's start
             (8 m from the goal) -0.8, the size of the goal reward.
+        shape_lookahead: the learner adds ``F`` to its action lookahead too (without it, a
+            learner that shapes its targets only ranks the next states by ``V - Phi``).
 
     Raises:
         ValueError: naming the bad argument and its range.
@@ -45,9 +48,15 @@ class GoalDistanceShaper(SeriesShaper):
     method: ClassVar[str] = "distance"
 
     def __init__(
-        self, series: SubgoalSeries | None = None, *, gamma: float, scale: float = 0.1
+        self,
+        series: SubgoalSeries | None = None,
+        *,
+        gamma: float,
+        scale: float = 0.1,
+        shape_lookahead: bool = False,
     ) -> None:
         super().__init__(series, gamma=gamma)
+        self._lookahead = check_flag("shape_lookahead", shape_lookahead)
         number = finite_float(scale, REALS)
         if number is None or not 0.0 < number <= 100.0:
             raise ValueError(f"scale={scale!r} must be a number in (0, 100] (1/m)")
@@ -55,8 +64,16 @@ class GoalDistanceShaper(SeriesShaper):
 
     @property
     def options(self) -> dict[str, object]:
-        """``{"scale": ...}``."""
-        return {"scale": self._scale}
+        """``{"scale": ...}``, and ``shape_lookahead`` when set."""
+        options: dict[str, object] = {"scale": self._scale}
+        if self._lookahead:  # left out at its default: earlier records stay as they are
+            options["shape_lookahead"] = True
+        return options
+
+    @property
+    def shape_lookahead(self) -> bool:
+        """Whether the learner should add ``F`` to its action lookahead."""
+        return self._lookahead
 
     def potential(self, observation: np.ndarray) -> float:
         """``-scale * |goal - position|`` of an observation ``(D,)``."""

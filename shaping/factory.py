@@ -44,7 +44,7 @@ SHAPING_OPTIONS: Mapping[str, Mapping[str, object]] = MappingProxyType(
                 "chain_subgoals": False,
             }
         ),
-        "distance": MappingProxyType({"scale": 0.1}),
+        "distance": MappingProxyType({"scale": 0.1, "shape_lookahead": False}),
     }
 )
 """Each method's options and their defaults (read-only)."""
@@ -53,6 +53,11 @@ RECORDED_WHEN_SET: frozenset[str] = frozenset({"learn_from_demonstrations", "cha
 """Options that :func:`resolve_options` leaves out of its result at their default, so that the
 records (a run's ``config.json``, a shaper's state) of runs that do not use them hold exactly the
 paper's options."""
+RECORDED_WHEN_SET_BY_METHOD: Mapping[str, frozenset[str]] = MappingProxyType(
+    {"distance": frozenset({"shape_lookahead"})}
+)
+"""Further options left out at their default for one method (added after runs of it were
+recorded: their records stay valid)."""
 
 SHAPING_OPTION_HELP: Mapping[str, str] = MappingProxyType(
     {
@@ -125,10 +130,11 @@ def resolve_options(method: str, options: Mapping[str, object] | None = None) ->
             )
     merged = {**accepted, **options}
     resolved = {name: _CHECKS[name](name, merged[name]) for name in accepted}
+    when_set = RECORDED_WHEN_SET | RECORDED_WHEN_SET_BY_METHOD.get(method, frozenset())
     return {
         name: value
         for name, value in resolved.items()
-        if name not in RECORDED_WHEN_SET or value != accepted[name]
+        if name not in when_set or value != accepted[name]
     }
 
 

@@ -15,6 +15,7 @@ from crowdnav_pz import OUTCOMES, parallel_env
 from crowdnav_pz.shaping import (
     ANGLE_TOLERANCE_DEG,
     RECORDED_WHEN_SET,
+    RECORDED_WHEN_SET_BY_METHOD,
     SHAPING_METHODS,
     SHAPING_OPTION_HELP,
     SHAPING_OPTIONS,
@@ -763,11 +764,15 @@ def test_protocol_misuse_is_reported():
 
 def _recorded_defaults(method):
     """A method's default options as recorded: those added later only when set."""
-    return {k: v for k, v in SHAPING_OPTIONS[method].items() if k not in RECORDED_WHEN_SET}
+    later = RECORDED_WHEN_SET | RECORDED_WHEN_SET_BY_METHOD.get(method, frozenset())
+    return {k: v for k, v in SHAPING_OPTIONS[method].items() if k not in later}
 
 
 def test_options_added_later_are_recorded_only_when_set():
     assert {"learn_from_demonstrations", "chain_subgoals"} == RECORDED_WHEN_SET
+    assert resolve_options("distance") == {"scale": 0.1}  # its lookahead option came later
+    assert resolve_options("distance", {"shape_lookahead": True})["shape_lookahead"] is True
+    assert "shape_lookahead" in resolve_options("nrs")  # recorded from the start
     assert "learn_from_demonstrations" not in resolve_options("dta")
     set_ = resolve_options("dta", {"learn_from_demonstrations": True})
     assert set_["learn_from_demonstrations"] is True
