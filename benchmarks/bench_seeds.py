@@ -7,9 +7,9 @@ states after every RL episode, and the imitation epochs); the rest is playing ep
 
 * the solo SGD step (:class:`crowdnav_pz.agents.training.sgd.ValueLearner`, the fused step a
   learning uses) per seed, against the same step for ``K`` seeds at once (``K`` = 1, 4, 16,
-  64; :class:`SeedBatchedSGD`, the arithmetic of
-  :class:`crowdnav_pz.agents.training.seeds.SeedGroup`), and whether the batched step leaves
-  every seed with the solo step's bits;
+  64; :class:`crowdnav_pz.agents.training.seeds.SeedBatch`, what
+  :func:`~crowdnav_pz.agents.training.seeds.train_together` steps), and whether the batched
+  step leaves every seed with the solo step's bits;
 * whole short learnings (circle_crossing, one human, CADRL+DTA): the wall time per learning of
   ``K`` learnings trained together (:func:`crowdnav_pz.agents.training.seeds.train_together`)
   against the same ``K`` trained one after the other; the ratio is the inverse of the gain in
@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from crowdnav_pz.agents.policies.mlp import MLPValueNetwork
-from crowdnav_pz.agents.training.seeds import train_together
+from crowdnav_pz.agents.training.seeds import SeedBatch, train_together
 from crowdnav_pz.agents.training.sgd import ValueLearner
 from crowdnav_pz.agents.training.train import Trainer
 from crowdnav_pz.benchmarks.suite import Figure
@@ -39,76 +39,6 @@ BATCH = 100
 """States per SGD batch (the learner's)."""
 SEEDS = (1, 4, 16, 64)
 """Seed counts of the batched step."""
-
-
-class SeedBatchedSGD:
-    """The fused SGD step of ``K`` MLP value networks (one human per state) at once.
-
-    Parameters are stacked over a leading seed dimension in torch's layout: ``weights[k]``
-    ``(K, out, in)``, ``biases[k]`` ``(K, 1, out)``; one flat momentum buffer for all of them.
-    The kernels are the solo step's with a seed dimension (``baddbmm`` for ``addmm``, ``bmm``
-    for ``mm``, ``threshold_backward`` for ReLU), except the last layer's forward (100 -> 1),
-    one ``addmm`` per seed: its batched form rounds differently.
-    """
-
-    def __init__(self, networks: list[MLPValueNetwork], rate: float, momentum: float = 0.9):
-        layers = [network.linears for network in networks]
-        self.count = len(networks)
-        shapes = [(self.count, *layer.weight.shape) for layer in layers[0]]
-        shapes += [(self.count, 1, layer.out_features) for layer in layers[0]]
-        sizes = [int(np.prod(shape)) for shape in shapes]
-        padded = [-(-size // 16) * 16 for size in sizes]  # 64-byte aligned pieces, as solo
-        self.flat = torch.zeros(sum(padded))
-        self.buffer = torch.zeros(sum(padded))
-        self.grad = torch.zeros(sum(padded))
-        starts = np.concatenate(([0], np.cumsum(padded)[:-1])).tolist()
-
-        def views(flat: torch.Tensor) -> list[torch.Tensor]:
-            return [
-                flat[a : a + n].view(shape)
-                for a, n, shape in zip(starts, sizes, shapes, strict=True)
-            ]
-
-        self.params, self.grads = views(self.flat), views(self.grad)
-        self.buffers = views(self.buffer)
-        depth = len(layers[0])
-        for index in range(depth):
-            self.params[index].copy_(torch.stack([ls[index].weight.detach() for ls in layers]))
-            bias = torch.stack([ls[index].bias.detach() for ls in layers])[:, None, :]
-            self.params[depth + index].copy_(bias)
-        self.rate, self.momentum, self.depth = rate, momentum, depth
-
-    def step(self, states: torch.Tensor, targets: torch.Tensor) -> None:
-        """One SGD step of every seed on its batch: ``states`` ``(K, B, 13)``, ``targets``
-        ``(K, B)``."""
-        depth, params, grads = self.depth, self.params, self.grads
-        weights, biases = params[:depth], params[depth:]
-        activations = [states]
-        for index in range(depth - 1):
-            out = torch.baddbmm(biases[index], activations[-1], weights[index].transpose(1, 2))
-            activations.append(out.relu_())
-        last, hidden = weights[-1], activations[-1]
-        values = torch.stack(
-            [torch.addmm(biases[-1][k], hidden[k], last[k].t()) for k in range(self.count)]
-        )
-        batch = states.shape[1]
-        grad = torch.sub(values[..., 0], targets).mul_(2.0 / batch).unsqueeze(-1)
-        for index in reversed(range(depth)):
-            below = activations[index]
-            torch.bmm(grad.transpose(1, 2), below, out=grads[index])
-            torch.sum(grad, 1, keepdim=True, out=grads[depth + index])
-            if index:
-                if index == depth - 1:  # (B, 1) x (1, 100): the solo step's broadcast product
-                    grad = grad * weights[index]
-                else:
-                    grad = torch.bmm(grad, weights[index])
-                grad = _threshold_backward(grad, below, 0)
-        self.buffer.mul_(self.momentum).add_(self.grad)
-        torch._foreach_add_(self.params, self.buffers, alpha=-self.rate)
-
-
-_threshold_backward = torch.ops.aten.threshold_backward
-"""ReLU's backward (the solo step's kernel)."""
 
 
 def _networks(count: int) -> list[MLPValueNetwork]:
@@ -144,31 +74,30 @@ def solo_step_us(count: int, repeat: int, calls: int) -> float:
 
 
 def batched_step_us(count: int, repeat: int, calls: int) -> float:
-    """Microseconds per seed of one :class:`SeedBatchedSGD` step of ``count`` seeds."""
+    """Microseconds per seed of one :meth:`SeedBatch.step` of ``count`` seeds."""
     states, targets = _data(count)
-    sgd = SeedBatchedSGD(_networks(count), 0.001)
-    x, t = torch.from_numpy(states[:, :, 0]), torch.from_numpy(targets)
-    return _best(lambda: sgd.step(x, t), repeat, max(1, calls // count)) / count * 1e6
+    seeds = SeedBatch(_networks(count))
+    batches = [(states[k], targets[k]) for k in range(count)]
+    seconds = _best(lambda: seeds.step(batches, 0.001, 0.9), repeat, max(1, calls // count))
+    return seconds / count * 1e6
 
 
 def bits_equal(count: int, steps: int = 3) -> bool:
     """Whether ``steps`` batched steps leave every seed's weights with the solo steps' bits."""
     states, targets = _data(count)
-    solo = _networks(count)
+    solo, batched = _networks(count), _networks(count)
     learners = [ValueLearner(network, 0.001) for network in solo]
-    sgd = SeedBatchedSGD(_networks(count), 0.001)
-    x, t = torch.from_numpy(states[:, :, 0]), torch.from_numpy(targets)
+    seeds = SeedBatch(batched)
+    batches = [(states[k], targets[k]) for k in range(count)]
     for _ in range(steps):
         for k, learner in enumerate(learners):
             learner.train_batch(states[k], targets[k])
-        sgd.step(x, t)
-    for k, network in enumerate(solo):
-        for index, layer in enumerate(network.linears):
-            if not torch.equal(layer.weight.detach(), sgd.params[index][k]):
-                return False
-            if not torch.equal(layer.bias.detach(), sgd.params[sgd.depth + index][k, 0]):
-                return False
-    return True
+        seeds.step(batches, 0.001, 0.9)
+    return all(
+        torch.equal(a.detach(), b.detach())
+        for one, other in zip(solo, batched, strict=True)
+        for a, b in zip(one.parameters(), other.parameters(), strict=True)
+    )
 
 
 def _learning_configs(count: int, episodes: int) -> list:

@@ -47,41 +47,41 @@ _threshold_backward = torch.ops.aten.threshold_backward
 """ReLU's backward (the solo step's kernel)."""
 
 
-class SeedGroup:
-    """The robots' value networks of ``K`` learners in shared storage, and their batched step.
+class SeedBatch:
+    """``K`` MLP value networks in shared seed-major storage, and their batched SGD step.
 
     Args:
-        learners: the learners (CADRL's MLP each, the same settings); their networks'
-            parameters are moved into the group's storage (same values) and each gets a fresh
-            fused SGD learner on its blocks of the group's buffers. Build the group before the
-            learners train or act.
+        networks: CADRL's MLPs (the same layout); their parameters become views of
+            :attr:`parameters` (same values), so everything that uses a network (its policy's
+            lookahead, ``state_dict``) sees the batched updates.
 
     Raises:
-        ValueError: a network that is not CADRL's MLP.
+        ValueError: no network, or one that is not CADRL's MLP.
     """
 
-    def __init__(self, learners: Sequence[Learner]) -> None:
-        if not learners:
-            raise ValueError("a seed group needs at least one learner")
-        for learner in learners:
-            if type(learner.network) is not MLPValueNetwork:
+    def __init__(self, networks: Sequence[MLPValueNetwork]) -> None:
+        if not networks:
+            raise ValueError("a seed batch needs at least one network")
+        for network in networks:
+            if type(network) is not MLPValueNetwork:
                 raise ValueError(
-                    f"seeds batch CADRL's MLP value network only, not "
-                    f"{type(learner.network).__name__}"
+                    f"seeds batch CADRL's MLP value network only, not {type(network).__name__}"
                 )
-        self.learners = list(learners)
-        count = len(learners)
-        first = learners[0].network.linears
+        count = len(networks)
+        first = networks[0].linears
         shapes = [tuple(layer.weight.shape) for layer in first]
         shapes += [tuple(layer.bias.shape) for layer in first]
         sizes = [int(np.prod(shape)) for shape in shapes]
         padded = [-(-size // _ALIGN) * _ALIGN for size in sizes]
         starts = np.concatenate(([0], np.cumsum(padded)[:-1])).astype(int).tolist()
         block = int(sum(padded))
-        self.depth = len(first)
+        self.count, self.depth = count, len(first)
         self.parameters = torch.zeros(count * block)
+        """Every network's parameters, ``K`` blocks laid out as the solo learner's flat buffer."""
         self.buffers = torch.zeros(count * block)
+        """The momentum buffers, the same layout."""
         self.gradients = torch.zeros(count * block)
+        """The gradients, the same layout."""
         blocks = [flat.view(count, block) for flat in (self.parameters, self.buffers,
                                                        self.gradients)]  # fmt: skip
 
@@ -93,8 +93,8 @@ class SeedGroup:
             ]
 
         self._parameters, self._buffers, self._gradients = (stacked(b) for b in blocks)
-        for k, learner in enumerate(self.learners):
-            network = learner.network
+        self._buffer_blocks, self._gradient_blocks = blocks[1], blocks[2]
+        for k, network in enumerate(networks):
             parameters = [layer.weight for layer in network.linears]
             parameters += [layer.bias for layer in network.linears]
             for index, parameter in enumerate(parameters):
@@ -102,54 +102,24 @@ class SeedGroup:
                 view.copy_(parameter.detach())
                 parameter.data = view
             network.__dict__.pop("_detached", None)  # views of the old parameters
-            learner.sgd_storage = (blocks[1][k], blocks[2][k])
-            learner.sgd = make_learner(
-                network, learner.sgd.learning_rate, learner.sgd.momentum,
-                storage=learner.sgd_storage,
-            )  # fmt: skip
 
-    def train(self, due: Sequence[int]) -> dict[int, list[float]]:
-        """The SGD steps due after an RL episode for the learners at indices ``due``, each on
-        its own batches in its own order; returns each one's losses (empty while its memory is
-        empty), as :meth:`Learner.train_due` would."""
-        learners = [self.learners[k] for k in due]
-        losses: dict[int, list[float]] = {k: [] for k in due}
-        active = [k for k, learner in zip(due, learners, strict=True) if len(learner.memory)]
-        if not active:
-            return losses
-        config = self.learners[active[0]].config
-        for _ in range(config.train_batches):
-            batches = {}
-            for k in active:
-                learner = self.learners[k]
-                batches[k] = learner.memory.sample(learner.rng, config.batch_size)
-            if self._batchable(active, batches):
-                step = self._step([batches[k] for k in active])
-                for k, loss in zip(active, step, strict=True):
-                    losses[k].append(loss)
-            else:
-                for k in active:
-                    losses[k].append(self.learners[k].sgd.train_batch(*batches[k]))
-        return losses
+    def storage(self, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Seed ``k``'s momentum buffer and gradient blocks, for its fused
+        :class:`~crowdnav_pz.agents.training.sgd.ValueLearner` (``storage=``)."""
+        return self._buffer_blocks[k], self._gradient_blocks[k]
 
-    def _batchable(self, active: Sequence[int], batches: dict[int, Any]) -> bool:
-        """Whether one batched step over every seed does it: all due, same batch shape, same
-        rates (a fused learner each)."""
-        if len(active) != len(self.learners):
-            return False
-        shapes = {batches[k][0].shape for k in active}
-        rates = {(self.learners[k].sgd.learning_rate, self.learners[k].sgd.momentum)
-                 for k in active}  # fmt: skip
-        return (
-            len(shapes) == 1
-            and len(rates) == 1
-            and all(isinstance(self.learners[k].sgd, ValueLearner) for k in active)
-        )
-
-    def _step(self, batches: Sequence[tuple[np.ndarray, np.ndarray]]) -> list[float]:
+    def step(
+        self,
+        batches: Sequence[tuple[np.ndarray, np.ndarray]],
+        learning_rate: float,
+        momentum: float,
+    ) -> list[float]:
         """One SGD step of every seed on its batch ``(states (B, H, 13), targets (B,))``, the
-        solo step's arithmetic over a seed dimension; returns each seed's loss."""
+        same shape for all: the solo step's arithmetic over a seed dimension (MSE of the
+        minimum over the humans, SGD with momentum); returns each seed's loss before it."""
         count, depth = len(batches), self.depth
+        if count != self.count:
+            raise ValueError(f"{count} batches for a batch of {self.count} seeds")
         batch, humans = batches[0][0].shape[0], batches[0][0].shape[1]
         states = torch.from_numpy(
             np.stack([np.ascontiguousarray(s, dtype=np.float32) for s, _ in batches])
@@ -187,11 +157,75 @@ class SeedGroup:
                 else:
                     grad = torch.bmm(grad, weights[index])
                 grad = _threshold_backward(grad, below, 0)
-        momentum = self.learners[0].sgd.momentum
-        rate = self.learners[0].sgd.learning_rate
         self.buffers.mul_(momentum).add_(self.gradients)
-        torch._foreach_add_(self._parameters, self._buffers, alpha=-rate)
+        torch._foreach_add_(self._parameters, self._buffers, alpha=-learning_rate)
         return losses
+
+
+class SeedGroup:
+    """``K`` learners' robots in one :class:`SeedBatch`, and their due SGD steps.
+
+    Args:
+        learners: the learners (CADRL's MLP each, the same settings); each gets a fresh fused
+            SGD learner on its blocks of the batch's buffers. Build the group before the
+            learners train or act.
+
+    Raises:
+        ValueError: a network that is not CADRL's MLP.
+    """
+
+    def __init__(self, learners: Sequence[Learner]) -> None:
+        if not learners:
+            raise ValueError("a seed group needs at least one learner")
+        self.learners = list(learners)
+        self.batch = SeedBatch([learner.network for learner in learners])
+        for k, learner in enumerate(self.learners):
+            learner.sgd_storage = self.batch.storage(k)
+            learner.sgd = make_learner(
+                learner.network, learner.sgd.learning_rate, learner.sgd.momentum,
+                storage=learner.sgd_storage,
+            )  # fmt: skip
+
+    def train(self, due: Sequence[int]) -> dict[int, list[float]]:
+        """The SGD steps due after an RL episode for the learners at indices ``due``, each on
+        its own batches in its own order; returns each one's losses (empty while its memory is
+        empty), as :meth:`Learner.train_due` would."""
+        learners = [self.learners[k] for k in due]
+        losses: dict[int, list[float]] = {k: [] for k in due}
+        active = [k for k, learner in zip(due, learners, strict=True) if len(learner.memory)]
+        if not active:
+            return losses
+        config = self.learners[active[0]].config
+        for _ in range(config.train_batches):
+            batches = {}
+            for k in active:
+                learner = self.learners[k]
+                batches[k] = learner.memory.sample(learner.rng, config.batch_size)
+            if self._batchable(active, batches):
+                sgd = self.learners[active[0]].sgd
+                step = self.batch.step(
+                    [batches[k] for k in active], sgd.learning_rate, sgd.momentum
+                )
+                for k, loss in zip(active, step, strict=True):
+                    losses[k].append(loss)
+            else:
+                for k in active:
+                    losses[k].append(self.learners[k].sgd.train_batch(*batches[k]))
+        return losses
+
+    def _batchable(self, active: Sequence[int], batches: dict[int, Any]) -> bool:
+        """Whether one batched step over every seed does it: all due, same batch shape, same
+        rates (a fused learner each)."""
+        if len(active) != len(self.learners):
+            return False
+        shapes = {batches[k][0].shape for k in active}
+        rates = {(self.learners[k].sgd.learning_rate, self.learners[k].sgd.momentum)
+                 for k in active}  # fmt: skip
+        return (
+            len(shapes) == 1
+            and len(rates) == 1
+            and all(isinstance(self.learners[k].sgd, ValueLearner) for k in active)
+        )
 
 
 def _check_together(trainers: Sequence[Trainer]) -> None:

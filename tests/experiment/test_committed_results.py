@@ -88,3 +88,19 @@ def test_the_evidence_index_and_the_readmes_verdicts_come_from_the_records(tmp_p
         for line in (world / "verdict.md").read_text().splitlines():
             if line.startswith("- **"):
                 assert line in readme, f"{world.name}: {line[:60]}..."
+
+
+def test_the_readmes_evidence_sentences_quote_the_generated_verdict():
+    """The numbers of README.md's evidence paragraph (between ``<!-- evidence:WORLD -->``
+    markers) all stand in that world's verdict.md, so that none is typed by hand."""
+    import re
+
+    readme = (RESULTS.parents[1] / "README.md").read_text()
+    blocks = re.findall(r"<!-- evidence:(\w+) -->(.*?)<!-- /evidence -->", readme, re.S)
+    assert blocks, "README.md states the evidence between <!-- evidence:WORLD --> markers"
+    for world, text in blocks:
+        verdict = (EVIDENCE / world / "verdict.md").read_text()
+        numbers = re.findall(r"[-+]?\d+\.\d+(?:e-\d+)?", text)
+        assert numbers, world
+        for number in numbers:
+            assert number in verdict, f"{world}: {number} is not in its verdict.md"
