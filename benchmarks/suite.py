@@ -25,6 +25,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from crowdnav_pz.agents.training.provenance import processor_model
 from crowdnav_pz.files.atomic import atomic_open
 
 MODULES = {
@@ -65,15 +66,8 @@ class Figure:
         return self.value / reference
 
 
-def cpu_model() -> str:
-    """The first ``model name`` of /proc/cpuinfo (else ``platform.processor()``)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+cpu_model = processor_model
+"""The CPU's model name (the one ``provenance.json`` records)."""
 
 
 def load_average() -> list[float] | None:

@@ -50,15 +50,16 @@ def _git(*arguments: str) -> str | None:
     return done.stdout.strip() if done.returncode == 0 else None
 
 
-def _processor() -> str:
-    """The CPU's model name (``/proc/cpuinfo``), else ``platform.processor()``."""
+def processor_model() -> str:
+    """The CPU's model name (the first ``model name`` of ``/proc/cpuinfo``), else
+    ``platform.processor()``, else the machine (``x86_64``)."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 return line.split(":", 1)[1].strip()
     except OSError:
         pass
-    return platform.processor()
+    return platform.processor() or platform.machine()
 
 
 def provenance() -> dict[str, Any]:
@@ -76,7 +77,7 @@ def provenance() -> dict[str, Any]:
         "torch": torch.__version__,
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "machine": platform.machine(),
-        "processor": _processor(),
+        "processor": processor_model(),
     }
 
 
