@@ -192,7 +192,8 @@ class SeedGroup:
         empty), as :meth:`Learner.train_due` would."""
         learners = [self.learners[k] for k in due]
         losses: dict[int, list[float]] = {k: [] for k in due}
-        active = [k for k, learner in zip(due, learners, strict=True) if len(learner.memory)]
+        # in seed order, as the batch holds them
+        active = sorted(k for k, learner in zip(due, learners, strict=True) if len(learner.memory))
         if not active:
             return losses
         config = self.learners[active[0]].config
