@@ -29,7 +29,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
-import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +42,6 @@ from crowdnav_pz.agents.training.rundir import (
     read_episodes,
     read_evaluation,
 )
-from crowdnav_pz.experiment.methods import PAPER_RESULTS
 from crowdnav_pz.experiment.plan import (
     ExperimentConfig,
     experiment_record,
@@ -51,15 +49,7 @@ from crowdnav_pz.experiment.plan import (
     read_experiment,
     run_name,
 )
-from crowdnav_pz.experiment.statistics import (
-    EXTRA_METRICS,
-    TABLE_METRICS,
-    Aggregate,
-    MethodSummary,
-    Statistic,
-    first_reach,
-)
-from crowdnav_pz.experiment.survival import median_time
+from crowdnav_pz.experiment.statistics import Aggregate, first_reach, method_summary
 from crowdnav_pz.files.atomic import atomic_open, holds_files
 from crowdnav_pz.files.checked_json import read_json, write_json
 
@@ -138,6 +128,8 @@ class _Learning:
     files: Mapping[str, bytes]
     summary: Mapping[str, Any]
     evaluation: Mapping[str, Any]
+    machine: str
+    """Its last start's ``cpu_capability`` (``unrecorded`` without provenance.json)."""
 
 
 def _settings(experiment: ExperimentConfig) -> dict[str, Any]:
@@ -146,14 +138,6 @@ def _settings(experiment: ExperimentConfig) -> dict[str, Any]:
     for name in ("first_seed", "learnings"):
         del data[name]
     return data
-
-
-def _machine(files: Mapping[str, bytes]) -> str:
-    raw = files.get(PROVENANCE_FILE)
-    if raw is None:
-        return "unrecorded"
-    starts = json.loads(raw).get("starts") or [{}]
-    return str(starts[-1].get("cpu_capability", "unrecorded"))
 
 
 def _read_learning(
@@ -173,10 +157,12 @@ def _read_learning(
     files = {name: (run_dir / name).read_bytes() for name in (CONFIG_FILE, EVALUATION_FILE)}
     if (run_dir / EVAL_FILE).exists():
         files[EVAL_FILE] = (run_dir / EVAL_FILE).read_bytes()
+    machine = "unrecorded"
     if (run_dir / PROVENANCE_FILE).exists():
-        read_provenance(run_dir / PROVENANCE_FILE)  # checked
+        starts = read_provenance(run_dir / PROVENANCE_FILE)  # checked
         files[PROVENANCE_FILE] = (run_dir / PROVENANCE_FILE).read_bytes()
-    return _Learning(method, seed, run_dir, files, summary, evaluation)
+        machine = str(starts[-1].get("cpu_capability", machine)) if starts else machine
+    return _Learning(method, seed, run_dir, files, summary, evaluation, machine)
 
 
 def _same(a: _Learning, b: _Learning) -> bool:
@@ -226,8 +212,8 @@ def merge_experiments(sources: Sequence[Path], out: Path) -> MergeReport:
                 if known is not None and not _same(known, learning):
                     raise ValueError(
                         f"{method} seed {seed} differs between {known.source} (machine type "
-                        f"{_machine(known.files)}) and {learning.source} (machine type "
-                        f"{_machine(learning.files)}); keep one of them"
+                        f"{known.machine}) and {learning.source} (machine type "
+                        f"{learning.machine}); keep one of them"
                     )
                 found[(method, seed)] = learning
     assert first is not None and aggregation is not None
@@ -276,8 +262,14 @@ def _write(
     write_json(out / "experiment.json", experiment_record(experiment, window, threshold))
     summaries = []
     for method in experiment.methods:
-        own = [learning for learning in learnings if learning.method == method]
-        summaries.append(_method_summary(experiment, method, own, out))
+        own = [
+            (out / "runs" / run_name(method, run.seed), run.evaluation,
+             run.summary["rl_episodes"], run.summary["first_reach"]["episode"])
+            for run in learnings
+            if run.method == method
+        ]  # fmt: skip
+        label = experiment.method_label(method)
+        summaries.append(method_summary(method, label, own, experiment.is_paper_world))
     result = Aggregate(window, threshold, tuple(summaries), (), (), experiment.preset)
     write_json(out / "results.json", results_record(result, base=out))
     rewrite_tables(out)
@@ -288,28 +280,6 @@ def _write(
         }
         labels = {method: experiment.method_label(method) for method in experiment.methods}
         write_efficiency(curves, out, labels)
-
-
-def _method_summary(
-    experiment: ExperimentConfig, method: str, learnings: Sequence[_Learning], out: Path
-) -> MethodSummary:
-    keys = (*(metric[0] for metric in TABLE_METRICS), *EXTRA_METRICS)
-    metrics = {key: Statistic.of(run.evaluation.get(key) for run in learnings) for key in keys}
-    reached = tuple(run.summary["first_reach"]["episode"] for run in learnings)
-    censored = [
-        float(run.summary["rl_episodes"] if episode is None else episode)
-        for run, episode in zip(learnings, reached, strict=True)
-    ]
-    return MethodSummary(
-        method=method,
-        label=experiment.method_label(method),
-        run_dirs=tuple(out / "runs" / run_name(method, run.seed) for run in learnings),
-        metrics=metrics,
-        first_reach=reached,
-        reach=Statistic.of(censored),
-        paper=PAPER_RESULTS.get(method) if experiment.is_paper_world else None,
-        reach_median=median_time(censored, [episode is not None for episode in reached]),
-    )
 
 
 INDEX_COLUMNS: tuple[str, ...] = ("world", "method", "seed", "path")

@@ -249,28 +249,15 @@ def aggregate_runs(
         if not data:
             raise ValueError(f"method {method!r} has no finished learning to aggregate")
         label = labels[method] if labels and method in labels else method_label(method)
-        metrics = {
-            key: Statistic.of(_metric(run, key) for run in data)
-            for key in (*(m[0] for m in TABLE_METRICS), *EXTRA_METRICS)
-        }
         reached = tuple(first_reach(run.returns, window, threshold) for run in data)
-        censored = [
-            float(len(run.returns) if episode is None else episode)
+        learnings = [
+            (run.run_dir, run.evaluation, len(run.returns), episode)
             for run, episode in zip(data, reached, strict=True)
         ]
+        summary = method_summary(method, label, learnings, paper_numbers)
+        summaries.append(summary)
+        censored = list(summary.reach.values)
         observed = [episode is not None for episode in reached]
-        summaries.append(
-            MethodSummary(
-                method,
-                label,
-                tuple(run.run_dir for run in data),
-                metrics,
-                reached,
-                Statistic.of(censored),
-                PAPER_RESULTS.get(method) if paper_numbers else None,
-                median_time(censored, observed),
-            )
-        )
         curves.append(_curves(method, label, data, window))
         paired[method] = {
             "success_rate": [_metric(run, "success_rate") for run in data],
@@ -284,12 +271,46 @@ def aggregate_runs(
     )
 
 
+def method_summary(
+    method: str,
+    label: str,
+    learnings: Sequence[tuple[Path, Mapping[str, Any], int, int | None]],
+    paper_numbers: bool = True,
+) -> MethodSummary:
+    """One method's table row from its learnings, each ``(run directory, evaluation.json,
+    RL episodes, first-reach episode or None)``: the metrics' statistics, the first reach with
+    a learning that never reaches it censored at its RL episodes, and its Kaplan-Meier median
+    (what :func:`aggregate_runs` and :func:`crowdnav_pz.experiment.merge.merge_experiments`
+    both tabulate)."""
+    metrics = {
+        key: Statistic.of(_value(run_dir, record, key) for run_dir, record, _, _ in learnings)
+        for key in (*(m[0] for m in TABLE_METRICS), *EXTRA_METRICS)
+    }
+    reached = tuple(episode for _, _, _, episode in learnings)
+    censored = [float(budget if episode is None else episode)
+                for _, _, budget, episode in learnings]  # fmt: skip
+    return MethodSummary(
+        method,
+        label,
+        tuple(run_dir for run_dir, _, _, _ in learnings),
+        metrics,
+        reached,
+        Statistic.of(censored),
+        PAPER_RESULTS.get(method) if paper_numbers else None,
+        median_time(censored, [episode is not None for episode in reached]),
+    )
+
+
 def _metric(run: RunData, key: str) -> float | None:
-    value = run.evaluation.get(key)
+    return _value(run.run_dir, run.evaluation, key)
+
+
+def _value(run_dir: Path, evaluation: Mapping[str, Any], key: str) -> float | None:
+    value = evaluation.get(key)
     if value is None:
         return None
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ValueError(f"{run.run_dir / 'evaluation.json'}: {key}={value!r} is not a number")
+        raise ValueError(f"{run_dir / 'evaluation.json'}: {key}={value!r} is not a number")
     return float(value)
 
 

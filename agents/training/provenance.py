@@ -17,6 +17,7 @@ one, like every other file of the run.
 
 from __future__ import annotations
 
+import contextlib
 import platform
 import subprocess
 from pathlib import Path
@@ -53,12 +54,10 @@ def _git(*arguments: str) -> str | None:
 def processor_model() -> str:
     """The CPU's model name (the first ``model name`` of ``/proc/cpuinfo``), else
     ``platform.processor()``, else the machine (``x86_64``)."""
-    try:
+    with contextlib.suppress(OSError):  # no /proc: the fallbacks below
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
     return platform.processor() or platform.machine()
 
 

@@ -190,10 +190,8 @@ class SeedGroup:
         """The SGD steps due after an RL episode for the learners at indices ``due``, each on
         its own batches in its own order; returns each one's losses (empty while its memory is
         empty), as :meth:`Learner.train_due` would."""
-        learners = [self.learners[k] for k in due]
         losses: dict[int, list[float]] = {k: [] for k in due}
-        # in seed order, as the batch holds them
-        active = sorted(k for k, learner in zip(due, learners, strict=True) if len(learner.memory))
+        active = sorted(k for k in due if len(self.learners[k].memory))  # the batch's order
         if not active:
             return losses
         config = self.learners[active[0]].config

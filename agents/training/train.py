@@ -370,7 +370,7 @@ class Trainer:
     # ------------------------------------------------------------------ phases
     def run(self, resume: bool = False) -> dict[str, Any]:
         """Imitation, RL, evaluation; returns the evaluation metrics."""
-        previous = _install_sigint(self._request_stop)
+        previous = _install_sigint(self.request_stop)
         try:
             return drive(self.phases(resume))
         finally:
@@ -589,9 +589,6 @@ class Trainer:
         close = getattr(self.record, "close", None)
         if close is not None:
             close()
-
-    def _request_stop(self) -> None:
-        self._stop_requested = True
 
     def request_stop(self) -> None:
         """Stop at the next episode boundary with a checkpoint (what Ctrl-C does)."""

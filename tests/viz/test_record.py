@@ -411,7 +411,7 @@ def test_recording_segments_survive_a_stop_and_resume(tmp_path: Path) -> None:
 
     def stop_after_episode_5(env, episode):  # a Ctrl-C arriving during episode 5
         if episode == 5:
-            trainer._request_stop()
+            trainer.request_stop()
         return recorder(env, episode)
 
     stop_after_episode_5.close = recorder.close  # type: ignore[attr-defined]
